@@ -1,0 +1,35 @@
+# Golem: two set-up commands (README) and a few more for developers.
+#   make demo   - creates .venv, installs the pinned dependencies, runs the main job on the
+#                 bundled synthetic sample take and writes the results under out/
+#   make test   - creates .venv, installs the same, runs the whole test suite
+# Both are idempotent: the venv is rebuilt only when pyproject.toml changes.
+
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.golem-installed
+OUT    := out
+
+.PHONY: demo test lint bench extension clean rig
+
+$(STAMP): pyproject.toml
+	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info[:2] == (3, 11) else "Golem needs Python 3.11 (Blender 4.2-5.0); found " + sys.version.split()[0] + ". Install python3.11 or run: make PYTHON=/path/to/python3.11")'
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $@
+
+demo: $(STAMP)
+	$(BIN)/python scripts/demo.py --out $(OUT)
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+bench: $(STAMP)
+	$(BIN)/python -m bench
+
+clean:
+	rm -rf $(OUT) build dist wheels

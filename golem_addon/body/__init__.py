@@ -1,0 +1,1 @@
+"""Body model and kinematics: skeleton, IK and smoothing. Pure (numpy), never imports bpy."""
