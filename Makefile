@@ -3,6 +3,9 @@
 #                 bundled synthetic sample take and writes the results under out/
 #   make test   - creates .venv, installs the same, runs the whole test suite
 # Both are idempotent: the venv is rebuilt only when pyproject.toml changes.
+#   make extension - downloads the OpenCV wheels into wheels/, builds one Blender extension
+#                 zip per platform with Blender's own builder into build/extension/dist/ and
+#                 validates each (scripts/build_extension.py)
 
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   := .venv
@@ -30,6 +33,9 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m bench
+
+extension: $(STAMP)
+	$(BIN)/python scripts/build_extension.py --split-platforms
 
 clean:
 	rm -rf $(OUT) build dist wheels
