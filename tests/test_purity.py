@@ -5,7 +5,8 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PURE_PACKAGES = ("golem_addon.tracking", "golem_addon.body", "golem_addon.studio")
+PURE_PACKAGES = ("golem_addon.tracking", "golem_addon.body", "golem_addon.studio",
+                 "golem_addon.live")
 PURE_MODULES = ("golem_addon", "golem_addon.errors", "golem_addon.cli.progress")
 
 SCRIPT = r"""

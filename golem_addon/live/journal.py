@@ -1,0 +1,294 @@
+"""The take journal: the raw 3D tracks of a recording, on disk within a second. Pure.
+
+While the add-on records, every frame's ``BodyPoints`` (timestamp, five part positions and
+states) is appended to a journal file under the user data folder; the writer flushes and
+fsyncs at least every ``sync_interval`` seconds (half a second by default), so a crash (of
+Blender, of the machine's power) loses at most that much. Stopping the recording bakes the
+take and closes the journal with an end record; a journal without one is a take that was
+interrupted, and ``read_journal`` rebuilds its frames for *Recover take*.
+
+Format: UTF-8, line-delimited JSON (one object per line, ``\\n`` terminated), so that a torn
+write can only damage the last line, which the reader drops:
+
+* line 1, the header: ``{"golem_journal": 1, "take": NAME, "created": ISO-8601,
+  "parts": [...PARTS], "states": ["tracked", "predicted", "lost"], ...}`` plus what the
+  recovery needs to solve the same poses (performer ``height``, ``fps``, ``smoothing``
+  parameters, the target ``armature`` name, free-form ``meta``);
+* one line per frame: ``{"i": INDEX, "t": TIMESTAMP, "p": [[x, y, z] | null x 5],
+  "s": [STATE x 5]}`` (states as ``PartState`` codes; a lost part's position is null);
+* the last line of a finished take: ``{"end": true, "frames": N, "finished": ISO-8601}``
+  (``"recovered": true`` is added when *Recover take* closed it).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import time
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import TakeError
+from ..tracking.types import N_PARTS, PARTS, BodyPoints, PartState
+
+FORMAT_VERSION = 1
+SUFFIX = ".golemtake"
+SYNC_INTERVAL = 0.5  # seconds between fsyncs: a crash loses at most this much
+
+
+def _now() -> str:
+    return datetime.now(UTC).isoformat(timespec="seconds")
+
+
+def safe_name(take: str) -> str:
+    """A file-name-safe version of a take name."""
+    name = re.sub(r"[^A-Za-z0-9_.-]+", "_", take.strip()).strip("._")
+    return name or "take"
+
+
+def journal_path(folder: str | os.PathLike, take: str) -> Path:
+    """A new journal path for ``take`` in ``folder``: the take's name and the local time."""
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = Path(folder) / f"{safe_name(take)}-{stamp}"
+    path, n = base.with_suffix(SUFFIX), 1
+    while path.exists():
+        n += 1
+        path = Path(f"{base}-{n}{SUFFIX}")
+    return path
+
+
+def _frame_record(points: BodyPoints) -> str:
+    pos = points.positions
+    states = [int(s) for s in points.states]
+    p = [None if (states[k] == PartState.LOST or not np.isfinite(pos[k]).all())
+         else [round(float(v), 6) for v in pos[k]] for k in range(N_PARTS)]
+    return json.dumps({"i": int(points.index), "t": round(float(points.timestamp), 6),
+                       "p": p, "s": states}, separators=(",", ":")) + "\n"
+
+
+class JournalWriter:
+    """Append-only writer of one take journal; durable within ``sync_interval`` seconds.
+
+    Not thread-safe by itself: one thread (the live worker) appends. ``close`` writes the
+    end record; a journal that is never closed is recoverable with ``read_journal``.
+    """
+
+    def __init__(self, path: str | os.PathLike, take: str, *, height: float | None = None,
+                 fps: float | None = None, smoothing: dict | None = None,
+                 armature: str | None = None, meta: dict | None = None,
+                 sync_interval: float = SYNC_INTERVAL, clock=time.monotonic):
+        self.path = Path(path)
+        self.take = take
+        self.sync_interval = float(sync_interval)
+        self._clock = clock
+        self.frames = 0
+        self.syncs = 0
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            # "x": never overwrite an existing journal (it may be a take to recover).
+            self._fh = open(self.path, "x", encoding="utf-8", newline="\n")
+        except OSError as err:
+            raise TakeError(f"cannot create the take journal {self.path}: {err.strerror}.",
+                            "Check that the user data folder is writable and has free space."
+                            ) from err
+        header = {"golem_journal": FORMAT_VERSION, "take": take, "created": _now(),
+                  "parts": list(PARTS), "states": [s.label for s in PartState],
+                  "height": height, "fps": fps, "smoothing": smoothing or {},
+                  "armature": armature, "meta": meta or {}}
+        self._fh.write(json.dumps(header, separators=(",", ":")) + "\n")
+        self.sync()
+
+    @property
+    def closed(self) -> bool:
+        return self._fh.closed
+
+    def append(self, points: BodyPoints) -> None:
+        """Add one frame's tracks; synced to disk when ``sync_interval`` has passed."""
+        self._fh.write(_frame_record(points))
+        self.frames += 1
+        self.sync_if_due()
+
+    def sync_if_due(self) -> bool:
+        """Sync when ``sync_interval`` has passed since the last sync (call it when idle too)."""
+        if self._fh.closed or self._clock() - self._last_sync < self.sync_interval:
+            return False
+        self.sync()
+        return True
+
+    def sync(self) -> None:
+        """Flush Python's and the OS's buffers: what was appended survives a crash."""
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        self._last_sync = self._clock()
+        self.syncs += 1
+
+    def close(self, *, finished: bool = True) -> None:
+        """Sync and close; with ``finished`` write the end record (a take that was baked)."""
+        if self._fh.closed:
+            return
+        if finished:
+            self._fh.write(json.dumps({"end": True, "frames": self.frames,
+                                       "finished": _now()}) + "\n")
+        self.sync()
+        self._fh.close()
+
+    def __enter__(self) -> JournalWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close(finished=exc[0] is None)
+
+
+@dataclass
+class Journal:
+    """A journal read back: its header, the frames that reached the disk, and how it ended."""
+
+    path: Path
+    header: dict
+    points: list[BodyPoints] = field(default_factory=list)
+    finished: bool = False  # the end record is there (the take was stopped and baked)
+    recovered: bool = False
+    torn: bool = False  # the last line was cut mid-write (dropped)
+    skipped: int = 0  # damaged lines in the middle (dropped)
+
+    @property
+    def take(self) -> str:
+        return str(self.header.get("take") or self.path.stem)
+
+    @property
+    def height(self) -> float | None:
+        h = self.header.get("height")
+        return float(h) if h is not None else None
+
+    @property
+    def fps(self) -> float | None:
+        f = self.header.get("fps")
+        return float(f) if f is not None else None
+
+    @property
+    def duration(self) -> float:
+        if len(self.points) < 2:
+            return 0.0
+        return self.points[-1].timestamp - self.points[0].timestamp
+
+    def positions(self) -> np.ndarray:
+        """(n_frames, 5, 3) positions, NaN where lost."""
+        if not self.points:
+            return np.zeros((0, N_PARTS, 3))
+        return np.stack([p.positions for p in self.points])
+
+    def states(self) -> np.ndarray:
+        if not self.points:
+            return np.zeros((0, N_PARTS), dtype=np.int8)
+        return np.stack([p.states for p in self.points])
+
+
+def _parse_frame(rec: dict) -> BodyPoints:
+    p, s = rec["p"], rec["s"]
+    if len(p) != N_PARTS or len(s) != N_PARTS:
+        raise ValueError("wrong number of parts")
+    pos = np.array([[math.nan] * 3 if v is None else [float(x) for x in v] for v in p],
+                   dtype=np.float64)
+    if pos.shape != (N_PARTS, 3):
+        raise ValueError("bad position")
+    states = np.array([int(PartState(int(x))) for x in s], dtype=np.int8)
+    return BodyPoints(index=int(rec["i"]), timestamp=float(rec["t"]), positions=pos,
+                      states=states)
+
+
+def read_journal(path: str | os.PathLike) -> Journal:
+    """Read a journal, finished or interrupted; a torn last line is dropped, not an error."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as err:
+        raise TakeError(f"cannot read the take journal {path}: {err.strerror}.",
+                        "Pick another journal, or check the file's permissions.") from err
+    lines = data.split(b"\n")
+    tail = lines.pop()  # after the last newline: empty, or a torn record
+    try:
+        header = json.loads(lines[0]) if lines else None
+    except (ValueError, UnicodeDecodeError):
+        header = None
+    if not isinstance(header, dict) or header.get("golem_journal") is None:
+        raise TakeError(f"{path} is not a Golem take journal (no header line).",
+                        "Pick a .golemtake file from the takes folder.")
+    if int(header["golem_journal"]) > FORMAT_VERSION:
+        raise TakeError(f"{path} was written by a newer Golem (journal format "
+                        f"{header['golem_journal']}).", "Update the Golem extension.")
+    journal = Journal(path=path, header=header, torn=bool(tail.strip()))
+    for k, raw in enumerate(lines[1:], start=1):
+        if not raw.strip():
+            continue
+        try:
+            rec = json.loads(raw)
+            if rec.get("end"):
+                journal.finished = True
+                journal.recovered = bool(rec.get("recovered"))
+                continue
+            journal.points.append(_parse_frame(rec))
+        except (ValueError, KeyError, TypeError, UnicodeDecodeError):
+            # A complete line that does not parse: damage in the middle of the file. Keep
+            # the rest (a recording is never thrown away for one bad line) and count it.
+            journal.skipped += 1
+            if k == len(lines) - 1:
+                journal.torn = True
+    return journal
+
+
+def mark_recovered(path: str | os.PathLike, frames: int) -> None:
+    """Close an interrupted journal after *Recover take* baked it (so it is not offered again)."""
+    path = Path(path)
+    with open(path, "ab") as fh:
+        size = fh.tell()
+        if size:
+            with open(path, "rb") as rf:
+                rf.seek(size - 1)
+                if rf.read(1) != b"\n":
+                    fh.write(b"\n")  # end the torn line; the reader skips it as damage
+        fh.write((json.dumps({"end": True, "frames": int(frames), "finished": _now(),
+                              "recovered": True}) + "\n").encode())
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+@dataclass(frozen=True)
+class JournalInfo:
+    path: Path
+    take: str
+    created: str
+    finished: bool
+    size: int
+
+
+def list_journals(folder: str | os.PathLike, *, unfinished_only: bool = False
+                  ) -> list[JournalInfo]:
+    """Journals in ``folder``, newest first (reads only each file's first and last line)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    out = []
+    for path in folder.glob(f"*{SUFFIX}"):
+        try:
+            with open(path, "rb") as fh:
+                header = json.loads(fh.readline() or b"{}")
+                size = path.stat().st_size
+                fh.seek(max(0, size - 512))
+                last = fh.read().rstrip(b"\n").rsplit(b"\n", 1)[-1]
+            finished = b'"end"' in last
+        except (OSError, ValueError):
+            continue
+        if not isinstance(header, dict) or "golem_journal" not in header:
+            continue
+        if unfinished_only and finished:
+            continue
+        out.append(JournalInfo(path=path, take=str(header.get("take") or path.stem),
+                               created=str(header.get("created", "")), finished=finished,
+                               size=size))
+    out.sort(key=lambda j: j.path.stat().st_mtime, reverse=True)
+    return out

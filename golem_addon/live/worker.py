@@ -1,0 +1,276 @@
+"""The live worker: capture and vision in a thread that never touches bpy. Pure.
+
+``LiveWorker(open_source, process)`` runs, in its own thread:
+
+1. ``open_source()``: opens the stereo source *in the thread*, so Blender's UI never waits
+   on a camera being opened (a camera can take seconds, or hang);
+2. per frame pair: ``source.read(timeout)``, then ``process(pair, want_overlay)``, which
+   returns a ``Processed`` (the frame's ``BodyPoints`` and ``Pose``, and the two views'
+   overlay images when asked for, a few times per second);
+3. hands a ``LiveFrame`` to the main thread over ``frames``, a ``Newest`` slot (stale frames
+   are dropped, never queued), and a preview (pixels ready for a Blender image) over
+   ``previews``;
+4. while recording, appends every frame's points to the take journal (durable within half
+   a second) and keeps every frame's pose for the bake: the recording sees all frames,
+   the main thread only the newest.
+
+It ends on ``stop()`` (an Event, checked between frames; ``read`` is given a timeout so the
+thread always gets back to it), at the end of a video source (state ``ENDED``) or when the
+source fails (state ``FAILED`` with the ``SourceError``, which names the camera and the fix).
+A bug in processing is caught too (state ``FAILED``), so nothing a camera or a frame does can
+reach Blender as a traceback. The main thread reads ``state``, ``error``, ``fps``,
+``source_info`` and ``last_event``; nothing else is shared.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+
+from ..errors import GolemError, SourceError
+from ..tracking.types import N_PARTS, BodyPoints, FramePair, PartState, Pose
+from .handover import Newest
+from .journal import JournalWriter
+from .preview import Preview, compose_preview
+
+
+class WorkerState(StrEnum):
+    STARTING = "starting"  # opening the source
+    RUNNING = "running"
+    ENDED = "ended"  # a video source reached its end
+    FAILED = "failed"  # the source or processing failed: see ``error``
+    STOPPED = "stopped"  # stop() was called
+
+
+@dataclass(slots=True)
+class Processed:
+    """What ``process(pair, want_overlay)`` returns for one frame pair."""
+
+    points: BodyPoints | None
+    pose: Pose | None
+    overlays: tuple[np.ndarray, np.ndarray] | None = None  # BGR overlay of each view
+
+
+@dataclass(slots=True)
+class LiveFrame:
+    """One processed frame handed to the main thread."""
+
+    index: int
+    timestamp: float  # the pair's own (stream or capture) time, seconds
+    t_captured: float  # capture time (time.monotonic), or when read returned it
+    t_ready: float  # worker clock when processing finished
+    points: BodyPoints | None
+    pose: Pose | None
+
+    @property
+    def states(self) -> np.ndarray:
+        if self.points is None:
+            return np.full(N_PARTS, PartState.LOST, dtype=np.int8)
+        return self.points.states
+
+
+@dataclass
+class Recording:
+    """A take being recorded: its journal and every frame's points and pose."""
+
+    take: str
+    journal: JournalWriter | None
+    points: list[BodyPoints] = field(default_factory=list)
+    poses: list[Pose | None] = field(default_factory=list)
+    t_started: float = 0.0
+
+    @property
+    def frames(self) -> int:
+        return len(self.points)
+
+
+class LiveWorker:
+    """Capture and process frame pairs in a thread; newest result for the main thread."""
+
+    def __init__(self, open_source: Callable[[], object],
+                 process: Callable[[FramePair, bool], Processed], *,
+                 read_timeout: float = 2.0, preview_interval: float = 0.25,
+                 preview_width: int = 320, clock: Callable[[], float] = time.monotonic,
+                 name: str = "golem-live"):
+        self._open_source = open_source
+        self._process = process
+        self.read_timeout = float(read_timeout)
+        self.preview_interval = float(preview_interval)
+        self.preview_width = int(preview_width)
+        self.clock = clock
+        self.frames: Newest[LiveFrame] = Newest()
+        self.previews: Newest[Preview] = Newest()
+        self.state = WorkerState.STARTING
+        self.error: GolemError | None = None
+        self.source_info: str = ""
+        self.source_size: tuple[int, int] | None = None
+        self.source_fps: float | None = None
+        self.last_event: str = ""
+        self.processed = 0
+        self.fps = 0.0  # processed frames per second (smoothed)
+        self.process_ms = 0.0  # processing time per frame (smoothed)
+        self._stop = threading.Event()
+        self._rec_lock = threading.Lock()
+        self._recording: Recording | None = None
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+
+    # --- control (main thread) ---------------------------------------------------------------
+    def start(self) -> LiveWorker:
+        self._thread.start()
+        return self
+
+    @property
+    def alive(self) -> bool:
+        return self._thread.is_alive()
+
+    @property
+    def finished(self) -> bool:
+        return self.state in (WorkerState.ENDED, WorkerState.FAILED, WorkerState.STOPPED)
+
+    def stop(self, timeout: float = 5.0) -> bool:
+        """Ask the thread to end and wait for it; True when it has ended."""
+        self._stop.set()
+        if self._thread.is_alive() and self._thread is not threading.current_thread():
+            self._thread.join(timeout)
+        return not self._thread.is_alive()
+
+    def join(self, timeout: float | None = None) -> bool:
+        self._thread.join(timeout)
+        return not self._thread.is_alive()
+
+    @property
+    def recording(self) -> Recording | None:
+        return self._recording
+
+    def start_recording(self, take: str, journal: JournalWriter | None) -> Recording:
+        with self._rec_lock:
+            if self._recording is not None:
+                raise GolemError(f"already recording the take {self._recording.take!r}.",
+                                 "Stop the recording first.")
+            self._recording = Recording(take=take, journal=journal, t_started=self.clock())
+            return self._recording
+
+    def stop_recording(self) -> Recording | None:
+        """Detach the recording (its journal synced, still open: close it after the bake)."""
+        with self._rec_lock:
+            rec, self._recording = self._recording, None
+        if rec is not None and rec.journal is not None and not rec.journal.closed:
+            rec.journal.sync()
+        return rec
+
+    # --- the thread --------------------------------------------------------------------------
+    def _fail(self, err: GolemError) -> None:
+        self.error = err
+        self.state = WorkerState.FAILED
+
+    def _run(self) -> None:
+        source = None
+        try:
+            try:
+                source = self._open_source()
+            except GolemError as err:
+                self._fail(err)
+                return
+            self._describe(source)
+            if self._stop.is_set():
+                self.state = WorkerState.STOPPED
+                return
+            self.state = WorkerState.RUNNING
+            self._loop(source)
+        except GolemError as err:  # raised by process(): bad models, calibration ...
+            self._fail(err)
+        except Exception as exc:  # a bug: report it, keep Blender alive
+            traceback.print_exc()
+            self._fail(GolemError(f"internal error in the live worker: {exc!r}.",
+                                  "Stop and start again; please report this with the "
+                                  "console output."))
+        finally:
+            self._sync_journal()
+            if source is not None:
+                close = getattr(source, "close", None)
+                if close is not None:
+                    try:
+                        close()
+                    except Exception:  # closing must never fail the stop
+                        traceback.print_exc()
+
+    def _describe(self, source) -> None:
+        describe = getattr(source, "describe", None)
+        self.source_info = str(describe()) if describe is not None else ""
+        size = getattr(source, "size", None)
+        self.source_size = tuple(size) if size is not None else None
+        fps = getattr(source, "fps", None)
+        self.source_fps = float(fps) if fps else None
+
+    def _sync_journal(self) -> None:
+        with self._rec_lock:
+            rec = self._recording
+            if rec is not None and rec.journal is not None and not rec.journal.closed:
+                rec.journal.sync()
+
+    def _loop(self, source) -> None:
+        last_preview = -1e9
+        last_done = None
+        last_seq = -1
+        # Live cameras and real-time files stamp pairs on time.monotonic() at capture: the
+        # latency then counts from the real capture. Other sources: from when read returned.
+        stamped = bool(getattr(source, "live", False) or getattr(source, "realtime", False))
+        stamped = stamped and self.clock is time.monotonic
+        while not self._stop.is_set():
+            try:
+                pair = source.read(self.read_timeout)
+            except StopIteration:
+                pair = None
+            except SourceError as err:
+                self._fail(err)
+                return
+            if pair is None:
+                self.state = WorkerState.ENDED
+                return
+            t_read = self.clock()
+            t_captured = min(pair.t_left, pair.t_right, t_read) if stamped else t_read
+            events = getattr(source, "events", None)
+            if events:
+                last = events[-1]
+                seq = getattr(last, "seq", len(events))
+                if seq != last_seq:
+                    last_seq = seq
+                    self.last_event = str(last)
+            want_overlay = t_read - last_preview >= self.preview_interval
+            result = self._process(pair, want_overlay)
+            t_ready = self.clock()
+            frame = LiveFrame(index=pair.index, timestamp=pair.timestamp,
+                              t_captured=t_captured, t_ready=t_ready,
+                              points=result.points, pose=result.pose)
+            self._record(frame)
+            self.frames.put(frame)
+            if want_overlay and result.overlays is not None:
+                last_preview = t_read
+                self.previews.put(compose_preview(*result.overlays, width=self.preview_width))
+            self.processed += 1
+            dt_proc = (t_ready - t_read) * 1e3
+            self.process_ms = dt_proc if self.processed == 1 else (
+                0.9 * self.process_ms + 0.1 * dt_proc)
+            if last_done is not None and t_ready > last_done:
+                inst = 1.0 / (t_ready - last_done)
+                self.fps = inst if self.fps == 0.0 else 0.9 * self.fps + 0.1 * inst
+            last_done = t_ready
+        self.state = WorkerState.STOPPED
+
+    def _record(self, frame: LiveFrame) -> None:
+        if self._recording is None:
+            return
+        with self._rec_lock:
+            rec = self._recording
+            if rec is None or frame.points is None:
+                return
+            if rec.journal is not None:
+                rec.journal.append(frame.points)
+            rec.points.append(frame.points)
+            rec.poses.append(frame.pose)  # aligned with points; None where no pose solved
