@@ -1,0 +1,459 @@
+"""Stereo frame sources on real files written and read back, real OpenCV cameras (the
+unopenable case) and simulated cameras (stopping, dropping, drifting)."""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from golem_addon.errors import SourceError
+from golem_addon.tracking.sources import (
+    CameraStereoSource,
+    expand_image_pattern,
+    open_stereo,
+    parse_frame_range,
+    source_kind,
+)
+from golem_addon.tracking.types import FramePair
+
+W, H = 160, 120
+N = 24
+FPS = 25.0
+BITS = 8
+SIDE_COLOUR = {"left": (200, 60, 40), "right": (40, 60, 200)}  # BGR, tells the sides apart
+
+
+# --- frames carrying their index as a visible pattern ------------------------------------
+def pattern_frame(i: int, side: str, size=(W, H)) -> np.ndarray:
+    w, h = size
+    img = np.empty((h, w, 3), np.uint8)
+    img[:] = SIDE_COLOUR[side]
+    bw = w // (BITS + 2)
+    for b in range(BITS):
+        x0 = (b + 1) * bw
+        img[: h // 3, x0: x0 + bw] = 255 if (i >> b) & 1 else 0
+    return img
+
+
+def decode_index(img: np.ndarray) -> int:
+    h, w = img.shape[:2]
+    bw = w // (BITS + 2)
+    value = 0
+    for b in range(BITS):
+        x0 = (b + 1) * bw
+        cell = img[h // 12: h // 4, x0 + bw // 4: x0 + 3 * bw // 4]
+        value |= int(cell.mean() > 128) << b
+    return value
+
+
+def decode_side(img: np.ndarray) -> str:
+    bgr = img[-10:, :].reshape(-1, 3).mean(axis=0)
+    return "left" if bgr[0] > bgr[2] else "right"
+
+
+def write_video(path: Path, side: str, n: int = N, size=(W, H), fourcc="FFV1", fps=FPS):
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), fps, size)
+    assert vw.isOpened(), f"cannot write {path} with {fourcc}"
+    for i in range(n):
+        vw.write(pattern_frame(i, side, size))
+    vw.release()
+    return path
+
+
+def write_images(folder: Path, side: str, n: int = N, name="{side}_{i:04d}.png", skip=()):
+    folder.mkdir(parents=True, exist_ok=True)
+    for i in range(n):
+        if i not in skip:
+            cv2.imwrite(str(folder / name.format(side=side, i=i)), pattern_frame(i, side))
+    return folder
+
+
+def assert_synchronised(pair: FramePair, index: int) -> None:
+    assert pair.index == index
+    assert decode_index(pair.left) == index % (1 << BITS)
+    assert decode_index(pair.right) == index % (1 << BITS)
+    assert decode_side(pair.left) == "left" and decode_side(pair.right) == "right"
+    assert pair.left.shape == (H, W, 3) and pair.left.dtype == np.uint8
+
+
+@pytest.fixture(scope="module")
+def videos(tmp_path_factory):
+    d = tmp_path_factory.mktemp("videos")
+    out = {}
+    for codec, ext in (("FFV1", "mkv"), ("MJPG", "avi")):
+        out[codec] = tuple(write_video(d / f"{side}_{codec}.{ext}", side, fourcc=codec)
+                           for side in ("left", "right"))
+    out["short"] = write_video(d / "right_short.mkv", "right", n=N - 4)
+    out["small"] = write_video(d / "right_small.mkv", "right", size=(128, 96))
+    return out
+
+
+# --- video files ----------------------------------------------------------------------
+@pytest.mark.parametrize("codec", ["FFV1", "MJPG"])
+@pytest.mark.parametrize("prefetch", [0, 3])
+def test_video_pairs_are_synchronised_and_end_cleanly(videos, codec, prefetch):
+    left, right = videos[codec]
+    with open_stereo(left, right, prefetch=prefetch) as src:
+        assert src.kind == "video" and src.size == (W, H) and src.frame_count == N
+        assert src.fps == pytest.approx(FPS)
+        assert f"{W}x{H}" in src.describe() and str(left) in src.describe()
+        pairs = list(src)
+        assert src.read() is None and src.read() is None  # the end is sticky, not an error
+    assert len(pairs) == N
+    for i, pair in enumerate(pairs):
+        assert_synchronised(pair, i)
+        assert pair.t_left == pytest.approx(i / FPS, abs=1e-3) and pair.skew == 0
+    assert len(src.events) == 0
+    assert src.events.summary() == "no dropped frames, no skew drift"
+    with pytest.raises(SourceError, match="closed"):
+        src.read()
+
+
+def test_mismatched_sizes_name_both(videos):
+    with pytest.raises(SourceError) as e:
+        open_stereo(videos["FFV1"][0], videos["small"])
+    assert "160x120" in str(e.value) and "128x96" in str(e.value) and "Fix:" in str(e.value)
+
+
+def test_size_request_is_checked_for_files(videos):
+    with pytest.raises(SourceError, match="640x480 was asked"):
+        open_stereo(*videos["FFV1"], size=(640, 480))
+
+
+def test_mismatched_frame_counts_name_both(videos):
+    with pytest.raises(SourceError) as e:
+        open_stereo(videos["FFV1"][0], videos["short"])
+    assert f"{N} frames" in str(e.value) and f"{N - 4}" in str(e.value)
+    with open_stereo(videos["FFV1"][0], videos["short"], allow_length_mismatch=True) as src:
+        assert src.frame_count == N - 4
+        assert sum(1 for _ in src) == N - 4
+        assert [e.kind for e in src.events] == ["length"]
+
+
+def test_missing_and_unreadable_files_name_the_side(videos, tmp_path):
+    missing = tmp_path / "nope.mkv"
+    with pytest.raises(SourceError) as e:
+        open_stereo(missing, videos["FFV1"][1])
+    assert e.value.side == "left" and str(missing) in str(e.value)
+    assert str(e.value).startswith("left camera: ") and "does not exist" in str(e.value)
+    with pytest.raises(SourceError) as e:
+        open_stereo(videos["FFV1"][0], missing)
+    assert e.value.side == "right"
+    junk = tmp_path / "junk.avi"
+    junk.write_text("not a video")
+    with pytest.raises(SourceError) as e:
+        open_stereo(videos["FFV1"][0], junk)
+    assert e.value.side == "right" and "junk.avi" in str(e.value) and e.value.fix
+
+
+@pytest.mark.parametrize("prefetch", [0, 2])
+def test_a_side_ending_early_is_reported(videos, tmp_path, prefetch):
+    # A recording cut short: its header still promises N frames, its data stops earlier.
+    cut = tmp_path / "right_cut.mkv"
+    data = videos["FFV1"][1].read_bytes()
+    cut.write_bytes(data[: len(data) * 6 // 10])
+    got = []
+    with open_stereo(videos["FFV1"][0], cut, prefetch=prefetch) as src:
+        assert src.frame_count == N  # the header's word
+        with pytest.raises(SourceError) as e:
+            for p in src:
+                got.append(p.index)
+    assert 0 < len(got) < N and got == list(range(len(got)))
+    assert e.value.side == "right" and f"ended after {len(got)} frames" in str(e.value)
+    assert "left one goes on" in str(e.value) and "Fix:" in str(e.value)
+
+
+def test_seek_and_frame_ranges(videos):
+    with open_stereo(*videos["MJPG"]) as src:
+        got = [p.index for p in src.frames(5, 9)]
+        assert got == [5, 6, 7, 8]
+        src.seek(17)
+        assert_synchronised(src.read(), 17)
+        assert [p.index for p in src.frames(N - 2)] == [N - 2, N - 1]
+        for p in src.frames(0, 3):
+            assert_synchronised(p, p.index)
+        src.seek(N)
+        assert src.read() is None
+        with pytest.raises(SourceError, match="0:30"):
+            list(src.frames(0, 30))
+        with pytest.raises(SourceError):
+            src.seek(-1)
+    assert parse_frame_range("3:10", 24) == (3, 10)
+    assert parse_frame_range(":5") == (0, 5) and parse_frame_range("4:", 24) == (4, 24)
+    assert parse_frame_range("4:") == (4, None)
+    for bad in ("5:3", "x", "1:2:3"):
+        with pytest.raises(SourceError):
+            parse_frame_range(bad, 24)
+
+
+def test_realtime_pacing_and_late_consumer(tmp_path):
+    fps = 50.0
+    left = write_video(tmp_path / "l.mkv", "left", n=20, fps=fps)
+    right = write_video(tmp_path / "r.mkv", "right", n=20, fps=fps)
+    with open_stereo(left, right, realtime=True) as src:
+        t0 = time.monotonic()
+        pairs = list(src)
+        elapsed = time.monotonic() - t0
+    assert [p.index for p in pairs] == list(range(20))  # a fast consumer misses nothing
+    assert elapsed > 0.6 * 19 / fps  # paced, not as fast as decoding
+    stamps = np.array([p.t_left for p in pairs])
+    assert np.all(np.diff(stamps) > 0) and abs(stamps[0] - t0) < 0.5  # monotonic wall clock
+    assert np.allclose(np.diff(stamps), 1 / fps, atol=1e-6)  # due times, one period apart
+    assert not src.events.of("late")
+    with open_stereo(left, right, realtime=True) as src:
+        slow = []
+        while (p := src.read()) is not None:
+            slow.append(p.index)
+            time.sleep(3.5 / fps)  # a consumer slower than the camera would be
+    assert len(slow) < 12 and slow[0] == 0 and slow[-1] == 19
+    assert all(b > a for a, b in zip(slow, slow[1:], strict=False))
+    late = src.events.total("late")
+    assert late == 20 - len(slow) and "late" in src.events.summary()
+
+
+# --- image sequences --------------------------------------------------------------------
+def test_image_sequences_three_pattern_forms(tmp_path):
+    for side in ("left", "right"):
+        write_images(tmp_path / "seq", side)
+        # natural order matters: f2 must come before f10 in a directory or a glob
+        write_images(tmp_path / side, side, name="f{i}.png")
+    forms = [
+        (str(tmp_path / "seq" / "left_%04d.png"), str(tmp_path / "seq" / "right_%04d.png")),
+        (str(tmp_path / "left" / "*.png"), str(tmp_path / "right" / "f*.png")),
+        (tmp_path / "left", tmp_path / "right"),
+    ]
+    for left, right in forms:
+        assert source_kind(left) == "images"
+        with open_stereo(left, right, prefetch=2) as src:
+            assert src.kind == "images" and src.frame_count == N and src.size == (W, H)
+            assert src.fps == 30.0 and "assumed" in src.describe()
+            pairs = list(src)
+        assert len(pairs) == N
+        for i, p in enumerate(pairs):
+            assert_synchronised(p, i)
+        assert not src.events.of("dropped")
+    with open_stereo(*forms[0], fps=10, prefetch=0) as src:
+        assert [p.index for p in src.frames(20, 24)] == [20, 21, 22, 23]
+        src.seek(3)
+        p = src.read()
+        assert_synchronised(p, 3)
+        assert p.t_left == pytest.approx(0.3)
+
+
+def test_image_sequence_errors_and_gaps(tmp_path):
+    write_images(tmp_path, "left")
+    write_images(tmp_path, "right", skip=(10, 11))  # two frames lost
+    with pytest.raises(SourceError) as e:
+        open_stereo(tmp_path / "nothing_%04d.png", tmp_path / "right_%04d.png")
+    assert e.value.side == "left" and "no file matches" in str(e.value)
+    with pytest.raises(SourceError) as e:
+        open_stereo(tmp_path / "left_%04d.png", tmp_path / "none" / "*.png")
+    assert e.value.side == "right"
+    with pytest.raises(SourceError) as e:
+        expand_image_pattern(tmp_path / "empty_dir_that_does_not_exist")
+    with pytest.raises(SourceError) as e:
+        open_stereo(tmp_path / "left_%04d.png", tmp_path / "right_%04d.png")
+    assert f"{N} frames" in str(e.value) and f"{N - 2}" in str(e.value)
+    # Same length, one gap in the right numbering: a dropped-frame event, not an error.
+    write_images(tmp_path / "g", "left", n=N - 2)
+    write_images(tmp_path / "g", "right", skip=(10, 11))
+    with open_stereo(tmp_path / "g" / "left_%04d.png", tmp_path / "g" / "right_%04d.png") as s:
+        n = sum(1 for _ in s)
+    assert n == N - 2
+    (ev,) = s.events.of("dropped")
+    assert ev.side == "right" and ev.count == 2 and ev.index == 10 and "2 frames" in ev.message
+    assert s.events.total("dropped", "right") == 2 and "right: 2 dropped" in s.events.summary()
+    # after the gap the right side runs two frames ahead of the left: a skew, reported
+    assert s.events.of("skew") and s.events.max_skew_drift == pytest.approx(2 / 30, rel=0.01)
+    # A damaged image mid-sequence is reported with its side and file, during reading.
+    bad = tmp_path / "g" / "left_0005.png"
+    bad.write_bytes(b"\x89PNG garbage")
+    with open_stereo(tmp_path / "g" / "left_%04d.png", tmp_path / "g" / "right_%04d.png",
+                     prefetch=2) as s, pytest.raises(SourceError) as e:
+        list(s)
+    assert e.value.side == "left" and "left_0005.png" in str(e.value)
+
+
+def test_kinds_must_match(videos, tmp_path):
+    write_images(tmp_path, "right")
+    with pytest.raises(SourceError, match="video file but the right one is an image"):
+        open_stereo(videos["FFV1"][0], tmp_path / "right_%04d.png")
+    assert source_kind("3") == "camera" and source_kind(2) == "camera"
+    assert source_kind(videos["FFV1"][0]) == "video"
+
+
+# --- cameras ------------------------------------------------------------------------------
+def test_unopenable_camera_index_is_reported_quickly(videos):
+    t0 = time.monotonic()
+    with pytest.raises(SourceError) as e:
+        open_stereo(97, 96, timeout=1.0)
+    assert time.monotonic() - t0 < 10
+    assert "neither camera" in str(e.value) and "another index" in str(e.value)
+    real = cv2.VideoCapture
+    # Right camera fine (a real capture reading a video file), left one unopenable.
+    with pytest.raises(SourceError) as e:
+        CameraStereoSource(97, 1, capture_factory=lambda i: real(i) if i == 97 else
+                           real(str(videos["FFV1"][1])))
+    assert e.value.side == "left" and "index 97 cannot be opened" in str(e.value)
+    assert "close other programs" in e.value.fix
+    with pytest.raises(SourceError, match="both index 1"):
+        open_stereo("1", 1)
+
+
+def test_camera_path_on_real_captures_stays_synchronised(videos):
+    paths = videos["MJPG"]
+    # A "camera" reading a file is not paced: a queue as long as the take keeps every pair.
+    with open_stereo(0, 1, size=(640, 480), fps=60, queue_size=N,
+                     capture_factory=lambda i: cv2.VideoCapture(str(paths[i]))) as src:
+        assert src.kind == "camera" and src.frame_count is None and src.live
+        assert src.size == (W, H)  # what was delivered, not what was asked
+        assert src.negotiated[0].width == W and src.negotiated[0].fps == pytest.approx(FPS)
+        assert "asked 640x480 @ 60 fps MJPG" in src.describe()
+        assert {e.side for e in src.events.of("settings")} == {"left", "right"}
+        pairs = [src.read() for _ in range(N - 1)]  # the first frame went to negotiation
+        with pytest.raises(SourceError) as e:
+            src.read(timeout=1.0)
+    for k, p in enumerate(pairs):
+        assert p.index == k and decode_index(p.left) == decode_index(p.right) == k + 1
+        assert decode_side(p.left) == "left" and decode_side(p.right) == "right"
+    assert "stopped delivering" in str(e.value) and e.value.side == "left"
+    assert src.events.total("late") == 0
+
+
+class FakeCamera:
+    """A VideoCapture-like camera: paced, with its own clock, and able to misbehave."""
+
+    def __init__(self, side: str, *, fps: float = 200.0, clock_rate: float = 1.0,
+                 stop_after: int | None = None, stop_mode: str = "block",
+                 skip: dict[int, int] | None = None, opened: bool = True):
+        """``skip[g] = k``: before the g-th grab the camera lost k frames."""
+        self.side, self.fps, self.clock_rate = side, fps, clock_rate
+        self.stop_after, self.stop_mode = stop_after, stop_mode
+        self.skip = skip or {}
+        self.opened = opened
+        self.n = -1  # camera frame number of the last grab
+        self.grabs = 0
+        self.t0: float | None = None
+        self.unblock = threading.Event()
+        self.released = False
+
+    def isOpened(self):  # noqa: N802 - OpenCV's name
+        return self.opened
+
+    def set(self, prop, value):
+        return False  # like many webcams: requests ignored
+
+    def get(self, prop):
+        return {cv2.CAP_PROP_FRAME_WIDTH: W, cv2.CAP_PROP_FRAME_HEIGHT: H,
+                cv2.CAP_PROP_FPS: self.fps,
+                cv2.CAP_PROP_FOURCC: cv2.VideoWriter_fourcc(*"YUYV"),
+                cv2.CAP_PROP_POS_MSEC: 1000.0 * (self.n + 1) / self.fps * self.clock_rate,
+                }.get(prop, 0.0)
+
+    def grab(self):
+        if self.stop_after is not None and self.grabs >= self.stop_after:
+            if self.stop_mode == "block":
+                self.unblock.wait(30)
+            return False
+        # paced in real time (so the capture thread does not spin); the camera's own clock
+        # (POS_MSEC) counts its frames, lost ones (``skip``) included
+        now = time.monotonic()
+        if self.t0 is None:
+            self.t0 = now
+        time.sleep(max(0.0, self.t0 + self.grabs / self.fps - now))
+        self.grabs += 1
+        self.n += 1 + self.skip.get(self.grabs, 0)
+        return True
+
+    def retrieve(self):
+        return True, pattern_frame(self.n, self.side)
+
+    def release(self):
+        self.released = True
+
+
+def fake_pair(**right_kwargs):
+    cams = {0: FakeCamera("left"), 1: FakeCamera("right", **right_kwargs)}
+    return cams, (lambda i: cams[i])
+
+
+def test_fake_camera_that_blocks_mid_take_times_out_naming_the_side():
+    cams, factory = fake_pair(stop_after=12)
+    src = open_stereo(0, 1, capture_factory=factory, timeout=0.5)
+    try:
+        got = []
+        t0 = time.monotonic()
+        with pytest.raises(SourceError) as e:
+            while True:
+                got.append(src.read().index)
+        waited = time.monotonic() - t0
+        assert e.value.side == "right" and "stopped delivering" in str(e.value)
+        assert "no frame for 0.5 s" in str(e.value) and "grab" in str(e.value)
+        assert got == list(range(11))  # every pair before the stall was delivered
+        assert waited < 0.5 + 11 / 200 + 1.0  # within the timeout: no hang
+        t0 = time.monotonic()
+        src.close()
+        assert time.monotonic() - t0 < 2.0
+    finally:
+        cams[1].unblock.set()
+    src._worker.thread.join(2.0)
+    assert not src._worker.thread.is_alive() and cams[0].released and cams[1].released
+
+
+def test_fake_camera_that_fails_reports_and_loses_nothing():
+    cams, factory = fake_pair(stop_after=8, stop_mode="fail")
+    with open_stereo(0, 1, capture_factory=factory, timeout=2.0) as src:
+        got = []
+        with pytest.raises(SourceError) as e:
+            while True:
+                got.append(src.read().index)
+        assert got == list(range(7))
+        assert e.value.side == "right" and "grab failed after 7 pairs" in str(e.value)
+        with pytest.raises(SourceError, match="grab failed"):
+            src.read()  # the failure is sticky
+
+
+def test_dropped_frames_and_clock_drift_are_events_not_errors():
+    cams, factory = fake_pair(skip={20: 3, 40: 1})
+    with open_stereo(0, 1, capture_factory=factory, fps=200) as src:
+        pairs = [src.read() for _ in range(60)]
+    dropped = src.events.of("dropped")
+    assert [(e.side, e.count) for e in dropped] == [("right", 3), ("right", 1)]
+    assert dropped[0].value == pytest.approx(4 / 200, rel=0.01)
+    assert "camera" in dropped[0].message and "Fix:" in dropped[0].message
+    assert src.events.total("dropped", "left") == 0 and src.events.total("dropped") == 4
+    assert [p.index for p in pairs] == list(range(60))
+    # Frames the right camera lost put it ahead of the left: the skew grows by the lost
+    # frames (3, then 4 periods), reported from the pair where it happened.
+    skews = src.events.of("skew")
+    assert skews[0].index == dropped[0].index
+    assert skews[0].value == pytest.approx(3 / 200, abs=1e-6)
+    assert src.events.max_skew_drift == pytest.approx(4 / 200, abs=1e-6)
+    assert pairs[30].skew - pairs[10].skew == pytest.approx(3 / 200, abs=1e-6)
+
+    cams, factory = fake_pair(clock_rate=1.03)  # the right camera's clock runs 3% fast
+    with open_stereo(0, 1, capture_factory=factory, fps=200) as src:
+        pairs = [src.read() for _ in range(100)]
+    skews = src.events.of("skew")
+    assert len(skews) >= 3
+    assert all(b.value > a.value > 0 for a, b in zip(skews, skews[1:], strict=False))
+    expected = 0.03 * (pairs[-1].index - 4) / 200  # drift since the baseline (median pair)
+    assert src.events.max_skew_drift == pytest.approx(expected, rel=0.25)
+    assert "skew between the cameras drifted" in src.events.summary()
+    assert not src.events.of("dropped")
+
+
+def test_a_late_consumer_loses_old_pairs_not_the_newest():
+    cams, factory = fake_pair()
+    with open_stereo(0, 1, capture_factory=factory, queue_size=1) as src:
+        first = src.read()
+        time.sleep(0.1)  # about 20 camera frames pass
+        newer = src.read()
+    assert newer.index - first.index > 5
+    assert decode_index(newer.left) == decode_index(newer.right)
+    assert src.events.total("late") >= 5
