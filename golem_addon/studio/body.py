@@ -1,0 +1,155 @@
+"""The performer's geometry: analytic primitives hung off the 18 H-Anim joints. Pure (numpy).
+
+Every primitive is placed from the joint centres alone (``(18, 3)`` world, metres) and the
+performer's height H, so procedural and mocap-driven takes share one geometry:
+
+* head: an ellipsoid centred at ``skeleton.part_centres`` (head), its long axis along the
+  neck (vl5 -> skullbase), semi-axes 0.065 H (vertex to chin 0.130 H), 0.044 H wide,
+  0.052 H deep. All skin (no hair), so its truth region is its skin region.
+* hands: spheroids centred at the hand part centres, long axis along the forearm, semi-axes
+  0.054 H (hand length 0.108 H) by 0.02 H. Skin.
+* shoes: ellipsoids centred at the foot part centres, long axis heel -> toe
+  (``skeleton.foot_ends``), semi-axes 0.076 H (foot length 0.152 H) by 0.03 H (half width)
+  by 0.025 H (half height, so the sole rests on the floor in the rest pose).
+* long sleeves (shirt colour): capsules shoulder -> elbow and elbow -> wrist, the forearm
+  ending at the wrist so the sleeve does not cover the hand; a neck capsule; the chest is an
+  ellipsoid between vl5 and the shoulders.
+* pants: a pelvis ellipsoid, capsules hip -> knee and knee -> ankle (the cuff ends at the
+  top of the shoe).
+
+Labels (``LABELS``): 0 is "nothing of the performer"; 1..5 are the tracked parts in
+``tracking.types.PARTS`` order (label = part index + 1); the others are clothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..body.skeleton import JOINT_INDEX, RATIOS, _foot_axes, part_centres
+from ..tracking.types import PARTS
+
+J = JOINT_INDEX
+LABELS: tuple[str, ...] = (
+    "background", *PARTS, "neck", "chest", "shoulders", "pelvis",
+    "l_upper_arm", "l_forearm", "r_upper_arm", "r_forearm",
+    "l_thigh", "l_shank", "r_thigh", "r_shank",
+)
+LABEL_INDEX = {n: i for i, n in enumerate(LABELS)}
+MATERIAL: dict[str, str] = {
+    "head": "skin", "l_hand": "skin", "r_hand": "skin", "l_foot": "shoes", "r_foot": "shoes",
+    "neck": "shirt", "chest": "shirt", "shoulders": "shirt", "l_upper_arm": "shirt",
+    "l_forearm": "shirt",
+    "r_upper_arm": "shirt", "r_forearm": "shirt", "pelvis": "pants", "l_thigh": "pants",
+    "l_shank": "pants", "r_thigh": "pants", "r_shank": "pants",
+}
+
+# Sizes as fractions of height.
+HEAD_SEMI = (0.044, 0.052, 0.065)  # along left, forward, up
+HAND_SEMI = (0.5 * RATIOS["hand"], 0.02, 0.02)  # along the forearm, then across
+SHOE_SEMI = (0.5 * RATIOS["foot"], 0.030, 0.025)  # heel->toe, lateral, down
+CHEST_SEMI = (0.105, 0.068, 0.14)
+PELVIS_SEMI = (0.1, 0.07, 0.075)
+RADIUS = {"neck": 0.03, "shoulders": 0.036, "upper_arm": 0.028, "forearm": 0.022,
+          "thigh": 0.045, "shank": 0.032}
+
+
+@dataclass(frozen=True)
+class Primitives:
+    """One frame's primitives: ellipsoids and capsules with their labels."""
+
+    ell_label: np.ndarray  # (E,) int
+    ell_centre: np.ndarray  # (E, 3)
+    ell_axes: np.ndarray  # (E, 3, 3): rows are unit axes
+    ell_semi: np.ndarray  # (E, 3) semi-axis lengths along those rows
+    cap_label: np.ndarray  # (C,) int
+    cap_a: np.ndarray  # (C, 3)
+    cap_b: np.ndarray  # (C, 3)
+    cap_r: np.ndarray  # (C,)
+
+    def bounds(self) -> np.ndarray:
+        """(E + C, 8, 3) corners of each primitive's bounding box (world), ellipsoids first."""
+        s = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], float)
+        ell = (self.ell_centre[:, None, :]
+               + np.einsum("nk,ek,ekd->end", s, self.ell_semi, self.ell_axes))
+        lo = np.minimum(self.cap_a, self.cap_b) - self.cap_r[:, None]
+        hi = np.maximum(self.cap_a, self.cap_b) + self.cap_r[:, None]
+        cap = np.where(s[None] > 0, hi[:, None, :], lo[:, None, :])
+        return np.concatenate([ell, cap], axis=0)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _frame(left: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """Rows (left, forward, up), orthonormal, with ``up`` kept exactly."""
+    up = _unit(up)
+    left = _unit(left - np.dot(left, up) * up)
+    forward = np.cross(left, up)  # rest pose: left +X, up +Z -> forward -Y
+    return np.stack([left, forward, up])
+
+
+def performer_primitives(joints: np.ndarray, height: float) -> Primitives:
+    """The performer's primitives for one frame of joint centres ``(18, 3)``."""
+    joints = np.asarray(joints, dtype=np.float64)
+    H = float(height)
+    parts = part_centres(joints, H)
+    ls, rs = joints[J["l_shoulder"]], joints[J["r_shoulder"]]
+    shoulder_mid = 0.5 * (ls + rs)
+    vl5, skull = joints[J["vl5"]], joints[J["skullbase"]]
+    trunk = _frame(ls - rs, shoulder_mid - vl5)
+    head_axes = _frame(ls - rs, skull - vl5)
+
+    labels, centres, axes, semis = [], [], [], []
+
+    def ell(name, centre, ax, semi):
+        labels.append(LABEL_INDEX[name])
+        centres.append(centre)
+        axes.append(ax)
+        semis.append(np.asarray(semi, float) * H)
+
+    ell("head", parts[0], head_axes, HEAD_SEMI)
+    for side, pi in (("l_", 1), ("r_", 2)):
+        d = _unit(joints[J[side + "radiocarpal"]] - joints[J[side + "elbow"]])
+        a1 = _unit(np.cross(d, trunk[1]) if abs(np.dot(d, trunk[1])) < 0.95
+                   else np.cross(d, trunk[0]))
+        ell(PARTS[pi], parts[pi], np.stack([d, a1, np.cross(d, a1)]), HAND_SEMI)
+    for side, pi in (("l_", 3), ("r_", 4)):
+        f, down = _foot_axes(joints[J[side + "talocrural"]],
+                             joints[J[side + "metatarsophalangeal_2"]])
+        ell(PARTS[pi], parts[pi], np.stack([f, np.cross(down, f), down]), SHOE_SEMI)
+    chest_c = (vl5 + 0.5 * (shoulder_mid - vl5) + trunk[1] * 0.035 * H)
+    ell("chest", chest_c, trunk, CHEST_SEMI)
+    lh, rh = joints[J["l_hip"]], joints[J["r_hip"]]
+    pelvis_axes = _frame(lh - rh, vl5 - joints[J["humanoid_root"]])
+    pelvis_c = 0.5 * (lh + rh) + pelvis_axes[2] * 0.01 * H + pelvis_axes[1] * 0.01 * H
+    ell("pelvis", pelvis_c, pelvis_axes, PELVIS_SEMI)
+
+    clab, ca, cb, cr = [], [], [], []
+
+    def cap(name, a, b, r):
+        clab.append(LABEL_INDEX[name])
+        ca.append(a)
+        cb.append(b)
+        cr.append(r * H)
+
+    up = head_axes[2]
+    cap("neck", shoulder_mid + trunk[2] * 0.02 * H, skull - up * 0.02 * H, RADIUS["neck"])
+    sh_in = trunk[2] * -0.025 * H
+    cap("shoulders", ls + sh_in, rs + sh_in, RADIUS["shoulders"])
+    for side in ("l_", "r_"):
+        s, e, w = (joints[J[side + n]] for n in ("shoulder", "elbow", "radiocarpal"))
+        cap(side + "upper_arm", s, e, RADIUS["upper_arm"])
+        r = RADIUS["forearm"] * H
+        cap(side + "forearm", e, w - _unit(w - e) * r, RADIUS["forearm"])
+        hip, knee, ankle = (joints[J[side + n]] for n in ("hip", "knee", "talocrural"))
+        cap(side + "thigh", hip, knee, RADIUS["thigh"])
+        r = RADIUS["shank"] * H
+        cap(side + "shank", knee, ankle + _unit(knee - ankle) * 0.6 * r, RADIUS["shank"])
+
+    return Primitives(
+        ell_label=np.array(labels), ell_centre=np.array(centres), ell_axes=np.array(axes),
+        ell_semi=np.array(semis), cap_label=np.array(clab), cap_a=np.array(ca),
+        cap_b=np.array(cb), cap_r=np.array(cr))

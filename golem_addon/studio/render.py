@@ -1,0 +1,335 @@
+"""A numpy ray caster of analytic primitives, with a static textured room. Pure (numpy).
+
+Each camera keeps its per-pixel ray directions (world, scaled so the ray parameter ``t`` is
+the depth along the optical axis) and its background image, computed once. A frame is made
+by intersecting each primitive only with the rays of the pixels inside its projected
+bounding box (vectorised over those pixels), combining with a z-buffer, shading the winners
+(Lambert + ambient) and writing them over the background. Surface points below the floor
+(z < 0) are hidden by the floor. The ray through pixel (u, v) passes through the pixel
+centre, so a pixel is "covered" by a primitive when its centre ray hits it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..tracking.camera import Camera
+from .body import LABELS, MATERIAL, Primitives
+
+N_LABELS = len(LABELS)
+
+
+@dataclass
+class ViewRender:
+    """One camera's render of one frame (before gain and noise)."""
+
+    image: np.ndarray  # (H, W, 3) uint8 BGR, noise-free, camera gain applied
+    labels: np.ndarray  # (H, W) uint8, LABELS index of the nearest primitive (0 none)
+    unoccluded: np.ndarray  # (N_LABELS,) pixels each primitive covers alone (above floor)
+
+
+def pixel_rays(camera: Camera) -> np.ndarray:
+    """(H, W, 3) world ray directions with unit depth: ``X = C + t d`` has depth t."""
+    w, h = camera.size
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    uv = np.stack([u, v], axis=-1)
+    if camera.has_distortion:
+        uv = camera.undistort(uv)
+    Kinv = np.linalg.inv(camera.K)
+    dc = np.concatenate([uv, np.ones((h, w, 1))], axis=-1) @ Kinv.T  # camera frame, z = 1
+    return dc @ camera.R  # rows: R^T dc
+
+
+# --- textured room ------------------------------------------------------------------------
+ROOM = {"back": 3.2, "side": 3.6, "ceiling": 3.0}  # back wall y, side walls |x|, ceiling z
+
+
+def _hash_noise(i: np.ndarray, j: np.ndarray, seed: int) -> np.ndarray:
+    """A deterministic pseudo-random value in [0, 1) per integer lattice cell."""
+    h = (i.astype(np.int64) * 73856093) ^ (j.astype(np.int64) * 19349663) ^ (seed * 83492791)
+    h = (h ^ (h >> 13)) * 1274126177
+    h = h ^ (h >> 16)
+    return (h & 0xFFFF) / 65536.0
+
+
+def _value_noise(x: np.ndarray, y: np.ndarray, scale: float, seed: int) -> np.ndarray:
+    """Smooth value noise in [0, 1) with features of size ``scale`` (metres)."""
+    xs, ys = x / scale, y / scale
+    i0, j0 = np.floor(xs), np.floor(ys)
+    fx, fy = xs - i0, ys - j0
+    fx = fx * fx * (3 - 2 * fx)
+    fy = fy * fy * (3 - 2 * fy)
+    n00 = _hash_noise(i0, j0, seed)
+    n10 = _hash_noise(i0 + 1, j0, seed)
+    n01 = _hash_noise(i0, j0 + 1, seed)
+    n11 = _hash_noise(i0 + 1, j0 + 1, seed)
+    return (n00 * (1 - fx) + n10 * fx) * (1 - fy) + (n01 * (1 - fx) + n11 * fx) * fy
+
+
+def _floor_texture(x, y, base):
+    """Grey tiles (0.5 m) with dark grout, per-tile tone and a fine mottle."""
+    tile = 0.5
+    ti, tj = np.floor(x / tile), np.floor(y / tile)
+    tone = 0.86 + 0.22 * _hash_noise(ti, tj, 11)
+    fx, fy = x / tile - ti, y / tile - tj
+    grout = (np.minimum(np.minimum(fx, 1 - fx), np.minimum(fy, 1 - fy)) < 0.02)
+    mottle = 0.9 + 0.2 * _value_noise(x, y, 0.05, 3) * _value_noise(x, y, 0.21, 4)
+    f = np.where(grout, 0.55, tone * mottle)
+    col = f[..., None] * np.asarray(base, float)
+    # a slight warm/cool variation between tiles
+    col[..., 0] *= 0.97 + 0.06 * _hash_noise(ti, tj, 12)
+    return col
+
+
+def _wall_texture(s, z, base, seed):
+    """Wallpaper: vertical panels, a stripe pattern, a skirting board and a few posters."""
+    panel = 0.8
+    pi = np.floor(s / panel)
+    tone = 0.92 + 0.1 * _hash_noise(pi, np.zeros_like(pi), seed)
+    stripes = 0.94 + 0.06 * (np.sin(s * 2 * np.pi / 0.09) > 0.3)
+    mottle = 0.93 + 0.12 * _value_noise(s, z, 0.15, seed + 1)
+    f = tone * stripes * mottle
+    f = np.where(np.abs(s / panel - np.round(s / panel)) < 0.008, 0.7, f)
+    col = f[..., None] * np.asarray(base, float)
+    skirting = z < 0.12
+    col[skirting] = np.array([90.0, 95.0, 100.0]) * (0.95 + 0.1 * _value_noise(
+        s[skirting], z[skirting], 0.05, seed + 2))[..., None]
+    # posters: coloured rectangles with inner stripes (textured, not flat)
+    posters = [(-2.2, 1.3, 0.7, 0.9, (60, 110, 160)), (0.9, 1.5, 0.9, 0.6, (150, 120, 70)),
+               (2.6, 1.1, 0.5, 0.7, (90, 70, 140))]
+    for cx, cz, w, h, pc in posters:
+        m = (np.abs(s - cx - 0.3 * seed) < w / 2) & (np.abs(z - cz) < h / 2)
+        if np.any(m):
+            band = 0.75 + 0.25 * (np.sin((z[m] - cz) * 40.0 + s[m] * 7.0) > 0)
+            col[m] = np.asarray(pc, float) * band[..., None]
+    return col
+
+
+def room_background(camera: Camera, colours: dict, light_dir) -> tuple[np.ndarray, np.ndarray]:
+    """Float background image (H, W, 3) BGR and the world hit points (H, W, 3) of the room."""
+    d = pixel_rays(camera)
+    c = camera.centre
+    inf = np.inf
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_floor = np.where(d[..., 2] < 0, -c[2] / d[..., 2], inf)
+        t_ceil = np.where(d[..., 2] > 0, (ROOM["ceiling"] - c[2]) / d[..., 2], inf)
+        t_back = np.where(d[..., 1] > 0, (ROOM["back"] - c[1]) / d[..., 1], inf)
+        t_right = np.where(d[..., 0] > 0, (ROOM["side"] - c[0]) / d[..., 0], inf)
+        t_left = np.where(d[..., 0] < 0, (-ROOM["side"] - c[0]) / d[..., 0], inf)
+        t_front = np.where(d[..., 1] < 0, (-ROOM["back"] - 1.5 - c[1]) / d[..., 1], inf)
+    ts = np.stack([t_floor, t_ceil, t_back, t_right, t_left, t_front])
+    which = np.argmin(ts, axis=0)
+    t = np.min(ts, axis=0)
+    p = c + t[..., None] * d
+    img = np.zeros(d.shape)
+    floor_col = colours["floor"]
+    wall_col = colours["wall"]
+    m = which == 0
+    img[m] = _floor_texture(p[m][:, 0], p[m][:, 1], floor_col)
+    m = which == 1
+    img[m] = np.asarray(wall_col, float) * 1.05
+    m = which == 2
+    img[m] = _wall_texture(p[m][:, 0], p[m][:, 2], wall_col, 0)
+    m = which == 3
+    img[m] = _wall_texture(p[m][:, 1], p[m][:, 2], wall_col, 1) * 0.93
+    m = which == 4
+    img[m] = _wall_texture(-p[m][:, 1], p[m][:, 2], wall_col, 2) * 0.97
+    m = which == 5
+    img[m] = _wall_texture(p[m][:, 0], p[m][:, 2], wall_col, 3) * 0.9
+    # soft lighting: brighter near the middle of the room, darker with distance
+    r = np.hypot(p[..., 0], p[..., 1] - 0.5)
+    img *= (1.05 - 0.12 * np.clip(r / 4.0, 0, 1))[..., None]
+    return img, p
+
+
+# --- ray casting --------------------------------------------------------------------------
+def _bbox(camera: Camera, corners: np.ndarray) -> tuple[int, int, int, int] | None:
+    """Pixel box (u0, v0, u1, v1), end exclusive, of world box corners (8, 3); None if off."""
+    uv = camera.project(corners)
+    if not np.all(np.isfinite(uv)) or np.any(camera.depth(corners) <= 0):
+        return None
+    w, h = camera.size
+    u0 = max(0, int(np.floor(uv[:, 0].min())))
+    v0 = max(0, int(np.floor(uv[:, 1].min())))
+    u1 = min(w, int(np.ceil(uv[:, 0].max())) + 1)
+    v1 = min(h, int(np.ceil(uv[:, 1].max())) + 1)
+    if u1 <= u0 or v1 <= v0:
+        return None
+    return u0, v0, u1, v1
+
+
+def _hit_ellipsoid(o, d, centre, axes, semi):
+    """Depths t (n,) (inf for a miss) and normals (n, 3) of rays o + t d with an ellipsoid."""
+    M = axes / semi[:, None]
+    op = M @ (o - centre)
+    dp = d @ M.T
+    a = np.einsum("ij,ij->i", dp, dp)
+    b = dp @ op
+    c = op @ op - 1.0
+    disc = b * b - a * c
+    hit = disc > 0
+    t = np.full(len(d), np.inf)
+    t[hit] = (-b[hit] - np.sqrt(disc[hit])) / a[hit]
+    t[t <= 0] = np.inf
+    pp = op + t[:, None] * dp
+    n = np.where(np.isfinite(t)[:, None], pp, 0.0) @ M
+    return t, n
+
+
+def _hit_sphere(o, d, s, r):
+    os_ = o - s
+    a = np.einsum("ij,ij->i", d, d)
+    b = d @ os_
+    c = os_ @ os_ - r * r
+    disc = b * b - a * c
+    t = np.full(len(d), np.inf)
+    ok = disc > 0
+    t[ok] = (-b[ok] - np.sqrt(disc[ok])) / a[ok]
+    return t
+
+
+def _hit_capsule(o, d, a, b, r):
+    """Depths (n,) and normals (n, 3) of rays with the capsule segment a-b, radius r."""
+    L = np.linalg.norm(b - a)
+    w = (b - a) / L
+    oa = o - a
+    oa_p = oa - (oa @ w) * w
+    d_w = d @ w
+    d_p = d - d_w[:, None] * w
+    A = np.maximum(np.einsum("ij,ij->i", d_p, d_p), 1e-12)
+    B = d_p @ oa_p
+    C = oa_p @ oa_p - r * r
+    disc = B * B - A * C
+    t = np.full(len(d), np.inf)
+    ok = disc > 0
+    t[ok] = (-B[ok] - np.sqrt(disc[ok])) / A[ok]
+    y = (oa @ w) + t * d_w
+    body = ok & (y >= 0) & (y <= L)
+    cap_a = ok & (y < 0)
+    cap_b = ok & (y > L)
+    if np.any(cap_a):
+        t[cap_a] = _hit_sphere(o, d[cap_a], a, r)
+    if np.any(cap_b):
+        t[cap_b] = _hit_sphere(o, d[cap_b], b, r)
+    t[~(body | cap_a | cap_b) | (t <= 0)] = np.inf
+    x = o + np.where(np.isfinite(t), t, 0.0)[:, None] * d
+    y = np.clip((x - a) @ w, 0.0, L)
+    n = x - (a + y[:, None] * w)
+    return t, n
+
+
+class ViewRenderer:
+    """Renders primitives for one camera over its static background."""
+
+    def __init__(self, camera: Camera, colours: dict, *, gain=(1.0, 1.0, 1.0),
+                 ambient: float = 0.45, diffuse: float = 0.6, light_dir=(-0.35, -0.6, 0.72)):
+        self.camera = camera
+        self.gain = np.asarray(gain, dtype=np.float64)
+        self.rays = pixel_rays(camera)
+        self.centre = camera.centre
+        self.ambient = float(ambient)
+        self.diffuse = float(diffuse)
+        ld = np.asarray(light_dir, dtype=np.float64)
+        self.light = ld / np.linalg.norm(ld)
+        bg, _ = room_background(camera, colours, self.light)
+        self.background = np.clip(bg * self.gain + 0.5, 0, 255).astype(np.uint8)
+        # Albedo per label (BGR), with the camera gain.
+        alb = np.zeros((len(LABELS), 3))
+        for i, name in enumerate(LABELS):
+            if name in MATERIAL:
+                alb[i] = colours[MATERIAL[name]]
+        self.albedo = alb * self.gain
+
+    def render(self, prims: Primitives) -> ViewRender:
+        cam = self.camera
+        w, h = cam.size
+        image = self.background.copy()
+        labels = np.zeros((h, w), dtype=np.uint8)
+        unocc = np.zeros(N_LABELS, dtype=np.int64)
+        boxes = []
+        corners = prims.bounds()
+        n_ell = len(prims.ell_label)
+        for k in range(len(corners)):
+            boxes.append(_bbox(cam, corners[k]))
+        valid = [b for b in boxes if b is not None]
+        if not valid:
+            return ViewRender(image, labels, unocc)
+        U0 = min(b[0] for b in valid)
+        V0 = min(b[1] for b in valid)
+        U1 = max(b[2] for b in valid)
+        V1 = max(b[3] for b in valid)
+        zbuf = np.full((V1 - V0, U1 - U0), np.inf)
+        lbuf = np.zeros((V1 - V0, U1 - U0), dtype=np.uint8)
+        sbuf = np.zeros((V1 - V0, U1 - U0))
+        o = self.centre
+        for k, box in enumerate(boxes):
+            if box is None:
+                continue
+            u0, v0, u1, v1 = box
+            d = self.rays[v0:v1, u0:u1].reshape(-1, 3)
+            if k < n_ell:
+                t, n = _hit_ellipsoid(o, d, prims.ell_centre[k], prims.ell_axes[k],
+                                      prims.ell_semi[k])
+                label = prims.ell_label[k]
+            else:
+                c = k - n_ell
+                t, n = _hit_capsule(o, d, prims.cap_a[c], prims.cap_b[c], prims.cap_r[c])
+                label = prims.cap_label[c]
+            hitz = o[2] + t * d[:, 2]
+            t[hitz < 0] = np.inf  # below the floor: the floor hides it
+            hit = np.isfinite(t)
+            count = int(np.count_nonzero(hit))
+            if count == 0:
+                continue
+            unocc[label] += count
+            zs = zbuf[v0 - V0:v1 - V0, u0 - U0:u1 - U0].reshape(-1)
+            win = t < zs
+            if not np.any(win):
+                continue
+            nn = n[win]
+            nn /= np.linalg.norm(nn, axis=1, keepdims=True)
+            shade = self.ambient + self.diffuse * np.maximum(nn @ self.light, 0.0)
+            zs[win] = t[win]
+            ls = lbuf[v0 - V0:v1 - V0, u0 - U0:u1 - U0].reshape(-1)
+            ss = sbuf[v0 - V0:v1 - V0, u0 - U0:u1 - U0].reshape(-1)
+            ls[win] = label
+            ss[win] = shade
+            # reshape(-1) of a slice of a contiguous 2D array may copy: write back.
+            zbuf[v0 - V0:v1 - V0, u0 - U0:u1 - U0] = zs.reshape(v1 - v0, u1 - u0)
+            lbuf[v0 - V0:v1 - V0, u0 - U0:u1 - U0] = ls.reshape(v1 - v0, u1 - u0)
+            sbuf[v0 - V0:v1 - V0, u0 - U0:u1 - U0] = ss.reshape(v1 - v0, u1 - u0)
+        fg = lbuf > 0
+        roi = image[V0:V1, U0:U1]
+        roi[fg] = np.clip(self.albedo[lbuf[fg]] * sbuf[fg][:, None] + 0.5, 0, 255).astype(
+            np.uint8)
+        labels[V0:V1, U0:U1] = lbuf
+        return ViewRender(image, labels, unocc)
+
+
+class NoiseBank:
+    """Cheap deterministic sensor noise: a pool of Gaussian values, read at seeded offsets."""
+
+    def __init__(self, shape: tuple[int, int, int], sigma: float, seed: int):
+        self.shape = shape
+        self.size = int(np.prod(shape))
+        self.sigma = float(sigma)
+        self.seed = int(seed)
+        rng = np.random.default_rng([self.seed, 7919])
+        self.span = 1 << 16
+        pool = rng.standard_normal(self.size + self.span, dtype=np.float32) * self.sigma
+        self.pool = np.clip(np.rint(pool), -127, 127).astype(np.int16)
+
+    def noise(self, frame: int, side: int) -> np.ndarray:
+        rng = np.random.default_rng([self.seed, int(frame), int(side)])
+        off = int(rng.integers(0, self.span))
+        return self.pool[off:off + self.size].reshape(self.shape)
+
+    def apply(self, image: np.ndarray, frame: int, side: int) -> np.ndarray:
+        if self.sigma <= 0:
+            return image
+        out = image.astype(np.int16)
+        out += self.noise(frame, side)
+        np.clip(out, 0, 255, out=out)
+        return out.astype(np.uint8)

@@ -1,0 +1,33 @@
+"""Shared fixtures: small synthetic studio takes with exact truth (session-scoped).
+
+``small_take``: 160x120, 30 fps, the ``demo`` motion cut to 2 s (walking and waving), with
+6 background and 6 reference frames. ``hand_face_take``: 320x240, ``hand_face`` (a hand in
+front of the face). Render once per test session; treat them as read-only.
+"""
+
+import pytest
+
+from golem_addon.studio import StudioConfig, render_take
+
+SMALL = dict(size=(160, 120), background_frames=6, reference_frames=6, transition_frames=4)
+
+
+@pytest.fixture(scope="session")
+def small_config():
+    return StudioConfig(**SMALL)
+
+
+@pytest.fixture(scope="session")
+def small_take(small_config):
+    return render_take("demo", seconds=2.0, config=small_config)
+
+
+@pytest.fixture(scope="session")
+def medium_config():
+    return StudioConfig(size=(320, 240), background_frames=4, reference_frames=4,
+                        transition_frames=4)
+
+
+@pytest.fixture(scope="session")
+def hand_face_take(medium_config):
+    return render_take("hand_face", config=medium_config)
