@@ -101,7 +101,7 @@ BODY_PARTS: tuple[tuple[str, str, str, float, float], ...] = (
     ("humanoid_root", "humanoid_root", "vl5+0.03", 0.082, 0.058),
     ("vl5", "vl5", "vl5+0.22", 0.100, 0.066),
     ("vl5", "vl5+0.2", "skullbase+0.01", 0.030, 0.030),
-    ("skullbase", "skullbase-0.02", "skull_vertex", 0.050, 0.058),
+    ("skullbase", "skullbase-0.02", "skull_vertex-0.0175", 0.050, 0.058),
     ("l_shoulder", "l_shoulder", "l_elbow", 0.030, 0.030),
     ("r_shoulder", "r_shoulder", "r_elbow", 0.030, 0.030),
     ("l_elbow", "l_elbow", "l_radiocarpal", 0.024, 0.024),
@@ -112,10 +112,12 @@ BODY_PARTS: tuple[tuple[str, str, str, float, float], ...] = (
     ("r_hip", "r_hip", "r_knee", 0.046, 0.048),
     ("l_knee", "l_knee", "l_talocrural", 0.032, 0.034),
     ("r_knee", "r_knee", "r_talocrural", 0.032, 0.034),
-    ("l_talocrural", "l_heel", "l_metatarsophalangeal_2", 0.030, 0.026),
-    ("r_talocrural", "r_heel", "r_metatarsophalangeal_2", 0.030, 0.026),
-    ("l_metatarsophalangeal_2", "l_metatarsophalangeal_2", "l_toe_tip", 0.030, 0.018),
-    ("r_metatarsophalangeal_2", "r_metatarsophalangeal_2", "r_toe_tip", 0.030, 0.018),
+    ("l_talocrural", "l_heel+0.016", "l_metatarsophalangeal_2+0.016", 0.030, 0.016),
+    ("r_talocrural", "r_heel+0.016", "r_metatarsophalangeal_2+0.016", 0.030, 0.016),
+    ("l_metatarsophalangeal_2", "l_metatarsophalangeal_2+0.008", "l_toe_tip+0.008", 0.028,
+     0.010),
+    ("r_metatarsophalangeal_2", "r_metatarsophalangeal_2+0.008", "r_toe_tip+0.008", 0.028,
+     0.010),
 )
 _RINGS, _SEGMENTS = 9, 16  # ellipsoid resolution
 

@@ -1,0 +1,188 @@
+"""THE one place that maps a ``Pose`` onto pose bones.
+
+Derivation (armature object at the identity first). Let bone j have rest rotation ``B_j``
+and rest head ``h_j`` in armature space (``bone.matrix_local = T(h_j) B_j``; the rig's rest
+heads are the skeleton's rest joint centres ``r_j``). A ``Pose`` gives local rotations
+``L_j`` in world-parallel axes, world rotations ``W_j = W_parent L_j`` and joint centres
+``p_j``, and moves a point x rigidly attached to segment j to ``p_j + W_j (x - r_j)``.
+Blender moves it to ``M_j Rest_j^-1 x`` with the pose matrix
+``M_j = M_parent Rest_parent^-1 Rest_j Basis_j``. Requiring both to agree gives
+``M_j = T(p_j) W_j B_j``, and then, with ``p_j - p_parent = W_parent (r_j - r_parent)``,
+
+    Basis_j = Rest_j^-1 Rest_parent M_parent^-1 M_j = B_j^-1 L_j B_j          (no translation)
+    Basis_root = T(B_root^-1 (root_translation - r_root)) B_root^-1 L_root B_root.
+
+The armature object's transform ``O = T(t) R_O s`` (rotation R_O, uniform scale s) is
+compensated so that the bones land on the pose's world joints wherever the object is (the
+pose's skeleton being the rig's rest scaled by s). Redoing the derivation in armature space,
+the rig's point x must go to ``O^-1 (p_j + s W_j (x - r_j)) = O^-1 p_j + R_O^-1 W_j (x - r_j)``,
+so ``M_j = T(O^-1 p_j) R_O^-1 W_j B_j``: the non-root bones keep ``B_j^-1 L_j B_j`` and only
+the root changes, to rotation ``B_root^-1 R_O^-1 L_root B_root`` and location
+``B_root^-1 (O^-1 root_translation - h_root)``. This is exact when the rig's rest (times s)
+is the pose's skeleton (``load_rig(height=...)``); otherwise the root lands exactly and the
+limbs keep the rig's proportions.
+
+``PoseMapper`` keeps the armature's and bones' *names* (not Python references, which undo and
+file loads invalidate) and writes all bones at once with ``foreach_set``; the bake uses
+``basis_arrays``, which also keeps each bone's quaternions on one hemisphere from frame to
+frame so that interpolated keys take the short way.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import bpy
+import numpy as np
+
+from ..body.skeleton import JOINTS, N_JOINTS
+from ..errors import TakeError
+from ..tracking.types import Pose
+
+ROOT = 0  # humanoid_root is JOINTS[0]
+
+
+def hemisphere_continuous(q: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
+    """Quaternions (N, ..., 4) with signs flipped so that each key is on the same hemisphere
+    as the one before it along axis 0; the first is put on ``previous``'s hemisphere (the
+    last key already baked) or, without it, made w >= 0."""
+    q = np.array(q, dtype=np.float64, copy=True)
+    if len(q) == 0:
+        return q
+    ref = q[0, ..., :1] if previous is None else np.sum(q[0] * previous, -1, keepdims=True)
+    q[0] *= np.where(ref < 0, -1.0, 1.0)
+    if len(q) > 1:
+        dots = np.sum(q[1:] * q[:-1], axis=-1)
+        signs = np.cumprod(np.where(dots < 0, -1.0, 1.0), axis=0)
+        q[1:] *= signs[..., None]
+    return q
+
+
+def stack_poses(poses: Sequence[Pose]) -> tuple[np.ndarray, np.ndarray]:
+    """Root translations (N, 3) and local rotations (N, N_JOINTS, 4) of a pose sequence."""
+    if len(poses) == 0:
+        return np.zeros((0, 3)), np.zeros((0, N_JOINTS, 4))
+    root = np.array([p.root_translation for p in poses], dtype=np.float64).reshape(-1, 3)
+    rot = np.array([p.rotations for p in poses], dtype=np.float64)
+    if rot.shape[1:] != (N_JOINTS, 4):
+        raise TakeError(f"poses have rotations of shape {rot.shape[1:]}, expected "
+                        f"({N_JOINTS}, 4) for the H-Anim LOA1 skeleton.",
+                        "produce the poses with golem_addon.body (IK or forward kinematics).")
+    return root, rot
+
+
+class PoseMapper:
+    """Maps poses onto an H-Anim armature's pose bones (live ``apply``, bake arrays)."""
+
+    def __init__(self, armature_object: bpy.types.Object):
+        ob = armature_object
+        if ob is None or ob.type != "ARMATURE":
+            raise TakeError(f"{getattr(ob, 'name', ob)!r} is not an armature.",
+                            "pick the Golem H-Anim rig (or any armature with H-Anim 2.0 bones).")
+        bones = ob.data.bones
+        missing = [j for j in JOINTS if j not in bones]
+        if missing:
+            raise TakeError(f"armature {ob.name!r} lacks the H-Anim bones {missing}.",
+                            "use the Golem rig or rename the bones to H-Anim 2.0 names.")
+        self.object_name = ob.name
+        self.bone_names = JOINTS
+        mats = np.array([np.array(bones[j].matrix_local, dtype=np.float64) for j in JOINTS])
+        rest = mats[:, :3, :3] / np.linalg.norm(mats[:, :3, :3], axis=1, keepdims=True)
+        # Conjugating a quaternion by B_j (B_j^-1 q B_j) keeps w and rotates its vector part
+        # by B_j^-1: one (3, 3) matrix per bone, applied to all frames at once.
+        self._rest_inv = np.ascontiguousarray(np.transpose(rest, (0, 2, 1)))  # R(B_j)^T
+        self._rest_root = mats[ROOT, :3, 3].copy()  # h_root, armature space
+        self._index_bones(ob)
+        for j in JOINTS:
+            ob.pose.bones[j].rotation_mode = "QUATERNION"
+
+    def _index_bones(self, ob) -> None:
+        names = [pb.name for pb in ob.pose.bones]
+        self._n_pose_bones = len(names)
+        self._slot = np.array([names.index(j) for j in JOINTS])  # JOINTS -> pose.bones
+        self._only_ours = self._n_pose_bones == N_JOINTS
+
+    @property
+    def object(self) -> bpy.types.Object:
+        ob = bpy.data.objects.get(self.object_name)
+        if ob is None or ob.type != "ARMATURE":
+            raise TakeError(f"the armature {self.object_name!r} no longer exists.",
+                            "pick the rig again (it was renamed, deleted or a file was loaded).")
+        return ob
+
+    # -- the mapping ---------------------------------------------------------------------------
+
+    def _object_frame(self, ob) -> tuple[np.ndarray, np.ndarray]:
+        """Left-multiplication matrix (4, 4) of R_O^-1 and the world->armature matrix O^-1."""
+        mw = ob.matrix_world
+        w, x, y, z = mw.to_quaternion().conjugated()  # R_O^-1 (the scale is divided out)
+        left = np.array([[w, -x, -y, -z], [x, w, -z, y], [y, z, w, -x], [z, -y, x, w]])
+        return left, np.array(mw.inverted_safe(), dtype=np.float64)
+
+    def _basis(self, root: np.ndarray, rot: np.ndarray, ob) -> tuple[np.ndarray, np.ndarray]:
+        left, inv_o = self._object_frame(ob)
+        q = np.empty_like(rot)
+        q[..., 0] = rot[..., 0]
+        q[..., 1:] = np.einsum("jab,njb->nja", self._rest_inv, rot[..., 1:])
+        q0 = rot[:, ROOT] @ left.T  # R_O^-1 L_root
+        q[:, ROOT, 0] = q0[:, 0]
+        q[:, ROOT, 1:] = q0[:, 1:] @ self._rest_inv[ROOT].T
+        local_root = root @ inv_o[:3, :3].T + inv_o[:3, 3] - self._rest_root
+        loc = local_root @ self._rest_inv[ROOT].T  # B_root^-1 (O^-1 p - h_root)
+        return loc, q
+
+    def basis_arrays(self, poses: Sequence[Pose] | None = None, *,
+                     root_translation: np.ndarray | None = None,
+                     rotations: np.ndarray | None = None,
+                     continuous: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """Pose-bone basis of a pose sequence: root locations (N, 3) (the root bone's
+        ``location``) and quaternions (N, N_JOINTS, 4) (w, x, y, z; ``rotation_quaternion``
+        of each bone in ``JOINTS`` order). Give ``poses`` or the two arrays. With
+        ``continuous`` each bone's quaternions stay on one hemisphere across frames."""
+        if poses is not None:
+            root_translation, rotations = stack_poses(poses)
+        root = np.asarray(root_translation, dtype=np.float64).reshape(-1, 3)
+        rot = np.asarray(rotations, dtype=np.float64).reshape(-1, N_JOINTS, 4)
+        if len(root) != len(rot):
+            raise ValueError(f"{len(root)} root translations for {len(rot)} rotation sets")
+        rot = rot / np.linalg.norm(rot, axis=-1, keepdims=True)
+        loc, q = self._basis(root, rot, self.object)
+        if continuous:
+            q = hemisphere_continuous(q)
+        return loc, q
+
+    # -- live ----------------------------------------------------------------------------------
+
+    def apply(self, pose: Pose) -> None:
+        """Set the armature's pose bones to ``pose`` now (one foreach_set per channel)."""
+        ob = self.object
+        pbones = ob.pose.bones
+        if len(pbones) != self._n_pose_bones:
+            self._index_bones(ob)
+        loc, q = self._basis(np.asarray(pose.root_translation, dtype=np.float64)[None],
+                             np.asarray(pose.rotations, dtype=np.float64)[None], ob)
+        if self._only_ours:
+            quats = np.empty((N_JOINTS, 4), dtype=np.float32)
+            locs = np.zeros((N_JOINTS, 3), dtype=np.float32)
+        else:
+            quats = np.empty(self._n_pose_bones * 4, dtype=np.float32)
+            locs = np.empty(self._n_pose_bones * 3, dtype=np.float32)
+            pbones.foreach_get("rotation_quaternion", quats)
+            pbones.foreach_get("location", locs)
+            quats = quats.reshape(-1, 4)
+            locs = locs.reshape(-1, 3)
+            locs[self._slot] = 0.0
+        quats[self._slot] = q[0]
+        locs[self._slot[ROOT]] = loc[0]
+        pbones.foreach_set("rotation_quaternion", quats.ravel())
+        pbones.foreach_set("location", locs.ravel())
+        ob.update_tag()
+
+    def rest(self) -> None:
+        """Put the H-Anim bones back in their rest pose."""
+        ob = self.object
+        for j in JOINTS:
+            pb = ob.pose.bones[j]
+            pb.rotation_quaternion = (1.0, 0.0, 0.0, 0.0)
+            pb.location = (0.0, 0.0, 0.0)
+        ob.update_tag()
