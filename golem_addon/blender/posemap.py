@@ -62,12 +62,26 @@ def stack_poses(poses: Sequence[Pose]) -> tuple[np.ndarray, np.ndarray]:
     """Root translations (N, 3) and local rotations (N, N_JOINTS, 4) of a pose sequence."""
     if len(poses) == 0:
         return np.zeros((0, 3)), np.zeros((0, N_JOINTS, 4))
-    root = np.array([p.root_translation for p in poses], dtype=np.float64).reshape(-1, 3)
+    root = np.array([p.root_translation for p in poses], dtype=np.float64)
     rot = np.array([p.rotations for p in poses], dtype=np.float64)
-    if rot.shape[1:] != (N_JOINTS, 4):
+    return _checked(root, rot)
+
+
+def _checked(root, rot) -> tuple[np.ndarray, np.ndarray]:
+    root = np.asarray(root, dtype=np.float64)
+    rot = np.asarray(rot, dtype=np.float64)
+    if rot.ndim == 2:
+        rot, root = rot[None], root.reshape(1, -1)
+    if rot.ndim != 3 or rot.shape[1:] != (N_JOINTS, 4):
         raise TakeError(f"poses have rotations of shape {rot.shape[1:]}, expected "
                         f"({N_JOINTS}, 4) for the H-Anim LOA1 skeleton.",
                         "produce the poses with golem_addon.body (IK or forward kinematics).")
+    if root.shape != (len(rot), 3):
+        raise TakeError(f"{root.shape} root translations for {len(rot)} poses.",
+                        "give one (x, y, z) root translation per pose.")
+    if not (np.all(np.isfinite(rot)) and np.all(np.isfinite(root))):
+        raise TakeError("some poses have NaN or infinite values.",
+                        "drop the frames the solver could not solve before baking.")
     return root, rot
 
 
@@ -141,10 +155,7 @@ class PoseMapper:
         ``continuous`` each bone's quaternions stay on one hemisphere across frames."""
         if poses is not None:
             root_translation, rotations = stack_poses(poses)
-        root = np.asarray(root_translation, dtype=np.float64).reshape(-1, 3)
-        rot = np.asarray(rotations, dtype=np.float64).reshape(-1, N_JOINTS, 4)
-        if len(root) != len(rot):
-            raise ValueError(f"{len(root)} root translations for {len(rot)} rotation sets")
+        root, rot = _checked(root_translation, rotations)
         rot = rot / np.linalg.norm(rot, axis=-1, keepdims=True)
         loc, q = self._basis(root, rot, self.object)
         if continuous:
