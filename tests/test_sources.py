@@ -456,4 +456,6 @@ def test_a_late_consumer_loses_old_pairs_not_the_newest():
         newer = src.read()
     assert newer.index - first.index > 5
     assert decode_index(newer.left) == decode_index(newer.right)
-    assert src.events.total("late") >= 5
+    late = src.events.of("late")
+    assert len(late) == 1 and late[0].count == newer.index - first.index - 1
+    assert late[0].index == newer.index and "slower than the cameras" in late[0].message

@@ -1196,11 +1196,7 @@ class _CameraWorker:
                 with contextlib.suppress(queue.Empty):
                     old = self.q.get_nowait()
                     if isinstance(old, FramePair):
-                        self.late += 1
-                        self.events.add(
-                            "late", None, old.index,
-                            f"live pair {old.index} was overwritten before it was read: "
-                            "processing is slower than the cameras.")
+                        self.late += 1  # reported by the reader, one event per read
                     elif isinstance(old, SourceError):  # never lose an error
                         with contextlib.suppress(queue.Full):
                             self.q.put_nowait(old)
@@ -1253,6 +1249,7 @@ class CameraStereoSource(StereoSource):
         self.negotiated: tuple[CameraSettings, CameraSettings] = (neg[0], neg[1])
         worker.monitor = _Monitor(events, self.fps, "camera")
         self._worker = worker
+        self._late_seen = 0
         self._note_settings()
         worker.go.set()
 
@@ -1297,6 +1294,12 @@ class CameraStereoSource(StereoSource):
                 "again.", side=side) from None
         if isinstance(item, SourceError):
             raise item
+        late, self._late_seen = w.late - self._late_seen, w.late
+        if late > 0:
+            self.events.add("late", None, item.index,
+                            f"{late} live pair{'s' * (late != 1)} overwritten before pair "
+                            f"{item.index} was read: processing is slower than the cameras.",
+                            count=late)
         return item
 
     def describe(self) -> str:
