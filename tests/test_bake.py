@@ -2,24 +2,23 @@
 
 from __future__ import annotations
 
+import bpy
 import numpy as np
 import pytest
 
-bpy = pytest.importorskip("bpy")
-
-from golem_addon.blender import bake as bakemod  # noqa: E402
-from golem_addon.blender.bake import (  # noqa: E402
+from golem_addon.blender import bake as bakemod
+from golem_addon.blender.bake import (
     action_fcurves,
     action_frame_range,
     bake_arrays,
     bake_poses,
     keyframe_api,
 )
-from golem_addon.blender.rig import load_rig  # noqa: E402
-from golem_addon.body import kinematics as K  # noqa: E402
-from golem_addon.body.skeleton import JOINTS, skeleton_for_height  # noqa: E402
-from golem_addon.errors import TakeError  # noqa: E402
-from golem_addon.tracking.types import Pose  # noqa: E402
+from golem_addon.blender.rig import load_rig
+from golem_addon.body import kinematics as K
+from golem_addon.body.skeleton import JOINTS, skeleton_for_height
+from golem_addon.errors import TakeError
+from golem_addon.tracking.types import Pose
 
 pytestmark = pytest.mark.bpy
 HEIGHT = 1.7

@@ -6,17 +6,16 @@ import subprocess
 import sys
 from pathlib import Path
 
+import bpy
 import numpy as np
 import pytest
 
-bpy = pytest.importorskip("bpy")
-
-from golem_addon.blender import rig as rigmod  # noqa: E402
-from golem_addon.blender.posemap import PoseMapper, hemisphere_continuous  # noqa: E402
-from golem_addon.body import kinematics as K  # noqa: E402
-from golem_addon.body.skeleton import JOINTS, PARENT, skeleton_for_height  # noqa: E402
-from golem_addon.errors import TakeError  # noqa: E402
-from golem_addon.tracking.types import Pose  # noqa: E402
+from golem_addon.blender import rig as rigmod
+from golem_addon.blender.posemap import PoseMapper, hemisphere_continuous
+from golem_addon.body import kinematics as K
+from golem_addon.body.skeleton import JOINTS, PARENT, skeleton_for_height
+from golem_addon.errors import TakeError
+from golem_addon.tracking.types import Pose
 
 pytestmark = pytest.mark.bpy
 ROOT = Path(__file__).resolve().parents[1]

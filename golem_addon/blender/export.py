@@ -1,0 +1,257 @@
+"""Export a take: FBX and BVH through Blender's own exporters, the .blend, and joints.csv.
+
+* ``export_fbx`` / ``export_bvh`` export an armature that carries a baked action (see
+  ``bake.py``), headless-safe: they run the exporters under a context override naming the
+  scene, view layer, active and selected objects, so no window or 3D View is needed.
+* ``export_take`` is what ``golem track --blend/--fbx/--bvh`` calls: it makes a fresh scene
+  with the rig at the performer's height, bakes the poses, writes the files and removes the
+  scene again (the current file is otherwise untouched).
+* ``write_joints_csv`` is pure (no bpy): ``frame,joint,x,y,z`` rows, H-Anim 2.0 names,
+  world metres. This module imports bpy only inside the Blender functions so that the CSV
+  writer works without Blender.
+
+FBX: Blender's defaults for a game engine (-Z forward, Y up, metres written as FBX
+centimetres with the unit scale in the file), no leaf bones (``add_leaf_bones=False``: the
+bone names stay the H-Anim ones), bone axes as in Blender (primary Y, secondary X), one take
+(the scene's frame range, every frame sampled, no curve simplification).
+
+BVH: Y up by default (BVH's own convention, and what Blender's BVH importer expects), i.e.
+the H-Anim spec frame: +Y up, +Z the figure's front, +X its left; ``up="Z"`` writes
+Blender's Z-up armature space instead. Rotation order ZXY (``CHANNELS ... Zrotation
+Xrotation Yrotation``), degrees; position channels on the root only. Blender's exporter
+writes the root's OFFSET as its rest position and the root's position channels as absolute
+positions (the rest position included).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ..body.skeleton import JOINTS, Skeleton
+from ..errors import TakeError
+from ..tracking.types import Pose
+
+BVH_ROTATION_ORDER = "ZXY"
+
+
+def write_joints_csv(path, frames: Sequence[int] | None, poses: Sequence[Pose]) -> Path:
+    """Write ``frame,joint,x,y,z`` (one row per frame and joint, ``JOINTS`` order, world
+    metres, 6 decimals; ``frames`` defaults to each pose's index). Pure: no bpy."""
+    path = _writable(path, "joints CSV")
+    n = len(poses)
+    if frames is None:
+        frames = [p.index for p in poses]
+    frames = np.asarray(frames, dtype=np.int64).reshape(-1)
+    if len(frames) != n:
+        raise ValueError(f"{len(frames)} frame numbers for {n} poses")
+    joints = np.array([p.joints for p in poses], dtype=np.float64).reshape(n, len(JOINTS), 3)
+    lines = ["frame,joint,x,y,z"]
+    names = JOINTS
+    for f, pj in zip(frames.tolist(), joints, strict=True):
+        lines.extend(f"{f},{name},{x:.6f},{y:.6f},{z:.6f}"
+                     for name, (x, y, z) in zip(names, pj.tolist(), strict=True))
+    try:
+        path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    except OSError as err:
+        raise TakeError(f"cannot write the joints CSV {path}: {err.strerror or err}.",
+                        "choose a writable output folder.") from err
+    return path
+
+
+def _writable(path, what: str) -> Path:
+    """``path`` as an absolute Path whose folder exists (made if needed) and is writable."""
+    if path is None or str(path).strip() == "":
+        raise TakeError(f"no file name given for the {what}.", "pass a file path.")
+    path = Path(os.path.expanduser(str(path))).absolute()
+    if path.is_dir():
+        raise TakeError(f"the {what} path {path} is a folder.", "give a file name in it.")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise TakeError(f"cannot create the folder for the {what} {path}: "
+                        f"{err.strerror or err}.", "choose a writable output folder.") from err
+    if not os.access(path.parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise TakeError(f"the {what} {path} is not writable.", "choose a writable output folder.")
+    return path
+
+
+def _check_written(path: Path, what: str, result) -> Path:
+    if "FINISHED" not in set(result or ()) or not path.is_file() or path.stat().st_size == 0:
+        raise TakeError(f"Blender's {what} exporter did not write {path} (result {result}).",
+                        "check the armature has a baked action and the path is writable.")
+    return path
+
+
+def _context(scene, armature, selected):
+    import bpy
+
+    view_layer = scene.view_layers[0]
+    for ob in view_layer.objects:
+        ob.select_set(ob in selected)
+    view_layer.objects.active = armature
+    return bpy.context.temp_override(scene=scene, view_layer=view_layer, object=armature,
+                                     active_object=armature, selected_objects=list(selected),
+                                     selected_editable_objects=list(selected))
+
+
+def _scene_for(armature, scene):
+    import bpy
+
+    if scene is not None:
+        return scene
+    for sc in bpy.data.scenes:
+        if armature.name in sc.objects:
+            return sc
+    raise TakeError(f"the armature {armature.name!r} is in no scene.", "link it to a scene.")
+
+
+def _frame_range(scene, frame_start, frame_end) -> tuple[int, int]:
+    a = scene.frame_start if frame_start is None else int(frame_start)
+    b = scene.frame_end if frame_end is None else int(frame_end)
+    if b < a:
+        raise TakeError(f"the frame range {a}-{b} is empty.", "pass frame_end >= frame_start.")
+    return a, b
+
+
+def export_fbx(path, armature, frame_start: int | None = None, frame_end: int | None = None,
+               *, scene=None, body: bool = True, **options) -> Path:
+    """Write ``armature`` (and its body mesh when ``body``) with its animation over
+    ``frame_start..frame_end`` (default: the scene's range) as FBX. ``options`` override
+    the exporter's keyword arguments (``bpy.ops.export_scene.fbx``)."""
+    import bpy
+
+    from .rig import body_of
+
+    path = _writable(path, "FBX file")
+    scene = _scene_for(armature, scene)
+    a, b = _frame_range(scene, frame_start, frame_end)
+    selected = [armature] + ([body_of(armature)] if body and body_of(armature) else [])
+    kwargs = dict(
+        filepath=str(path), use_selection=True, object_types={"ARMATURE", "MESH"},
+        add_leaf_bones=False, primary_bone_axis="Y", secondary_bone_axis="X",
+        axis_forward="-Z", axis_up="Y", apply_unit_scale=True,
+        apply_scale_options="FBX_SCALE_NONE", use_armature_deform_only=False,
+        bake_anim=True, bake_anim_use_all_bones=True, bake_anim_use_nla_strips=False,
+        bake_anim_use_all_actions=False, bake_anim_force_startend_keying=True,
+        bake_anim_step=1.0, bake_anim_simplify_factor=0.0, use_mesh_modifiers=False,
+        use_custom_props=False, path_mode="AUTO", batch_mode="OFF",
+    )
+    kwargs.update(options)
+    saved = scene.frame_start, scene.frame_end, scene.frame_current
+    try:
+        scene.frame_start, scene.frame_end = a, b
+        with _context(scene, armature, selected):
+            result = bpy.ops.export_scene.fbx(**kwargs)
+    except (RuntimeError, OSError) as err:
+        raise TakeError(f"FBX export to {path} failed: {err}",
+                        "check the path is writable and the armature has an action.") from err
+    finally:
+        scene.frame_start, scene.frame_end = saved[0], saved[1]
+        scene.frame_set(saved[2])
+    return _check_written(path, "FBX", result)
+
+
+def export_bvh(path, armature, frame_start: int | None = None, frame_end: int | None = None,
+               *, scene=None, up: str = "Y", rotation_order: str = BVH_ROTATION_ORDER,
+               global_scale: float = 1.0) -> Path:
+    """Write ``armature``'s animation over ``frame_start..frame_end`` (default: the scene's
+    range) as BVH with Blender's exporter, ``up`` "Y" (default) or "Z" (see the module
+    docstring)."""
+    import bpy
+    from mathutils import Matrix
+
+    from .rig import body_of
+
+    if up not in ("Y", "Z"):
+        raise ValueError(f"up must be 'Y' or 'Z', not {up!r}")
+    path = _writable(path, "BVH file")
+    scene = _scene_for(armature, scene)
+    a, b = _frame_range(scene, frame_start, frame_end)
+    # Blender's BVH exporter writes armature space and ignores the object's transform. For
+    # a Y-up file, export a copy whose bones are turned into the Y-up frame (the same pose
+    # basis then gives the same motion, expressed in Y-up axes); the copy shares the action.
+    target, temp = armature, None
+    mesh = body_of(armature)
+    hidden = mesh.hide_viewport if mesh is not None else None
+    try:
+        if mesh is not None:
+            mesh.hide_viewport = True  # the exporter evaluates every frame: skip the skinning
+        if up == "Y":
+            temp = armature.copy()
+            temp.data = armature.data.copy()
+            temp.name = armature.name + "_bvh"
+            scene.collection.objects.link(temp)
+            to_y_up = Matrix(((1, 0, 0, 0), (0, 0, 1, 0), (0, -1, 0, 0), (0, 0, 0, 1)))
+            temp.data.transform(to_y_up)
+            temp.matrix_world = armature.matrix_world @ to_y_up.inverted()
+            target = temp
+        with _context(scene, target, [target]):
+            result = bpy.ops.export_anim.bvh(
+                filepath=str(path), frame_start=a, frame_end=b, global_scale=global_scale,
+                rotate_mode=rotation_order, root_transform_only=True)
+    except (RuntimeError, OSError) as err:
+        raise TakeError(f"BVH export to {path} failed: {err}",
+                        "check the path is writable and the armature has an action.") from err
+    finally:
+        if mesh is not None:
+            mesh.hide_viewport = hidden
+        if temp is not None:
+            data = temp.data
+            bpy.data.objects.remove(temp)
+            bpy.data.armatures.remove(data)
+    return _check_written(path, "BVH", result)
+
+
+def export_take(poses: Sequence[Pose], skeleton: Skeleton, fps: float, *, blend=None,
+                fbx=None, bvh=None, name: str = "Golem Take", frame_start: int = 1,
+                keep_scene: bool = False) -> dict[str, Path]:
+    """Bake ``poses`` onto a fresh rig at ``skeleton``'s height and write the files asked for
+    (``blend``: the scene with the rig and its baked action; ``fbx``; ``bvh``). Returns
+    {kind: path}. The scene is built apart from the current one and removed afterwards
+    unless ``keep_scene``; nothing else in the current file changes."""
+    import bpy
+
+    from .bake import bake_poses
+    from .rig import RIG_NAME, rig_for_skeleton
+
+    if len(poses) == 0:
+        raise TakeError("the take has no poses to export.", "track at least one frame.")
+    paths = {k: _writable(p, k) for k, p in (("blend", blend), ("fbx", fbx), ("bvh", bvh))
+             if p is not None}
+    scene = bpy.data.scenes.new(name)
+    created = [scene]
+    try:
+        rig = rig_for_skeleton(scene, skeleton, name=RIG_NAME)
+        created += [rig, rig.data] + [c for c in rig.children] + [c.data for c in rig.children]
+        action = bake_poses(rig, poses, name, fps=fps, frame_start=frame_start, scene=scene)
+        created.append(action)
+        out = {}
+        if "fbx" in paths:
+            out["fbx"] = export_fbx(paths["fbx"], rig, scene=scene)
+        if "bvh" in paths:
+            out["bvh"] = export_bvh(paths["bvh"], rig, scene=scene)
+        if "blend" in paths:
+            out["blend"] = save_blend(paths["blend"], scene)
+        return out
+    finally:
+        if not keep_scene:
+            bpy.data.batch_remove([i for i in created if i is not None])
+
+
+def save_blend(path, scene) -> Path:
+    """Write ``scene`` and everything it uses (rig, body, action) to a .blend file."""
+    import bpy
+
+    path = _writable(path, "Blender file")
+    try:
+        bpy.data.libraries.write(str(path), {scene}, path_remap="RELATIVE_ALL", compress=True)
+    except (RuntimeError, OSError) as err:
+        raise TakeError(f"cannot write the Blender file {path}: {err}",
+                        "choose a writable output folder.") from err
+    if not path.is_file():
+        raise TakeError(f"the Blender file {path} was not written.", "check the path.")
+    return path

@@ -1,0 +1,150 @@
+"""FBX, BVH, .blend and joints.csv exports, read back by Blender and by an independent
+BVH parser (the PyPI ``bvh`` package), on the real bpy (headless)."""
+
+from __future__ import annotations
+
+import csv
+
+import bpy
+import bvh  # the independent BVH parser (test extras)
+import numpy as np
+import pytest
+from test_bake import motion  # tests/ is on sys.path under pytest
+
+from golem_addon.blender.export import (
+    export_bvh,
+    export_fbx,
+    export_take,
+    write_joints_csv,
+)
+from golem_addon.blender.rig import load_rig
+from golem_addon.body.skeleton import JOINTS, PARENT, skeleton_for_height, world_to_spec
+from golem_addon.errors import TakeError
+
+pytestmark = pytest.mark.bpy
+N = 45
+FPS = 30.0
+
+
+@pytest.fixture(scope="module")
+def take(tmp_path_factory):
+    out = tmp_path_factory.mktemp("take")
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    poses = motion(N, seed=5)
+    before = (len(bpy.data.scenes), len(bpy.data.objects), len(bpy.data.actions))
+    files = export_take(poses, skeleton_for_height(1.7), FPS, blend=out / "take.blend",
+                        fbx=out / "take.fbx", bvh=out / "sub" / "take.bvh")
+    after = (len(bpy.data.scenes), len(bpy.data.objects), len(bpy.data.actions))
+    assert before == after  # the current file is left as it was
+    return poses, files
+
+
+def _heads(ob) -> np.ndarray:
+    m = np.array(ob.matrix_world)
+    return np.array([ob.pose.bones[j].head for j in JOINTS]) @ m[:3, :3].T + m[:3, 3]
+
+
+def test_fbx_reimports_with_the_same_bones_frames_and_poses(take):
+    poses, files = take
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    # Blender's FBX importer shifts keys by anim_offset (default 1 frame): keep the frames.
+    bpy.ops.import_scene.fbx(filepath=str(files["fbx"]), anim_offset=0.0)
+    scene = bpy.context.scene
+    arm = next(o for o in scene.objects if o.type == "ARMATURE")
+    assert sorted(b.name for b in arm.data.bones) == sorted(JOINTS)  # no leaf bones
+    assert {b.name: b.parent.name if b.parent else None for b in arm.data.bones} == PARENT
+    meshes = [o for o in scene.objects if o.type == "MESH"]
+    assert meshes and any(m.type == "ARMATURE" for m in meshes[0].modifiers)
+    assert tuple(arm.animation_data.action.frame_range) == (1.0, float(N))
+    for k in (0, 1, 22, N - 1):
+        scene.frame_set(k + 1)
+        np.testing.assert_allclose(_heads(arm), poses[k].joints, atol=1e-3)
+
+
+def _euler_matrix(axis: str, degrees: np.ndarray) -> np.ndarray:
+    a = np.radians(degrees)
+    c, s = np.cos(a), np.sin(a)
+    one, zero = np.ones_like(a), np.zeros_like(a)
+    rows = {"X": [[one, zero, zero], [zero, c, -s], [zero, s, c]],
+            "Y": [[c, zero, s], [zero, one, zero], [-s, zero, c]],
+            "Z": [[c, -s, zero], [s, c, zero], [zero, zero, one]]}[axis]
+    return np.moveaxis(np.array(rows), (0, 1), (-2, -1))
+
+
+def test_bvh_reads_back_with_an_independent_parser(take):
+    poses, files = take
+    mocap = bvh.Bvh(files["bvh"].read_text())
+    names = mocap.get_joints_names()
+    assert sorted(names) == sorted(JOINTS)
+    for name in names:
+        parent = mocap.joint_parent(name)
+        assert (parent.name if parent is not None else None) == PARENT[name]
+    assert mocap.nframes == N and len(mocap.frames) == N
+    assert mocap.frame_time == pytest.approx(1.0 / FPS, abs=1e-6)
+    # Forward kinematics from the file alone, with BVH's rules: a joint's transform is
+    # parent * T(offset) * R(channels, in the order listed); the root's position channels
+    # are absolute (Blender writes the rest position into them). Y up, +Z the front.
+    world_r, world_p = {}, {}
+    for name in names:
+        chans = mocap.joint_channels(name)
+        rot_chans = [c for c in chans if c.endswith("rotation")]
+        values = np.array(mocap.frames_joint_channels(name, rot_chans))
+        r = np.broadcast_to(np.eye(3), (N, 3, 3))
+        for i, c in enumerate(rot_chans):
+            r = r @ _euler_matrix(c[0], values[:, i])
+        parent = PARENT[name]
+        if parent is None:
+            assert chans[:3] == ["Xposition", "Yposition", "Zposition"]
+            world_p[name] = np.array(mocap.frames_joint_channels(name, chans[:3]))
+            world_r[name] = r
+        else:
+            assert len(chans) == 3  # rotations only below the root
+            offset = np.array(mocap.joint_offset(name))
+            world_p[name] = world_p[parent] + world_r[parent] @ offset
+            world_r[name] = world_r[parent] @ r
+    got = np.stack([world_p[j] for j in JOINTS], axis=1)
+    truth = world_to_spec(np.array([p.joints for p in poses]))
+    np.testing.assert_allclose(got, truth, atol=1e-3)
+
+
+def test_blend_holds_the_rig_and_the_baked_take(take):
+    poses, files = take
+    bpy.ops.wm.open_mainfile(filepath=str(files["blend"]))
+    scene = bpy.data.scenes["Golem Take"]
+    arm = scene.objects["Golem_HAnim"]
+    assert arm.animation_data.action.name == "Golem Take"
+    assert (scene.frame_start, scene.frame_end) == (1, N)
+    assert scene.render.fps == 30
+    assert "Golem_HAnim_body" in scene.objects
+    with bpy.context.temp_override(scene=scene):
+        scene.frame_set(12)
+    np.testing.assert_allclose(_heads(arm), poses[11].joints, atol=1e-4)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+
+
+def test_joints_csv(tmp_path):
+    poses = motion(4)
+    path = write_joints_csv(tmp_path / "out" / "joints.csv", [10, 11, 12, 13], poses)
+    with path.open() as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ["frame", "joint", "x", "y", "z"]
+    assert len(rows) == 1 + 4 * len(JOINTS)
+    assert [r[1] for r in rows[1:len(JOINTS) + 1]] == list(JOINTS)
+    values = np.array([[float(v) for v in r[2:]] for r in rows[1:]]).reshape(4, len(JOINTS), 3)
+    np.testing.assert_allclose(values, np.array([p.joints for p in poses]), atol=1e-6)
+    assert {int(r[0]) for r in rows[1:]} == {10, 11, 12, 13}
+
+
+def test_unwritable_paths_and_empty_takes_are_take_errors(tmp_path):
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    ob = load_rig(bpy.context.scene)
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    with pytest.raises(TakeError, match="cannot create the folder"):
+        export_fbx(blocker / "take.fbx", ob)
+    with pytest.raises(TakeError, match="is a folder"):
+        export_bvh(tmp_path, ob)
+    with pytest.raises(TakeError, match="no poses"):
+        export_take([], skeleton_for_height(1.7), 30.0, fbx=tmp_path / "x.fbx")
+    with pytest.raises(TakeError, match="cannot create the folder"):
+        write_joints_csv(blocker / "joints.csv", None, motion(2))
