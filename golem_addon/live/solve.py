@@ -1,0 +1,66 @@
+"""3D tracks to poses, live (frame by frame) and for a whole recorded take. Pure.
+
+The body stage of the pipeline: One-Euro smoothing of the five part positions
+(``golem_addon.body.smoothing``), then the heuristic IK (``golem_addon.body.ik``) on the
+performer's skeleton. The take journal stores the tracks *before* this stage, with the
+height and smoothing parameters in its header, so *Recover Take* solves a recording with
+exactly the settings the live session used.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from ..body.ik import BodySolver
+from ..body.skeleton import skeleton_for_height
+from ..body.smoothing import DEFAULT_BETA, DEFAULT_MIN_CUTOFF, PointSmoother
+from ..errors import TakeError
+from ..tracking.types import BodyPoints, Pose
+
+DEFAULT_HEIGHT = 1.75  # m, when no performer was learned
+
+
+@dataclass(frozen=True)
+class BodySettings:
+    height: float = DEFAULT_HEIGHT
+    min_cutoff: float = DEFAULT_MIN_CUTOFF
+    beta: float = DEFAULT_BETA
+
+    @classmethod
+    def from_header(cls, header: dict) -> BodySettings:
+        """The settings a take journal's header recorded (defaults where absent)."""
+        sm = header.get("smoothing") or {}
+        return cls(height=float(header.get("height") or DEFAULT_HEIGHT),
+                   min_cutoff=float(sm.get("min_cutoff", DEFAULT_MIN_CUTOFF)),
+                   beta=float(sm.get("beta", DEFAULT_BETA)))
+
+    def header(self) -> dict:
+        return {"height": self.height,
+                "smoothing": {"min_cutoff": self.min_cutoff, "beta": self.beta}}
+
+
+class LiveBody:
+    """Frame by frame: ``body(points) -> Pose`` (keeps the filter and solver state)."""
+
+    def __init__(self, settings: BodySettings | None = None):
+        self.settings = settings or BodySettings()
+        s = self.settings
+        self.smoother = PointSmoother(min_cutoff=s.min_cutoff, beta=s.beta)
+        self.solver = BodySolver(skeleton_for_height(s.height))
+
+    def reset(self) -> None:
+        self.smoother.reset()
+        self.solver.reset()
+
+    def __call__(self, points: BodyPoints) -> Pose:
+        return self.solver.solve(self.smoother(points))
+
+
+def solve_points(points: Sequence[BodyPoints], settings: BodySettings | None = None
+                 ) -> list[Pose]:
+    """The poses of a whole take of tracks, as ``LiveBody`` would have produced them."""
+    if not points:
+        raise TakeError("the take has no frames.", "record at least one frame.")
+    body = LiveBody(settings)
+    return [body(p) for p in points]

@@ -1,0 +1,219 @@
+"""The workflow steps' work, as pure job functions (no bpy): the operators stay thin.
+
+Each ``*_job(...)`` takes plain values (paths, numbers, a source opener) read from the
+panel's settings on the main thread and returns ``fn(ctl) -> result`` for
+``golem_addon.live.jobs.Job``: it runs in a thread in the UI (or inline from scripts),
+reports progress and honours cancel through ``ctl``, and returns a small result dataclass
+that the operator applies to the scene. Models are saved to the user data folder given.
+
+Stereo models (a background and a performer model per camera) are saved as two files
+``<stem>_left.<ext>`` and ``<stem>_right.<ext>``; the settings keep ``<stem>``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+
+from ..errors import CalibrationError, LearningError, SourceError
+from ..tracking.types import SIDES, FramePair
+from .jobs import JobControl
+from .preview import Preview, compose_preview
+
+SourceOpener = Callable[[], object]  # () -> StereoSource
+
+
+def stamp() -> str:
+    return datetime.now().strftime("%Y%m%d-%H%M%S")
+
+
+def side_paths(stem: str | Path, ext: str) -> tuple[Path, Path]:
+    """The left and right files of a stereo model saved under ``stem``."""
+    stem = str(stem)
+    return Path(f"{stem}_left{ext}"), Path(f"{stem}_right{ext}")
+
+
+def grab_pairs(source, n: int, ctl: JobControl, *, what: str, lo: float = 0.0,
+               hi: float = 1.0, timeout: float | None = None) -> list[FramePair]:
+    """Read ``n`` pairs, reporting progress from ``lo`` to ``hi``; SourceError at the end."""
+    pairs = []
+    for k in range(n):
+        pair = source.read(timeout)
+        if pair is None:
+            raise SourceError(f"the video ended after {len(pairs)} of the {n} frames needed "
+                              f"for {what}.", "use longer videos, or ask for fewer frames")
+        pairs.append(pair)
+        ctl.progress(lo + (hi - lo) * (k + 1) / n, f"{what}: frame {k + 1} of {n}")
+    return pairs
+
+
+# --- Cameras: test -----------------------------------------------------------------------------
+@dataclass
+class CameraTest:
+    size: tuple[int, int]
+    fps: float
+    description: str
+    events: str
+    preview: Preview
+
+
+def camera_test_job(open_source: SourceOpener, *, preview_width: int = 480):
+    def run(ctl: JobControl) -> CameraTest:
+        ctl.progress(0.1, "opening the sources ...")
+        with open_source() as src:
+            ctl.progress(0.5, "reading a frame pair ...")
+            pairs = grab_pairs(src, 3, ctl, what="the test", lo=0.5)  # past warm-up frames
+            pair = pairs[-1]
+            events = src.events.summary() if len(src.events) else ""
+            return CameraTest(size=tuple(src.size), fps=float(src.fps),
+                              description=src.describe(), events=events,
+                              preview=compose_preview(pair.left, pair.right,
+                                                      width=preview_width))
+    return run
+
+
+# --- Background --------------------------------------------------------------------------------
+@dataclass
+class BackgroundResult:
+    stem: Path
+    size: tuple[int, int]
+    frames: int
+    summary: str
+
+
+def background_job(open_source: SourceOpener, n_frames: int, folder: Path, *,
+                   skip: int = 0):
+    """Learn both cameras' background from ``n_frames`` pairs of the empty scene."""
+    def run(ctl: JobControl) -> BackgroundResult:
+        from ..tracking.background import BackgroundModel
+
+        with open_source() as src:
+            if skip:
+                grab_pairs(src, skip, ctl, what="skipping", lo=0.0, hi=0.05)
+            pairs = grab_pairs(src, n_frames, ctl, what="empty scene", lo=0.05, hi=0.8)
+            size = tuple(src.size)
+        ctl.progress(0.85, "learning ...")
+        models = [BackgroundModel.learn([p.view(k) for p in pairs], side=side)
+                  for k, side in enumerate(SIDES)]
+        ctl.check()
+        stem = Path(folder) / f"background-{stamp()}"
+        for model, path in zip(models, side_paths(stem, ".npz"), strict=True):
+            model.save(path)
+        w, h = size
+        return BackgroundResult(stem=stem, size=size, frames=n_frames,
+                                summary=f"learned from {n_frames} frames at {w}x{h}")
+    return run
+
+
+def load_backgrounds(stem: str | Path, size: tuple[int, int] | None = None):
+    """The (left, right) background models saved under ``stem``."""
+    from ..tracking.background import BackgroundModel
+
+    if not stem:
+        raise LearningError("no background learned yet.",
+                            "learn the background (Background panel) with the scene empty.")
+    return tuple(BackgroundModel.load(p, expected_size=size, side=side)
+                 for p, side in zip(side_paths(stem, ".npz"), SIDES, strict=True))
+
+
+# --- Calibration -------------------------------------------------------------------------------
+@dataclass
+class CalibrationResult:
+    path: Path
+    model: str
+    rms: tuple[float, float]
+    warnings: list[str]
+
+
+def _calibration_result(calib, path: Path) -> CalibrationResult:
+    return CalibrationResult(path=path, model=calib.model, rms=tuple(calib.rms),
+                             warnings=list(calib.warnings))
+
+
+def load_calibration_file(path: str | Path, sizes=None) -> CalibrationResult:
+    from ..tracking.calibration import load_calibration
+
+    if not path:
+        raise CalibrationError("no calibration file chosen.", "pick a calibration JSON file")
+    return _calibration_result(load_calibration(path, sizes), Path(path))
+
+
+def points_calibration(points_path: str | Path, model: str, folder: Path,
+                       sizes=None) -> CalibrationResult:
+    """Calibrate from a calibration points file; the calibration is saved in ``folder``."""
+    from ..tracking.calibration import calibrate_points, load_points
+
+    if not points_path:
+        raise CalibrationError("no points file chosen.",
+                               "pick a calibration points JSON file")
+    xyz, uv_l, uv_r, file_sizes = load_points(points_path)
+    sizes = file_sizes or sizes
+    if sizes is None:
+        raise CalibrationError("the points file does not give the image size.",
+                               "test the cameras first (their size is used), or add "
+                               "\"image_size\": [w, h] to the file")
+    calib = calibrate_points(xyz, uv_l, uv_r, sizes, model=model, source=str(points_path))
+    path = calib.save(Path(folder) / f"calibration-{stamp()}.json")
+    return _calibration_result(calib, path)
+
+
+def board_job(open_source: SourceOpener, board: tuple[int, int], square: float,
+              n_views: int, folder: Path, *, interval: float = 1.0,
+              floor_wait: float = 5.0, give_up: float = 60.0, clock=time.monotonic):
+    """Capture chessboard views live, then solve; the last view is the board on the floor.
+
+    A view is kept when both cameras see the whole board and at least ``interval`` seconds
+    passed since the last kept view (move the board between views). Before the last view
+    the job waits ``floor_wait`` seconds for the board to be laid flat on the floor (it
+    defines the world frame). Gives up when no view was kept for ``give_up`` seconds.
+    """
+    def run(ctl: JobControl) -> CalibrationResult:
+        from ..tracking.calibration import calibrate_board, detect_board
+
+        left, right = [], []
+        with open_source() as src:
+            sizes = (tuple(src.size), tuple(src.size))
+            last_kept = clock()
+            last_view = -1e9
+            waited = floor_wait <= 0
+            while len(left) < n_views:
+                if len(left) == n_views - 1 and not waited:
+                    ctl.progress(len(left) / n_views,
+                                 f"lay the board flat on the floor ({floor_wait:.0f} s)")
+                    ctl.sleep(floor_wait)
+                    waited = True
+                    last_kept = clock()
+                pair = src.read()
+                if pair is None:
+                    raise CalibrationError(
+                        f"the video ended after {len(left)} of {n_views} board views.",
+                        "film the board in more poses, or ask for fewer views")
+                now = clock()
+                if now - last_view < interval:
+                    ctl.check()
+                    continue
+                cl = detect_board(pair.left, board)
+                cr = detect_board(pair.right, board) if cl is not None else None
+                if cl is not None and cr is not None:
+                    left.append(cl)
+                    right.append(cr)
+                    last_view = last_kept = now
+                    ctl.progress(len(left) / (n_views + 1),
+                                 f"view {len(left)} of {n_views}: move the board")
+                elif now - last_kept > give_up:
+                    raise CalibrationError(
+                        f"no {board[0]}x{board[1]} chessboard seen by both cameras for "
+                        f"{give_up:.0f} s.", "show the whole board to both cameras, sharp "
+                        "and well lit, and check the inner-corner counts")
+                else:
+                    ctl.check()
+        ctl.progress(n_views / (n_views + 1), "solving ...")
+        calib = calibrate_board(left, right, board, square, sizes=sizes,
+                                floor_view=len(left) - 1, source={"live": True})
+        path = calib.save(Path(folder) / f"calibration-{stamp()}.json")
+        return _calibration_result(calib, path)
+    return run
+

@@ -1,0 +1,151 @@
+"""The operator side of background jobs: modal with a timer in the UI, inline from scripts.
+
+A step that takes seconds (learning, capture, offline processing) subclasses ``JobOperator``
+and implements ``make_job(context) -> fn(ctl)`` (reads the settings on the main thread and
+returns a pure function that ``golem_addon.live.jobs.Job`` runs; it must not touch bpy) and
+``finish(context, result)`` (applies the result on the main thread: properties, actions).
+
+* ``invoke`` (a button in the panel): the job runs in a thread; a window timer polls it,
+  updates the window's progress indicator (``wm.progress_begin/update/end``) and the
+  panel's progress bar, and ESC (or the panel's Cancel) cancels it. Blender stays
+  responsive throughout.
+* ``execute`` (scripts, headless Blender, ``INVOKE_DEFAULT`` in background mode): the
+  same job runs inline, still reporting progress to ``wm.progress_*``.
+
+Running jobs are listed in ``JOBS`` (one per step) so the panel can show their progress and
+``cancel_all`` can stop them on file load and unregister.
+"""
+
+from __future__ import annotations
+
+import bpy
+
+from ..errors import GolemError
+from ..live.jobs import Job
+from .common import fail, tag_redraw
+
+JOBS: dict[str, Job] = {}  # step name -> its running job
+
+
+def running(step: str) -> Job | None:
+    job = JOBS.get(step)
+    return job if job is not None and not job.done else None
+
+
+def cancel_all(timeout: float = 5.0) -> None:
+    for job in list(JOBS.values()):
+        job.cancel(timeout)
+    JOBS.clear()
+
+
+class JobOperator:
+    """Mixin for ``bpy.types.Operator`` subclasses whose work is a ``Job``."""
+
+    step = "job"  # key in JOBS and the panel
+    status_prop = ""  # the GolemSettings string that shows this step's last outcome
+    timer_interval = 0.1
+
+    # --- to implement -------------------------------------------------------------------
+    def make_job(self, context):  # -> Callable[[JobControl], object]
+        raise NotImplementedError
+
+    def finish(self, context, result) -> set[str]:
+        return {"FINISHED"}
+
+    # --- shared ---------------------------------------------------------------------------
+    @classmethod
+    def poll(cls, context):
+        if running(cls.step) is not None:
+            cls.poll_message_set("Already running: wait for it or cancel it")
+            return False
+        return True
+
+    def _status(self, context, text: str) -> None:
+        if self.status_prop:
+            setattr(context.scene.golem, self.status_prop, text)
+
+    def _conclude(self, context, job: Job) -> set[str]:
+        JOBS.pop(self.step, None)
+        tag_redraw(context)
+        if job.cancelled:
+            self._status(context, "cancelled")
+            self.report({"WARNING"}, f"{self.bl_label}: cancelled")
+            return {"CANCELLED"}
+        error = job.error
+        if error is None:
+            try:
+                return self.finish(context, job.result)
+            except GolemError as err:
+                error = err
+        self._status(context, str(error))
+        return fail(self, error)
+
+    def _make(self, context):
+        self._status(context, "")
+        try:
+            return self.make_job(context)
+        except GolemError as err:
+            self._status(context, str(err))
+            fail(self, err)
+            return None
+
+    def execute(self, context):
+        fn = self._make(context)
+        if fn is None:
+            return {"CANCELLED"}
+        wm = context.window_manager
+        # Inline, the job runs on the main thread: the window's progress can follow it.
+        job = Job(fn, name=f"golem-{self.step}",
+                  on_progress=lambda fraction, _msg: wm.progress_update(fraction))
+        JOBS[self.step] = job
+        wm.progress_begin(0.0, 1.0)
+        try:
+            job.run_inline()
+        finally:
+            wm.progress_end()
+        return self._conclude(context, job)
+
+    def invoke(self, context, event):
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        fn = self._make(context)
+        if fn is None:
+            return {"CANCELLED"}
+        job = Job(fn, name=f"golem-{self.step}")
+        JOBS[self.step] = job
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(self.timer_interval, window=context.window)
+        wm.progress_begin(0.0, 1.0)
+        wm.modal_handler_add(self)
+        job.start()
+        return {"RUNNING_MODAL"}
+
+    def _cleanup(self, context) -> None:
+        wm = context.window_manager
+        try:
+            wm.event_timer_remove(self._timer)
+            wm.progress_end()
+        except (ReferenceError, AttributeError):  # after a file load
+            pass
+
+    def modal(self, context, event):
+        job = JOBS.get(self.step)
+        if job is None:  # cancelled from elsewhere (file load, unregister)
+            self._cleanup(context)
+            return {"CANCELLED"}
+        if event.type == "ESC" and event.value == "PRESS":
+            job.ctl.cancel()
+            return {"RUNNING_MODAL"}
+        if event.type == "TIMER":
+            context.window_manager.progress_update(job.fraction)
+            tag_redraw(context)
+            if job.done:
+                self._cleanup(context)
+                return self._conclude(context, job)
+        return {"PASS_THROUGH"}
+
+    def cancel(self, context):
+        job = JOBS.pop(self.step, None)
+        if job is not None:
+            job.cancel()
+        self._cleanup(context)

@@ -1,0 +1,48 @@
+"""Small operators: cancel a running step, open the user data folder."""
+
+from __future__ import annotations
+
+import bpy
+from bpy.props import StringProperty
+
+from . import jobop
+from .common import user_root
+
+
+class GOLEM_OT_cancel_job(bpy.types.Operator):
+    """Cancel this step's running job (nothing it learned so far is kept)"""
+
+    bl_idname = "golem.cancel_job"
+    bl_label = "Cancel"
+    bl_options = {"INTERNAL"}
+
+    step: StringProperty(name="Step", description="The workflow step whose job to cancel")
+
+    def execute(self, context):
+        job = jobop.running(self.step)
+        if job is None:
+            self.report({"INFO"}, "Nothing to cancel")
+            return {"CANCELLED"}
+        job.ctl.cancel()  # the job's modal timer concludes it on its next tick
+        return {"FINISHED"}
+
+
+class GOLEM_OT_open_user_folder(bpy.types.Operator):
+    """Open Golem's user data folder (background models, calibrations, performer models
+    and take journals) in the file manager"""
+
+    bl_idname = "golem.open_user_folder"
+    bl_label = "Open Data Folder"
+    bl_options = {"REGISTER"}
+
+    def execute(self, context):
+        path = user_root()
+        path.mkdir(parents=True, exist_ok=True)
+        if bpy.app.background:
+            self.report({"INFO"}, str(path))
+            return {"FINISHED"}
+        bpy.ops.wm.path_open(filepath=str(path))
+        return {"FINISHED"}
+
+
+classes = (GOLEM_OT_cancel_job, GOLEM_OT_open_user_folder)

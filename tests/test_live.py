@@ -1,0 +1,260 @@
+"""The live machinery without Blender: hand-over, worker thread, preview, timeline, jobs.
+
+The worker runs over real video files written from a studio take, through the real frame
+sources; cameras are played from those files through the sources' capture injection.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import cv2
+import numpy as np
+import pytest
+
+from golem_addon.errors import GolemError, SourceError
+from golem_addon.live.handover import Newest
+from golem_addon.live.jobs import Cancelled, Job
+from golem_addon.live.preview import compose_preview, side_by_side, to_blender_pixels
+from golem_addon.live.timeline import fill_missing, resample_indices, take_frames
+from golem_addon.live.worker import LiveWorker, Processed, WorkerState
+from golem_addon.tracking.sources import open_stereo
+from golem_addon.tracking.types import N_PARTS, BodyPoints
+
+SIZE = (320, 240)
+
+
+def write_videos(take, folder, stop=None):
+    """The take's two views as lossless video files; their paths."""
+    paths = []
+    for name, frames in (("left", take.left), ("right", take.right)):
+        path = folder / f"{name}.avi"
+        h, w = frames.shape[1:3]
+        vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"FFV1"), take.fps, (w, h))
+        assert vw.isOpened()
+        for f in frames[:stop]:
+            vw.write(f)
+        vw.release()
+        paths.append(path)
+    return paths
+
+
+@pytest.fixture(scope="module")
+def take():
+    from golem_addon.studio import StudioConfig, render_take
+
+    return render_take("wave", 1.0, StudioConfig(size=SIZE, keep_labels=False))
+
+
+@pytest.fixture(scope="module")
+def videos(take, tmp_path_factory):
+    return write_videos(take, tmp_path_factory.mktemp("videos"))
+
+
+def mean_brightness(pair, want_overlay):
+    """A real per-frame measurement: the mean of each view (lets tests check frame order)."""
+    v = np.array([pair.left.mean(), pair.right.mean()])
+    pts = BodyPoints(index=pair.index, timestamp=pair.timestamp,
+                     positions=np.tile(np.r_[v, pair.index][None], (N_PARTS, 1)),
+                     states=np.zeros(N_PARTS, dtype=np.int8))
+    return Processed(points=pts, pose=None,
+                     overlays=(pair.left, pair.right) if want_overlay else None)
+
+
+# --- hand-over ---------------------------------------------------------------------------------
+def test_newest_keeps_only_the_newest_and_counts_drops():
+    box: Newest[int] = Newest()
+    assert box.take() is None
+    assert box.put(1) is False
+    assert box.put(2) is True  # 1 was never read: dropped
+    assert box.take() == 2 and box.take() is None
+    assert (box.put_count, box.taken, box.dropped) == (2, 1, 1)
+
+
+def test_newest_between_threads_never_goes_back_in_time():
+    box: Newest[int] = Newest()
+    n = 20000
+
+    def produce():
+        for i in range(n):
+            box.put(i)
+
+    t = threading.Thread(target=produce)
+    t.start()
+    seen = []
+    while t.is_alive() or box.peek_full():
+        x = box.take()
+        if x is not None:
+            seen.append(x)
+    t.join()
+    assert seen == sorted(seen) and seen[-1] == n - 1
+    assert box.taken + box.dropped == n
+
+
+# --- worker ------------------------------------------------------------------------------------
+def test_worker_processes_every_frame_in_order_and_ends(videos, take):
+    worker = LiveWorker(lambda: open_stereo(*videos), mean_brightness, preview_width=160)
+    worker.start()
+    assert worker.join(30)
+    assert worker.state == WorkerState.ENDED and worker.error is None
+    assert worker.processed == take.n_frames
+    last = worker.frames.take()
+    assert last.index == take.n_frames - 1
+    np.testing.assert_allclose(last.points.positions[0, :2],
+                               [take.left[-1].mean(), take.right[-1].mean()], atol=2.0)
+    assert worker.source_size == SIZE and "left.avi" in worker.source_info
+    p = worker.previews.take()
+    assert p is not None and (p.width, p.height) == (2 * 160 + 4, 120)
+
+
+def test_worker_records_every_frame_while_main_thread_sees_the_newest(videos, take, tmp_path):
+    from golem_addon.live.journal import JournalWriter, read_journal
+
+    worker = LiveWorker(lambda: open_stereo(*videos, realtime=True), mean_brightness)
+    journal = JournalWriter(tmp_path / "t.golemtake", "t")
+    worker.start_recording("t", journal)
+    worker.start()
+    applied = []
+    while not worker.finished:
+        f = worker.frames.take()
+        if f is not None:
+            applied.append(f.index)
+        time.sleep(0.05)  # a slow main thread: it must skip frames, never lag behind
+    rec = worker.stop_recording()
+    journal.close()
+    assert [p.index for p in rec.points] == list(range(take.n_frames))
+    assert worker.frames.dropped > 0 and applied == sorted(applied)
+    assert [p.index for p in read_journal(journal.path).points] == list(range(take.n_frames))
+    # Real-time pacing: the take lasted about its duration, fps about the video's.
+    assert 20 < worker.fps < 40
+
+
+def test_worker_stops_promptly_on_stop(videos):
+    worker = LiveWorker(lambda: open_stereo(*videos, realtime=True), mean_brightness).start()
+    time.sleep(0.3)
+    t0 = time.monotonic()
+    assert worker.stop(5.0)
+    assert time.monotonic() - t0 < 1.0
+    assert worker.state == WorkerState.STOPPED and not worker.alive
+
+
+def test_missing_video_fails_with_the_side_and_the_fix(videos, tmp_path):
+    worker = LiveWorker(lambda: open_stereo(videos[0], tmp_path / "nope.avi"),
+                        mean_brightness).start()
+    assert worker.join(10)
+    assert worker.state == WorkerState.FAILED
+    assert isinstance(worker.error, SourceError) and worker.error.side == "right"
+    assert "Fix:" in str(worker.error)
+
+
+class FileCamera:
+    """A ``cv2.VideoCapture``-like camera playing a video file, that can die after N grabs
+    (a camera unplugged mid-take)."""
+
+    def __init__(self, path, die_after=None):
+        self.cap = cv2.VideoCapture(str(path))
+        self.die_after = die_after
+        self.grabs = 0
+
+    def isOpened(self):  # noqa: N802 - OpenCV's name
+        return self.cap.isOpened()
+
+    def set(self, prop, value):
+        return False
+
+    def get(self, prop):
+        return self.cap.get(prop)
+
+    def grab(self):
+        self.grabs += 1
+        if self.die_after is not None and self.grabs > self.die_after:
+            return False
+        time.sleep(1 / 60)
+        ok = self.cap.grab()
+        if not ok:  # loop the file like an endless camera
+            self.cap.set(cv2.CAP_PROP_POS_FRAMES, 0)
+            ok = self.cap.grab()
+        return ok
+
+    def retrieve(self):
+        return self.cap.retrieve()
+
+    def release(self):
+        self.cap.release()
+
+
+def test_camera_that_stops_mid_take_names_the_camera(videos):
+    def factory(index):
+        return FileCamera(videos[index % 2], die_after=15 if index == 1 else None)
+
+    worker = LiveWorker(lambda: open_stereo(0, 1, capture_factory=factory, timeout=1.0),
+                        mean_brightness).start()
+    assert worker.join(15)
+    assert worker.state == WorkerState.FAILED
+    assert worker.error.side == "right" and "stopped delivering" in worker.error.problem
+    assert 5 <= worker.processed <= 15
+
+
+def test_a_bug_in_processing_is_reported_not_raised(videos):
+    def broken(pair, want_overlay):
+        raise ZeroDivisionError("boom")
+
+    worker = LiveWorker(lambda: open_stereo(*videos), broken).start()
+    assert worker.join(10)
+    assert worker.state == WorkerState.FAILED and "internal error" in worker.error.problem
+
+
+# --- preview -----------------------------------------------------------------------------------
+def test_preview_pixels_are_rgba_bottom_row_first():
+    left = np.zeros((48, 64, 3), np.uint8)
+    left[0, 0] = (255, 0, 0)  # top-left pixel pure blue (BGR)
+    right = np.full((48, 64, 3), 255, np.uint8)
+    img = side_by_side(left, right, width=64)
+    assert img.shape == (48, 132, 3)
+    p = compose_preview(left, right, width=64)
+    px = p.pixels.reshape(p.height, p.width, 4)
+    assert p.pixels.dtype == np.float32
+    np.testing.assert_allclose(px[-1, 0], [0, 0, 1, 1])  # Blender's last row is the top
+    np.testing.assert_allclose(px[0, -1], [1, 1, 1, 1])
+    assert np.all(px[:, 64:68, :3] == 0)  # the gutter
+    assert to_blender_pixels(left).size == 48 * 64 * 4
+
+
+# --- timeline ----------------------------------------------------------------------------------
+def test_resampling_puts_each_capture_on_its_frame():
+    t = np.array([0.0, 1 / 30, 3 / 30, 4 / 30, 7 / 30])  # two and three frames dropped
+    idx = resample_indices(t, 30.0)
+    assert list(idx) == [0, 1, 1, 2, 3, 3, 4, 4] or list(idx) == [0, 1, 2, 2, 3, 4, 4, 4]
+    assert len(idx) == 8
+    assert list(resample_indices(np.arange(5) / 30.0, 30.0)) == [0, 1, 2, 3, 4]
+    assert list(fill_missing([None, "a", None, "b", None])) == ["a", "a", "a", "b", "b"]
+    assert take_frames([None, None], [0.0, 0.1], 30.0) == []
+
+
+# --- jobs --------------------------------------------------------------------------------------
+def test_job_progress_result_cancel_and_errors():
+    def work(ctl):
+        for i in range(5):
+            ctl.progress((i + 1) / 5, f"step {i}")
+        return 42
+
+    job = Job(work).start()
+    assert job.join(5) and job.result == 42 and job.fraction == 1.0 and job.message == "step 4"
+
+    def slow(ctl):
+        ctl.sleep(30)
+
+    job = Job(slow).start()
+    t0 = time.monotonic()
+    assert job.cancel(5) and job.cancelled and time.monotonic() - t0 < 1.0
+
+    def bad(ctl):
+        raise GolemError("no cameras.", "plug them in")
+
+    job = Job(bad).run_inline()
+    assert job.error is not None and "plug them in" in str(job.error)
+    with pytest.raises(Cancelled):
+        j = Job(lambda c: None)
+        j.ctl.cancel()
+        j.ctl.check()
