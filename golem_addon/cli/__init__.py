@@ -14,7 +14,7 @@ import sys
 from ..errors import GolemError
 
 # Subcommand modules, in the order ``golem --help`` lists them.
-COMMAND_MODULES: tuple[str, ...] = ()
+COMMAND_MODULES: tuple[str, ...] = ("studio",)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -9,9 +9,10 @@ The public API (see each module's docstring for the definitions):
 """
 
 from .body import LABELS
+from .calib import calibration_points, render_board_views, render_calibration_frame
 from .config import DEFAULT_COLOURS, StudioConfig, studio_cameras
 from .mocap import MotionError, list_motions
-from .take import Take, Truth, render_take
+from .take import Take, Truth, load_take, render_take, write_take
 
 __all__ = [
     "DEFAULT_COLOURS",
@@ -20,7 +21,12 @@ __all__ = [
     "StudioConfig",
     "Take",
     "Truth",
+    "calibration_points",
     "list_motions",
+    "load_take",
+    "render_board_views",
+    "render_calibration_frame",
     "render_take",
     "studio_cameras",
+    "write_take",
 ]

@@ -305,3 +305,149 @@ def read_json(path: Path):
                         ) from None
     except json.JSONDecodeError as e:
         raise TakeError(f"{path} is not valid JSON ({e}).", "Re-render the take.") from e
+
+
+# --- files ------------------------------------------------------------------------------------
+VIDEO_EXT = "avi"
+VIDEO_FOURCC = "FFV1"  # lossless; OpenCV's bundled FFmpeg writes and reads it back exactly
+
+
+def write_video(path: Path, frames: np.ndarray, fps: float) -> None:
+    import cv2
+
+    n, h, w, _ = frames.shape
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*VIDEO_FOURCC), float(fps),
+                             (w, h))
+    if not writer.isOpened():
+        raise TakeError(f"cannot write the video {path} with codec {VIDEO_FOURCC}.",
+                        "Check that the folder is writable and that OpenCV has FFmpeg.")
+    try:
+        for f in frames:
+            writer.write(np.ascontiguousarray(f))
+    finally:
+        writer.release()
+
+
+def read_video(path: Path) -> np.ndarray:
+    import cv2
+
+    cap = cv2.VideoCapture(str(path))
+    if not cap.isOpened():
+        raise TakeError(f"cannot open the video {path}.", "Re-render the take.")
+    out = []
+    try:
+        while True:
+            ok, f = cap.read()
+            if not ok:
+                break
+            out.append(f)
+    finally:
+        cap.release()
+    if not out:
+        raise TakeError(f"the video {path} has no frames.", "Re-render the take.")
+    return np.stack(out)
+
+
+def take_metadata(take: Take) -> dict:
+    return {
+        "format": "golem-studio-take", "version": 1, "motion": take.motion,
+        "fps": take.fps, "frames": len(take), "size": list(take.config.size),
+        "ranges": {k: list(v) for k, v in take.ranges.items()},
+        "seed": take.config.seed, "height": take.truth.height,
+        "colours": {k: list(v) for k, v in take.config.colours.items()},
+        "codec": {"fourcc": VIDEO_FOURCC, "ext": VIDEO_EXT, "lossless": True},
+        "source": take.meta.get("source", ""),
+        "config": take.config.to_dict(),
+        "truth_definitions": __doc__,
+    }
+
+
+def write_take(take: Take, outdir, *, video: bool = True, images: bool = False,
+               progress=None) -> dict[str, Path]:
+    """Write a take to ``outdir``; returns the written paths by name.
+
+    ``left.avi``/``right.avi`` (FFV1, lossless), optionally ``left/000000.png`` sequences,
+    ``cameras.json``, ``calib_points.json`` (+ ``calibration/left.png``, ``right.png``: the
+    markers rendered in the empty room), ``truth.npz`` (``Truth`` arrays, plus the label
+    maps ``labels_left``/``labels_right`` when the take has them) and ``take.json``.
+    """
+    import cv2
+
+    from .calib import calib_points_dict, render_calibration_frame
+
+    out = Path(outdir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise TakeError(f"cannot create the output folder {out} ({e}).",
+                        "Choose a writable folder with -o.") from e
+    paths: dict[str, Path] = {}
+    for side, frames in (("left", take.left), ("right", take.right)):
+        if video:
+            p = out / f"{side}.{VIDEO_EXT}"
+            write_video(p, frames, take.fps)
+            paths[side] = p
+        if images:
+            d = out / side
+            d.mkdir(exist_ok=True)
+            for i, f in enumerate(frames):
+                cv2.imwrite(str(d / f"{i:06d}.png"), f)
+            paths[f"{side}_images"] = d / "%06d.png"
+        if progress is not None:
+            progress(len(frames))
+    cams = {"units": "m", "convention": "opencv: x_cam = R X + t, P = K [R|t]; world Z up",
+            "left": take.cameras[0].to_dict(), "right": take.cameras[1].to_dict()}
+    write_json(out / "cameras.json", cams)
+    paths["cameras"] = out / "cameras.json"
+    write_json(out / "calib_points.json", calib_points_dict(take.cameras))
+    paths["calib_points"] = out / "calib_points.json"
+    cl, cr, _ = render_calibration_frame(take.config)
+    (out / "calibration").mkdir(exist_ok=True)
+    cv2.imwrite(str(out / "calibration" / "left.png"), cl)
+    cv2.imwrite(str(out / "calibration" / "right.png"), cr)
+    paths["calibration_left"] = out / "calibration" / "left.png"
+    paths["calibration_right"] = out / "calibration" / "right.png"
+    arrays = take.truth.arrays()
+    if take.labels is not None:
+        arrays["labels_left"] = take.labels[0]
+        arrays["labels_right"] = take.labels[1]
+    np.savez_compressed(out / "truth.npz", **arrays)
+    paths["truth"] = out / "truth.npz"
+    write_json(out / "take.json", take_metadata(take))
+    paths["take"] = out / "take.json"
+    return paths
+
+
+def load_take(path, *, frames: bool = True) -> Take:
+    """Read a take written by ``write_take`` (frames decoded with OpenCV unless
+    ``frames=False``, in which case ``left``/``right`` are empty arrays)."""
+    d = Path(path)
+    if not d.is_dir():
+        raise TakeError(f"{d} is not a folder.", "Point at a take folder written by "
+                        "'golem studio render'.")
+    meta = read_json(d / "take.json")
+    camd = read_json(d / "cameras.json")
+    cams = (Camera.from_dict(camd["left"]), Camera.from_dict(camd["right"]))
+    try:
+        z = np.load(d / "truth.npz")
+    except FileNotFoundError:
+        raise TakeError(f"{d / 'truth.npz'} is missing.", "Re-render the take.") from None
+    truth = Truth.from_arrays(z)
+    labels = None
+    if "labels_left" in z.files:
+        labels = np.stack([z["labels_left"], z["labels_right"]])
+    config = StudioConfig.from_dict(meta.get("config", {}))
+    w, h = meta["size"]
+    if frames:
+        ext = meta.get("codec", {}).get("ext", VIDEO_EXT)
+        left = read_video(d / f"left.{ext}")
+        right = read_video(d / f"right.{ext}")
+        if len(left) != meta["frames"] or len(right) != meta["frames"]:
+            raise TakeError(f"{d}: the videos hold {len(left)}/{len(right)} frames, "
+                            f"take.json says {meta['frames']}.", "Re-render the take.")
+    else:
+        left = right = np.zeros((0, h, w, 3), np.uint8)
+    return Take(left=left, right=right, cameras=cams, truth=truth,
+                ranges={k: tuple(v) for k, v in meta["ranges"].items()}, fps=meta["fps"],
+                motion=meta["motion"], config=config, labels=labels,
+                meta={"source": meta.get("source", ""), "path": str(d)})
