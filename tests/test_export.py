@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from test_bake import motion  # tests/ is on sys.path under pytest
 
+from golem_addon.blender.bake import bake_poses
 from golem_addon.blender.export import (
     export_bvh,
     export_fbx,
@@ -31,12 +32,18 @@ def take(tmp_path_factory):
     out = tmp_path_factory.mktemp("take")
     bpy.ops.wm.read_factory_settings(use_empty=True)
     poses = motion(N, seed=5)
-    before = (len(bpy.data.scenes), len(bpy.data.objects), len(bpy.data.actions))
+    load_rig(bpy.context.scene, name="Users rig")  # something of the user's in the file
+    before = _id_counts()
     files = export_take(poses, skeleton_for_height(1.7), FPS, blend=out / "take.blend",
                         fbx=out / "take.fbx", bvh=out / "sub" / "take.bvh")
-    after = (len(bpy.data.scenes), len(bpy.data.objects), len(bpy.data.actions))
-    assert before == after  # the current file is left as it was
+    assert _id_counts() == before  # the current file is left as it was
+    assert "Users rig" in bpy.context.scene.objects
     return poses, files
+
+
+def _id_counts() -> dict[str, int]:
+    return {name: len(coll) for name in dir(bpy.data)
+            if isinstance(coll := getattr(bpy.data, name, None), bpy.types.bpy_prop_collection)}
 
 
 def _heads(ob) -> np.ndarray:
@@ -148,3 +155,26 @@ def test_unwritable_paths_and_empty_takes_are_take_errors(tmp_path):
         export_take([], skeleton_for_height(1.7), 30.0, fbx=tmp_path / "x.fbx")
     with pytest.raises(TakeError, match="cannot create the folder"):
         write_joints_csv(blocker / "joints.csv", None, motion(2))
+
+
+def test_frame_subrange_and_z_up_bvh(tmp_path):
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    ob = load_rig(scene, height=1.7)
+    poses = motion(20, seed=9)
+    bake_poses(ob, poses, "Sub", fps=FPS)
+    selected_before = [o.name for o in scene.objects if o.select_get()]
+    export_fbx(tmp_path / "sub.fbx", ob, 5, 10, body=False)
+    assert (scene.frame_start, scene.frame_end) == (1, 20)  # restored
+    assert [o.name for o in scene.objects if o.select_get()] == selected_before
+    export_bvh(tmp_path / "z.bvh", ob, 3, 12, up="Z")
+    mocap = bvh.Bvh((tmp_path / "z.bvh").read_text())
+    assert mocap.nframes == 10
+    root = np.array(mocap.frames_joint_channels(
+        "humanoid_root", ["Xposition", "Yposition", "Zposition"]))
+    np.testing.assert_allclose(root, [p.root_translation for p in poses[2:12]], atol=1e-5)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.import_scene.fbx(filepath=str(tmp_path / "sub.fbx"), anim_offset=0.0)
+    arm = next(o for o in bpy.context.scene.objects if o.type == "ARMATURE")
+    assert not [o for o in bpy.context.scene.objects if o.type == "MESH"]
+    assert tuple(arm.animation_data.action.frame_range) == (5.0, 10.0)

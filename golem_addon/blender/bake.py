@@ -74,10 +74,12 @@ def _fcurve(container, api: str, path: str, index: int, group: str):
         return fc
     if api == "legacy":
         return container.fcurves.new(path, index=index, action_group=group)
-    fc = container.fcurves.new(path, index=index)
-    grp = container.groups.get(group) or container.groups.new(group)
-    fc.group = grp
-    return fc
+    try:  # 5.0: the channelbag makes the group
+        return container.fcurves.new(path, index=index, group_name=group)
+    except TypeError:  # 4.4/4.5: no group_name yet
+        fc = container.fcurves.new(path, index=index)
+        fc.group = container.groups.get(group) or container.groups.new(group)
+        return fc
 
 
 _LINEAR = bpy.types.Keyframe.bl_rna.properties["interpolation"].enum_items["LINEAR"].value

@@ -25,6 +25,8 @@ positions (the rest position included).
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -86,16 +88,32 @@ def _check_written(path: Path, what: str, result) -> Path:
     return path
 
 
+@contextlib.contextmanager
 def _context(scene, armature, selected):
+    """Run an exporter on ``scene`` with ``armature`` active and ``selected`` selected; the
+    view layer's selection and active object are restored afterwards."""
     import bpy
 
     view_layer = scene.view_layers[0]
-    for ob in view_layer.objects:
-        ob.select_set(ob in selected)
-    view_layer.objects.active = armature
-    return bpy.context.temp_override(scene=scene, view_layer=view_layer, object=armature,
-                                     active_object=armature, selected_objects=list(selected),
-                                     selected_editable_objects=list(selected))
+    was_selected = [ob for ob in view_layer.objects if ob.select_get(view_layer=view_layer)]
+    was_active = view_layer.objects.active
+    try:
+        for ob in view_layer.objects:
+            ob.select_set(ob in selected, view_layer=view_layer)
+        view_layer.objects.active = armature
+        with bpy.context.temp_override(scene=scene, view_layer=view_layer, object=armature,
+                                       active_object=armature, selected_objects=list(selected),
+                                       selected_editable_objects=list(selected)):
+            yield
+    finally:
+        for ob in view_layer.objects:
+            ob.select_set(ob in was_selected, view_layer=view_layer)
+        view_layer.objects.active = was_active
+
+
+def _quiet():
+    """Keep the exporters' progress prints off stdout (the CLI reports progress itself)."""
+    return contextlib.redirect_stdout(io.StringIO())
 
 
 def _scene_for(armature, scene):
@@ -144,7 +162,7 @@ def export_fbx(path, armature, frame_start: int | None = None, frame_end: int | 
     saved = scene.frame_start, scene.frame_end, scene.frame_current
     try:
         scene.frame_start, scene.frame_end = a, b
-        with _context(scene, armature, selected):
+        with _context(scene, armature, selected), _quiet():
             result = bpy.ops.export_scene.fbx(**kwargs)
     except (RuntimeError, OSError) as err:
         raise TakeError(f"FBX export to {path} failed: {err}",
@@ -189,7 +207,7 @@ def export_bvh(path, armature, frame_start: int | None = None, frame_end: int | 
             temp.data.transform(to_y_up)
             temp.matrix_world = armature.matrix_world @ to_y_up.inverted()
             target = temp
-        with _context(scene, target, [target]):
+        with _context(scene, target, [target]), _quiet():
             result = bpy.ops.export_anim.bvh(
                 filepath=str(path), frame_start=a, frame_end=b, global_scale=global_scale,
                 rotate_mode=rotation_order, root_transform_only=True)
@@ -226,7 +244,9 @@ def export_take(poses: Sequence[Pose], skeleton: Skeleton, fps: float, *, blend=
     created = [scene]
     try:
         rig = rig_for_skeleton(scene, skeleton, name=RIG_NAME)
-        created += [rig, rig.data] + [c for c in rig.children] + [c.data for c in rig.children]
+        for ob in (rig, *rig.children):
+            created += [ob, ob.data]
+            created += [m for m in getattr(ob.data, "materials", ()) if m and m.users <= 1]
         action = bake_poses(rig, poses, name, fps=fps, frame_start=frame_start, scene=scene)
         created.append(action)
         out = {}
