@@ -4,6 +4,9 @@ BVH parser (the PyPI ``bvh`` package), on the real bpy (headless)."""
 from __future__ import annotations
 
 import csv
+import subprocess
+import sys
+from pathlib import Path
 
 import bpy
 import bvh  # the independent BVH parser (test extras)
@@ -178,3 +181,24 @@ def test_frame_subrange_and_z_up_bvh(tmp_path):
     arm = next(o for o in bpy.context.scene.objects if o.type == "ARMATURE")
     assert not [o for o in bpy.context.scene.objects if o.type == "MESH"]
     assert tuple(arm.animation_data.action.frame_range) == (5.0, 10.0)
+
+
+def test_joints_csv_writer_needs_no_blender(tmp_path):
+    code = (
+        "import sys\n"
+        "class Block:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name.split('.')[0] in ('bpy', 'mathutils', 'bpy_extras'):\n"
+        "            raise ImportError('blocked ' + name)\n"
+        "sys.meta_path.insert(0, Block())\n"
+        "import numpy as np\n"
+        "from golem_addon.blender.export import write_joints_csv\n"
+        "from golem_addon.tracking.types import Pose\n"
+        "p = Pose(0, 0.0, np.zeros(3), np.tile([1.0, 0, 0, 0], (18, 1)), np.ones((18, 3)))\n"
+        f"write_joints_csv({str(tmp_path / 'j.csv')!r}, None, [p, p])\n"
+        "assert 'bpy' not in sys.modules\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=Path(__file__).resolve().parents[1])
+    assert proc.returncode == 0, proc.stderr
+    assert len((tmp_path / "j.csv").read_text().splitlines()) == 1 + 2 * len(JOINTS)

@@ -205,6 +205,9 @@ def test_mapper_leaves_other_bones_alone_and_reports_a_missing_rig(scene):
     np.testing.assert_allclose(ob.pose.bones["prop"].rotation_quaternion, (0.8, 0.6, 0, 0),
                                atol=1e-6)
     np.testing.assert_allclose(_world_heads(ob), pose.joints, atol=1e-4)
+    bad = Pose(1, 0.0, pose.root_translation, np.full((len(JOINTS), 4), np.nan), pose.joints)
+    assert mapper.apply(bad) is False  # skipped: the last good pose stays
+    np.testing.assert_allclose(_world_heads(ob), pose.joints, atol=1e-4)
     bpy.data.objects.remove(ob)
     with pytest.raises(TakeError, match="no longer exists"):
         mapper.apply(pose)

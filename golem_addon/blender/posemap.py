@@ -86,7 +86,12 @@ def _checked(root, rot) -> tuple[np.ndarray, np.ndarray]:
 
 
 class PoseMapper:
-    """Maps poses onto an H-Anim armature's pose bones (live ``apply``, bake arrays)."""
+    """Maps poses onto an H-Anim armature's pose bones (live ``apply``, bake arrays).
+
+    The armature needs the 18 H-Anim 2.0 bones (others are left alone) and its rest pose
+    must be the H-Anim standing pose (``load_rig``'s rig; any rolls work). Constructing a
+    mapper sets those bones' ``rotation_mode`` to ``'QUATERNION'``.
+    """
 
     def __init__(self, armature_object: bpy.types.Object):
         ob = armature_object
@@ -164,14 +169,18 @@ class PoseMapper:
 
     # -- live ----------------------------------------------------------------------------------
 
-    def apply(self, pose: Pose) -> None:
-        """Set the armature's pose bones to ``pose`` now (one foreach_set per channel)."""
+    def apply(self, pose: Pose) -> bool:
+        """Set the armature's pose bones to ``pose`` now (one foreach_set per channel).
+        A pose with NaN or infinite values is skipped (the last good one stays): False."""
+        rot = np.asarray(pose.rotations, dtype=np.float64)
+        root = np.asarray(pose.root_translation, dtype=np.float64)
+        if not (np.isfinite(rot).all() and np.isfinite(root).all()):
+            return False
         ob = self.object
         pbones = ob.pose.bones
         if len(pbones) != self._n_pose_bones:
             self._index_bones(ob)
-        loc, q = self._basis(np.asarray(pose.root_translation, dtype=np.float64)[None],
-                             np.asarray(pose.rotations, dtype=np.float64)[None], ob)
+        loc, q = self._basis(root[None], rot[None], ob)
         if self._only_ours:
             quats = np.empty((N_JOINTS, 4), dtype=np.float32)
             locs = np.zeros((N_JOINTS, 3), dtype=np.float32)
@@ -188,6 +197,7 @@ class PoseMapper:
         pbones.foreach_set("rotation_quaternion", quats.ravel())
         pbones.foreach_set("location", locs.ravel())
         ob.update_tag()
+        return True
 
     def rest(self) -> None:
         """Put the H-Anim bones back in their rest pose."""
