@@ -51,12 +51,12 @@ PIP_PLATFORM = {
     "macos-x64": "macosx_13_0_x86_64",
     "linux-x64": "manylinux2014_x86_64",
 }
-# Blender platform -> the substring that identifies its wheel's platform tag.
+# Blender platform -> (operating system, machine) parts of its wheel's platform tag.
 WHEEL_TAG = {
-    "windows-x64": "win_amd64",
-    "macos-arm64": "_arm64",
-    "macos-x64": "_x86_64.whl",
-    "linux-x64": "linux",
+    "windows-x64": ("win", "amd64"),
+    "macos-arm64": ("macosx", "arm64"),
+    "macos-x64": ("macosx", "x86_64"),
+    "linux-x64": ("linux", "x86_64"),
 }
 # Subpackages of golem_addon that Blender never imports (the headless studio and CLI).
 EXCLUDED_SUBPACKAGES = ("studio", "cli")
@@ -73,7 +73,15 @@ def manifest() -> dict:
 
 def wheel_for(platform: str, wheels: list[str]) -> str:
     """The manifest's wheel path (``./wheels/...``) for a Blender platform."""
-    hits = [w for w in wheels if WHEEL_TAG[platform] in Path(w).name]
+    system, machine = WHEEL_TAG[platform]
+
+    def fits(wheel: str) -> bool:
+        # The platform tag, e.g. "manylinux_2_17_x86_64.manylinux2014_x86_64": its first
+        # part names the operating system first and the machine last.
+        tag = Path(wheel).name.removesuffix(".whl").split("-")[-1].split(".")[0]
+        return system in tag.split("_")[0] and tag.endswith(machine)
+
+    hits = [w for w in wheels if fits(w)]
     if len(hits) != 1:
         raise BuildError(f"the manifest lists {len(hits)} wheels for {platform} (expected 1); "
                          "fix the wheels list in blender_manifest.toml")
