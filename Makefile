@@ -39,3 +39,7 @@ extension: $(STAMP)
 
 clean:
 	rm -rf $(OUT) build dist wheels
+
+# Rebuild assets/hanim_rig.blend from golem_addon/body/skeleton.py (never edit it by hand).
+rig: $(STAMP)
+	$(BIN)/python scripts/build_rig.py
