@@ -49,7 +49,7 @@ MATERIAL: dict[str, str] = {
 HEAD_SEMI = (0.044, 0.052, 0.065)  # along left, forward, up
 HAND_SEMI = (0.5 * RATIOS["hand"], 0.02, 0.02)  # along the forearm, then across
 SHOE_SEMI = (0.5 * RATIOS["foot"], 0.030, 0.025)  # heel->toe, lateral, down
-CHEST_SEMI = (0.105, 0.068, 0.14)
+CHEST_SEMI = (0.105, 0.068)  # half width, half depth; the height follows the joints
 PELVIS_SEMI = (0.1, 0.07, 0.075)
 RADIUS = {"neck": 0.03, "shoulders": 0.036, "upper_arm": 0.028, "forearm": 0.022,
           "thigh": 0.045, "shank": 0.032}
@@ -120,8 +120,13 @@ def performer_primitives(joints: np.ndarray, height: float) -> Primitives:
         f, down = _foot_axes(joints[J[side + "talocrural"]],
                              joints[J[side + "metatarsophalangeal_2"]])
         ell(PARTS[pi], parts[pi], np.stack([f, np.cross(down, f), down]), SHOE_SEMI)
-    chest_c = (vl5 + 0.5 * (shoulder_mid - vl5) + trunk[1] * 0.035 * H)
-    ell("chest", chest_c, trunk, CHEST_SEMI)
+    # The chest spans from just below vl5 to just above the shoulders (so it never reaches
+    # the head, whatever the skeleton's proportions).
+    top = shoulder_mid + trunk[2] * 0.015 * H
+    bottom = vl5 - trunk[2] * 0.03 * H
+    half = 0.5 * float(np.linalg.norm(top - bottom))
+    chest_c = 0.5 * (top + bottom) + trunk[1] * 0.03 * H
+    ell("chest", chest_c, trunk, (CHEST_SEMI[0], CHEST_SEMI[1], half / H))
     lh, rh = joints[J["l_hip"]], joints[J["r_hip"]]
     pelvis_axes = _frame(lh - rh, vl5 - joints[J["humanoid_root"]])
     pelvis_c = 0.5 * (lh + rh) + pelvis_axes[2] * 0.01 * H + pelvis_axes[1] * 0.01 * H
