@@ -89,23 +89,26 @@ def _consume(pair) -> None:
         cv2.threshold(small[..., 1], 80, 255, cv2.THRESH_BINARY)
 
 
-def _time_read(left, right, prefetch: int, work: bool, repeats: int) -> float:
-    best = float("inf")
+def _time_read(left, right, prefetch: int, work: bool, repeats: int) -> tuple[float, float]:
+    """Best wall time per pair, and the process CPU time (all threads) per pair of that run."""
+    best, cpu = float("inf"), float("nan")
     for _ in range(repeats):
         with open_stereo(left, right, prefetch=prefetch) as src:
             n = 0
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             for pair in src:
                 if work:
                     _consume(pair)
                 n += 1
-            best = min(best, (time.perf_counter() - t0) / n)
-    return best
+            wall, used = (time.perf_counter() - t0) / n, (time.process_time() - c0) / n
+        if wall < best:
+            best, cpu = wall, used
+    return best, cpu
 
 
 def run(quick: bool = False) -> list[Table]:
-    n = 40 if quick else 150
-    repeats = 1 if quick else 3
+    n = 30 if quick else 90
+    repeats = 1 if quick else 2
     frames = _studio_frames(n)
     origin = "the studio's rendered take"
     if frames is None:
@@ -118,7 +121,7 @@ def run(quick: bool = False) -> list[Table]:
     work_ms = (time.perf_counter() - t0) / 10 * 1000
     table = Table(
         f"Frame sources: read time per stereo pair at {SIZE[0]}x{SIZE[1]} ({n} pairs)",
-        ["format", "prefetch", "read ms/pair", "pairs/s", "with work ms/pair",
+        ["format", "prefetch", "read ms/pair", "pairs/s", "cpu ms/pair", "with work ms/pair",
          "with work pairs/s"])
     with tempfile.TemporaryDirectory(prefix="golem-bench-sources-") as tmp:
         for fmt, ext in FORMATS:
@@ -126,12 +129,14 @@ def run(quick: bool = False) -> list[Table]:
             sub.mkdir()
             left, right = _write(sub, fmt, ext, frames)
             for prefetch in PREFETCH:
-                read = _time_read(left, right, prefetch, False, repeats)
-                work = _time_read(left, right, prefetch, True, repeats)
+                read, cpu = _time_read(left, right, prefetch, False, repeats)
+                work, _ = _time_read(left, right, prefetch, True, repeats)
                 table.add(fmt, prefetch if prefetch else "0 (sequential)", read * 1000,
-                          1 / read, work * 1000, 1 / work)
+                          1 / read, cpu * 1000, work * 1000, 1 / work)
     table.notes += [
         f"frames: {origin}; best of {repeats} run(s); timings are noisy on a shared machine",
+        "cpu ms/pair: process CPU time (all threads) per pair, steadier than wall time "
+        "when other work shares the machine",
         "prefetch 0 decodes left then right in the caller's thread; >= 1 decodes both sides "
         "in two background threads, that many frames ahead",
         f"'with work': a consumer doing {work_ms:.1f} ms of OpenCV work per pair "

@@ -17,6 +17,7 @@ from golem_addon.tracking.sources import (
     expand_image_pattern,
     open_stereo,
     parse_frame_range,
+    parse_size,
     source_kind,
 )
 from golem_addon.tracking.types import FramePair
@@ -123,6 +124,12 @@ def test_mismatched_sizes_name_both(videos):
 def test_size_request_is_checked_for_files(videos):
     with pytest.raises(SourceError, match="640x480 was asked"):
         open_stereo(*videos["FFV1"], size=(640, 480))
+    with open_stereo(*videos["FFV1"], size=f"{W}x{H}") as src:
+        assert src.size == (W, H)
+    assert parse_size("1280 x 720") == (1280, 720) and parse_size(None) is None
+    for bad in ("640", "axb", (0, 0)):
+        with pytest.raises(SourceError, match="WIDTHxHEIGHT|not usable"):
+            parse_size(bad)
 
 
 def test_mismatched_frame_counts_name_both(videos):

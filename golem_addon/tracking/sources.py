@@ -1342,6 +1342,25 @@ def _camera_index(arg) -> int | None:
     return None
 
 
+def parse_size(size) -> tuple[int, int] | None:
+    """``(w, h)``, ``"WxH"`` or None -> ``(w, h)`` or None; ``SourceError`` when unusable."""
+    if size is None:
+        return None
+    try:
+        if isinstance(size, str):
+            w, h = (int(v) for v in re.fullmatch(r"\s*(\d+)\s*[xX*,]\s*(\d+)\s*",
+                                                 size).groups())
+        else:
+            w, h = (int(v) for v in size)
+    except (AttributeError, TypeError, ValueError):
+        raise SourceError(f"cannot read the image size {size!r}.",
+                          "give it as WIDTHxHEIGHT, e.g. 640x480.") from None
+    if w < 16 or h < 12 or w > 16384 or h > 16384:
+        raise SourceError(f"the image size {w}x{h} is not usable.",
+                          "give a size between 16x12 and 16384x16384, e.g. 640x480.")
+    return w, h
+
+
 def source_kind(arg, side: str = "left") -> str:
     """What ``open_stereo`` makes of one argument: "camera", "video" or "images"."""
     if _camera_index(arg) is not None:
@@ -1381,7 +1400,8 @@ def open_stereo(left, right, *, size: tuple[int, int] | None = None, fps: float 
 
     Integers, digit strings and ``/dev/videoN`` are camera indices; existing files are
     videos; printf patterns (``%04d``), globs and directories are image sequences. Both
-    sides must be of the same kind. ``size`` and ``fps`` are requests for cameras; for
+    sides must be of the same kind. ``size`` ((w, h) or "WxH") and ``fps`` are requests
+    for cameras; for
     files ``size`` is a check and ``fps`` overrides the rate (image sequences default to
     30 fps). ``realtime`` paces files like a camera (cameras are always live).
     """
@@ -1392,6 +1412,7 @@ def open_stereo(left, right, *, size: tuple[int, int] | None = None, fps: float 
                           f"{names[kinds[1]]}.",
                           "give two cameras, two video files or two image sequences.")
     kind = kinds[0]
+    size = parse_size(size)
     if kind == "camera":
         return CameraStereoSource(_camera_index(left), _camera_index(right), size=size,
                                   fps=fps, fourcc=fourcc, timeout=timeout,
@@ -1412,5 +1433,6 @@ __all__ = [
     "expand_image_pattern",
     "open_stereo",
     "parse_frame_range",
+    "parse_size",
     "source_kind",
 ]
