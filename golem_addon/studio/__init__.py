@@ -12,7 +12,7 @@ from .body import LABELS
 from .calib import calibration_points, render_board_views, render_calibration_frame
 from .config import DEFAULT_COLOURS, StudioConfig, studio_cameras
 from .mocap import MotionError, list_motions
-from .take import Take, Truth, load_take, render_take, write_take
+from .take import Take, Truth, load_take, render_sample_take, render_take, write_take
 
 __all__ = [
     "DEFAULT_COLOURS",
@@ -26,6 +26,7 @@ __all__ = [
     "load_take",
     "render_board_views",
     "render_calibration_frame",
+    "render_sample_take",
     "render_take",
     "studio_cameras",
     "write_take",

@@ -451,3 +451,16 @@ def load_take(path, *, frames: bool = True) -> Take:
                 ranges={k: tuple(v) for k, v in meta["ranges"].items()}, fps=meta["fps"],
                 motion=meta["motion"], config=config, labels=labels,
                 meta={"source": meta.get("source", ""), "path": str(d)})
+
+
+SAMPLE_MOTION = "demo"
+SAMPLE_SECONDS = 6.0
+
+
+def render_sample_take(outdir, *, size: tuple[int, int] = (640, 480), progress=None
+                       ) -> dict[str, Path]:
+    """Render and write the deterministic sample take (``demo``, 640x480, seed 0) that
+    ``make demo`` uses; returns ``write_take``'s paths."""
+    config = StudioConfig(size=size, seed=0)
+    take = render_take(SAMPLE_MOTION, SAMPLE_SECONDS, config, progress=progress)
+    return write_take(take, outdir)
