@@ -1,0 +1,317 @@
+"""Symbolic stereo: labelled 2D parts of both views -> 3D parts (paper sections 3, 3.1, 4.1).
+
+Pure (numpy). ``StereoSolver.solve(left, right)`` takes the two views' ``ViewObservation``
+of one frame pair and returns a ``StereoResult`` holding ``BodyPoints``:
+
+1. **Triangulation by label** (section 4.1): each part's centroids in the two views are
+   triangulated with the calibration's model (affine or projective), giving a 3D point and
+   its reprojection residual. The cross pairings of the hands and of the feet are
+   triangulated in the same batch for step 2.
+2. **Stereo-level label check** (section 3, "a further decision step occurring at the level
+   of stereo triangulation"): for the hands and for the feet, four labellings are scored:
+   as given, swapped in the left view, swapped in the right view, swapped in both. The
+   score is the squared residuals in units of ``sigma_px`` plus the squared distance of
+   each part to its 3D prediction in units of the prediction's uncertainty, plus the body
+   implausibility. A labelling that is much better right now (a much smaller residual, or
+   a jump undone) is adopted at once.
+3. **Second recovery system** (section 3.1): a wrong match gives implausible 3D (a hand
+   farther from its shoulder than an arm's length, a foot beyond a leg's length from its
+   hip or above the hips: ``filter3d.BodyModel``). When another labelling with acceptable
+   residuals is plausible while the current one is not, for ``persist_frames`` frames in a
+   row, the labels are changed and the 3D tracks restarted or exchanged.
+4. **3D filter** (``filter3d.PartFilter``): a part seen cleanly in both views is
+   ``tracked``; a part whose 2D region is merged with another, or predicted by the 2D
+   tracker, is a low-weight measurement and ``predicted``; a part seen in one view only is
+   pulled onto that view's ray through its prediction (never triangulated from garbage)
+   and ``predicted``; a part unmeasured for ``FilterConfig.max_gap`` is ``lost``.
+
+Label changes are reported in ``StereoResult.swaps`` as ``(side, part_a, part_b)``: the
+caller exchanges those labels in that view's 2D tracker so that the next frame arrives
+corrected (``tracker.swap_labels(part_a, part_b)``). With ``own_labels=True`` the solver
+instead keeps the permutation itself and applies it to every later observation (for 2D
+trackers that cannot be told).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .calibration import Calibration
+from .filter3d import BodyModel, FilterConfig, PartFilter, PlausibilityConfig
+from .types import FEET, HANDS, HEAD, N_PARTS, BodyPoints, PartState, ViewObservation
+
+GROUPS: tuple[tuple[str, int, int], ...] = (("hands", *HANDS), ("feet", *FEET))
+# Candidate labellings of a group: as given, swapped in the left view, in the right view, both.
+CANDIDATES = ("as_given", "swap_left", "swap_right", "swap_both")
+_SWAP_SIDES = {1: (0,), 2: (1,), 3: (0, 1)}
+
+# Rows triangulated per frame: the five identity pairs, then per group (L[b], R[a]), (L[a], R[b]).
+_LI = np.array([0, 1, 2, 3, 4, 2, 1, 4, 3])
+_RI = np.array([0, 1, 2, 3, 4, 1, 2, 3, 4])
+# Per group (hands, feet), per candidate, the rows measuring (left part, right part).
+_CAND_ROWS = np.array([[[1, 2], [5, 6], [6, 5], [2, 1]],
+                       [[3, 4], [7, 8], [8, 7], [4, 3]]])
+_GROUP_PARTS = np.array([HANDS, FEET])  # (2, 2)
+
+TRACKED, PREDICTED, LOST = (int(PartState.TRACKED), int(PartState.PREDICTED),
+                            int(PartState.LOST))
+
+
+@dataclass(frozen=True)
+class StereoConfig:
+    sigma_px: float = 1.5  # expected reprojection residual of a correct pair, px
+    max_residual_px: float = 10.0  # a clean pair with a larger residual is not triangulated
+    merged_residual_px: float = 25.0  # the same for a pair involving a merged/predicted region
+    sigma_tracked: float = 0.012  # m, std of a clean triangulated part
+    sigma_merged: float = 0.05  # m, std of a part triangulated from a merged region
+    sigma_predicted2d: float = 0.08  # m, std of a part the 2D tracker only predicted
+    sigma_single: float = 0.05  # m, std of a one-view measurement (across the ray)
+    residual_cap: float = 400.0  # cap of one pair's squared residual score
+    continuity_cap: float = 50.0  # cap of one part's squared prediction distance score
+    swap_evidence: float = 30.0  # accumulated score advantage that adopts an alternative
+    evidence_drift: float = 3.0  # per-frame advantage needed for evidence to build up
+    doubt_evidence: float = 8.0  # evidence above which the tracks stop following the labels
+    max_doubt_frames: int = 6
+    plausible: float = 1.0  # implausibility under which a labelling counts as plausible
+    implausible: float = 4.0  # implausibility above which the current labelling is wrong
+    persist_frames: int = 5  # frames of implausibility before relabelling (section 3.1)
+    smooth: bool = True  # report the filtered positions (False: the raw triangulation)
+
+
+@dataclass(slots=True)
+class StereoResult:
+    body: BodyPoints
+    raw: np.ndarray  # (5, 3) the triangulated measurement of each part (NaN if none)
+    confidence: np.ndarray  # (5,) 0..1
+    swaps: tuple[tuple[int, int, int], ...] = ()  # (side, part_a, part_b) to tell the trackers
+    relabelled: tuple[str, ...] = ()  # groups relabelled by the second recovery system
+    events: list[str] = field(default_factory=list)
+
+
+def _quality(obs: ViewObservation) -> np.ndarray:
+    """Per part: 1 clean measurement, 0.5 merged region, 0.25 2D prediction, 0 nothing."""
+    st = obs.states
+    q = np.where(obs.merged >= 0, 0.5, 1.0) * (st == TRACKED) + 0.25 * (st == PREDICTED)
+    return q * ~np.isnan(obs.centroids[:, 0])
+
+
+class StereoSolver:
+    """Per-frame symbolic stereo with label checks and 3D filtering (see the module doc)."""
+
+    def __init__(self, calibration: Calibration, config: StereoConfig | None = None,
+                 filter_config: FilterConfig | None = None, height: float = 1.75,
+                 plausibility: PlausibilityConfig | None = None, own_labels: bool = False):
+        self.calibration = calibration
+        self.config = config or StereoConfig()
+        self.filter = PartFilter(filter_config)
+        self.body = BodyModel(height, plausibility)
+        self.own_labels = own_labels
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget all tracks and label state (a new take)."""
+        self.filter.reset()
+        self.perm = [np.arange(N_PARTS), np.arange(N_PARTS)]
+        self._evidence = np.zeros((2, 4))  # CUSUM per group and candidate
+        self._persist = [[0, 0], [0, 0]]  # per group: [candidate, frames] (second system)
+        self._doubt = [0, 0]  # per group: consecutive frames held in doubt
+
+    def set_height(self, height: float) -> None:
+        self.body.set_height(height)
+
+    # --- the frame -------------------------------------------------------------------
+    def solve(self, left: ViewObservation, right: ViewObservation) -> StereoResult:
+        cfg = self.config
+        f = self.filter
+        pl, pr = self.perm
+        cl, cr = left.centroids[pl], right.centroids[pr]
+        ql, qr = _quality(left)[pl], _quality(right)[pr]
+        X, res = self.calibration.triangulate(cl[_LI], cr[_RI])
+        t = 0.5 * (left.timestamp + right.timestamp)
+        f.predict(f.step_dt(t))
+
+        rows = np.arange(N_PARTS)  # the triangulated row measuring each part
+        use_l, use_r = np.arange(N_PARTS), np.arange(N_PARTS)  # whose 2D data each part uses
+        swaps: list[tuple[int, int, int]] = []
+        relabelled: list[str] = []
+        events: list[str] = []
+        doubt = np.zeros(N_PARTS, dtype=bool)
+        gp = _GROUP_PARTS
+        checkable = (ql[gp] == 1).all(axis=1) & (qr[gp] == 1).all(axis=1)  # (2,)
+        if checkable.any():
+            head = X[HEAD] if ql[HEAD] > 0 and qr[HEAD] > 0 else f.x[HEAD]
+            for gi, (choice, restart) in enumerate(self._check(X, res, head, checkable)):
+                g, a, b = GROUPS[gi]
+                ev = self._evidence[gi]
+                if choice == 0:
+                    # evidence against the given labels is building up: hold the tracks on
+                    # their prediction rather than follow measurements about to be undone
+                    if checkable[gi] and ev.max() > cfg.doubt_evidence and \
+                            self._doubt[gi] < cfg.max_doubt_frames:
+                        self._doubt[gi] += 1
+                        doubt[[a, b]] = True
+                    else:
+                        self._doubt[gi] = 0
+                    continue
+                self._doubt[gi] = 0
+                rows[[a, b]] = _CAND_ROWS[gi, choice]
+                for side in _SWAP_SIDES[choice]:
+                    swaps.append((side, a, b))
+                    (use_l if side == 0 else use_r)[[a, b]] = (b, a)
+                    if self.own_labels:
+                        self.perm[side][[a, b]] = self.perm[side][[b, a]]
+                if restart:
+                    relabelled.append(g)
+                    if choice == 3:
+                        f.swap(a, b)
+                    else:
+                        f.alive[[a, b]] = False
+                else:  # the last frames' measurements may have been wrong: loosen the tracks
+                    f.pxx[[a, b]] += cfg.sigma_merged**2
+                    f.pvv[[a, b]] += 1.0
+                events.append(f"{g}: {CANDIDATES[choice]}" + (" (relabelled)" if restart else ""))
+        else:
+            self._evidence[:] = 0.0
+            self._persist = [[0, 0], [0, 0]]
+            self._doubt = [0, 0]
+
+        # --- measurements -----------------------------------------------------------
+        if swaps:
+            qa, qb = ql[use_l], qr[use_r]
+        else:
+            qa, qb = ql, qr
+        z = X[rows]
+        r = res[rows]
+        clean = (qa == 1) & (qb == 1)
+        both = (qa > 0) & (qb > 0)
+        limit = np.where(clean, cfg.max_residual_px, cfg.merged_residual_px)
+        paired = both & (r <= limit)
+        mask = paired
+        sigma = np.where(clean, cfg.sigma_tracked, cfg.sigma_merged)
+        if not clean.all():
+            # a part clean in one view and merged/predicted in the other: the clean view's
+            # ray through the prediction (the merged centroid would pull it off the part)
+            half = ~clean & (np.maximum(qa, qb) == 1) & (np.minimum(qa, qb) > 0)
+            paired = paired & ~(half & f.alive)
+            sigma = np.where(np.minimum(qa, qb) >= 0.5, sigma, cfg.sigma_predicted2d)
+        else:
+            half = clean & False
+        if doubt.any():
+            paired = paired & ~(doubt & f.alive)
+        mask = paired
+        # one usable view (or a garbage pair): the point of that ray nearest the prediction
+        single = ~paired & ((qa > 0) | (qb > 0)) & f.alive & ~doubt
+        if single.any():
+            va = np.where(half, qa == 1, qa > 0)
+            vb = np.where(half, qb == 1, qb > 0)
+            zs = self._single_view(single, va, vb, cl[use_l], cr[use_r])
+            z = np.where(single[:, None], zs, z)
+            sigma = np.where(single, cfg.sigma_single, sigma)
+            mask = paired | (single & ~np.isnan(z[:, 0]))
+        f.update(z, sigma, mask)
+        lost = f.expire()
+
+        states = np.where(paired & clean, TRACKED, PREDICTED).astype(np.int8)
+        states[lost] = LOST
+        pos = f.x.copy() if cfg.smooth else np.where((states == TRACKED)[:, None], z, f.x)
+        conf = np.where(paired, np.minimum(qa, qb) * np.clip(1.2 - r / limit, 0.0, 1.0),
+                        np.where(mask, 0.3, 0.1))
+        if lost.any():
+            pos[lost] = np.nan
+            conf[lost] = 0.0
+        body = BodyPoints(index=left.index, timestamp=t, positions=pos, states=states,
+                          residuals=np.where(paired, r, np.nan))
+        raw = np.where(mask[:, None], z, np.nan)
+        return StereoResult(body=body, raw=raw, confidence=conf, swaps=tuple(swaps),
+                            relabelled=tuple(relabelled), events=events)
+
+    # --- label checks ----------------------------------------------------------------
+    def scores(self, X: np.ndarray, res: np.ndarray, head: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Scores (2 groups, 4 candidates) of the labellings of the hands and the feet.
+
+        Returns (total, residual term, continuity term, implausibility), each (2, 4); the
+        pair residuals of each candidate are ``res[_CAND_ROWS]``.
+        """
+        cfg = self.config
+        f = self.filter
+        pts = X[_CAND_ROWS]  # (2, 4, 2, 3)
+        rr = res[_CAND_ROWS]  # (2, 4, 2)
+        rs = np.minimum((rr * (1.0 / cfg.sigma_px)) ** 2, cfg.residual_cap).sum(-1)
+        rs = np.where(rs == rs, rs, 2 * cfg.residual_cap)  # NaN: a pair not triangulated
+        pred = f.x[_GROUP_PARTS]  # (2, 2, 3)
+        var = f.pxx[_GROUP_PARTS].mean(-1) + cfg.sigma_tracked**2  # (2, 2)
+        d2 = ((pts - pred[:, None]) ** 2).sum(-1) / var[:, None]  # (2, 4, 2)
+        alive = f.alive[_GROUP_PARTS][:, None]  # (2, 1, 2)
+        cont = np.where(alive & (d2 == d2), np.minimum(d2, cfg.continuity_cap), 0.0).sum(-1)
+        plaus = self.body.cost_groups(head, pts)
+        return rs + cont + plaus, rs, cont, plaus
+
+    def _check(self, X, res, head, checkable) -> list[tuple[int, bool]]:
+        """Per group: the labelling to adopt now (index into CANDIDATES) and whether it is
+        a relabelling by the second recovery system (the 3D tracks must then follow)."""
+        cfg = self.config
+        score, _, _, plaus = self.scores(X, res, head)
+        # Sequential evidence (CUSUM) for each alternative: one frame with an overwhelming
+        # advantage, or a steady advantage over a few frames, adopts it.
+        acc = np.maximum(0.0, self._evidence + (score[:, :1] - score) - cfg.evidence_drift)
+        acc[:, 0] = 0.0
+        acc[~checkable] = 0.0
+        self._evidence = acc
+        best = acc.argmax(axis=1)
+        out = [(0, False), (0, False)]
+        for gi in (0, 1):
+            if not checkable[gi]:
+                self._persist[gi] = [0, 0]
+                continue
+            if acc[gi, best[gi]] > cfg.swap_evidence:
+                acc[gi] = 0.0
+                self._persist[gi] = [0, 0]
+                out[gi] = (int(best[gi]), False)
+                continue
+            # Second system: the current labelling is implausible, another one plausible with
+            # acceptable residuals, for persist_frames frames in a row.
+            if plaus[gi, 0] <= cfg.implausible:
+                self._persist[gi] = [0, 0]
+                continue
+            rr = res[_CAND_ROWS[gi]]  # (4, 2)
+            good = (rr <= cfg.max_residual_px).all(axis=1) & (plaus[gi] < cfg.plausible)
+            good[0] = False
+            if not good.any():
+                self._persist[gi] = [0, 0]
+                continue
+            cand = np.flatnonzero(good)
+            alt = int(cand[np.argmin(plaus[gi, cand] + score[gi, cand])])
+            prev, count = self._persist[gi]
+            count = count + 1 if prev == alt else 1
+            if count >= cfg.persist_frames:
+                self._persist[gi] = [0, 0]
+                acc[gi] = 0.0
+                out[gi] = (alt, True)
+            else:
+                self._persist[gi] = [alt, count]
+        return out
+
+    def _single_view(self, single, va, vb, cl, cr) -> np.ndarray:
+        """For parts usable in one view: the point on that view's ray nearest the prediction.
+
+        ``va``/``vb``: which views may be used per part. When both may (a pair whose
+        residual is over the limit), the view whose ray passes nearer the prediction wins.
+        """
+        pred = self.filter.x
+        out = np.full((N_PARTS, 3), np.nan)
+        best_d = np.full(N_PARTS, np.inf)
+        for side, v, uv in ((0, va, cl), (1, vb, cr)):
+            m = single & v
+            if not m.any():
+                continue
+            o, d = self.calibration.ray(side, np.where(m[:, None], uv, 0.0))
+            s = np.sum((pred - o) * d, axis=1)
+            p = o + s[:, None] * d
+            dist = np.linalg.norm(p - pred, axis=1)
+            take = m & np.isfinite(dist) & (dist < best_d)
+            out[take] = p[take]
+            best_d[take] = dist[take]
+        return out
