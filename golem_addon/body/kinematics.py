@@ -67,8 +67,25 @@ def to_matrix(q: np.ndarray) -> np.ndarray:
 
 
 def from_matrix(m: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) to unit quaternions with w >= 0."""
+    """Rotation matrices (..., 3, 3) to unit quaternions with w >= 0.
+
+    Rotations of less than about 160 degrees (w > 0.17) take the direct formula from the
+    trace; the others Shepperd's method (the largest component first), so every rotation
+    is converted to full precision.
+    """
     m = np.asarray(m, dtype=np.float64)
+    t = 1.0 + m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]  # 4 w^2
+    s = 2.0 * np.sqrt(np.maximum(t, 0.12))  # 4 w where the direct formula is used
+    q = np.stack([0.25 * s, (m[..., 2, 1] - m[..., 1, 2]) / s,
+                  (m[..., 0, 2] - m[..., 2, 0]) / s, (m[..., 1, 0] - m[..., 0, 1]) / s], -1)
+    near_pi = t < 0.12
+    if np.any(near_pi):
+        q[near_pi] = _from_matrix_shepperd(m[near_pi])
+    return normalize(q)
+
+
+def _from_matrix_shepperd(m: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) to unit quaternions with w >= 0 (any angle)."""
     # Shepperd's method, vectorised: pick the largest of w, x, y, z per matrix.
     t = np.stack(
         [

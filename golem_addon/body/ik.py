@@ -1,0 +1,735 @@
+"""The paper's reduced body model and heuristic inverse kinematics (section 4.2). Pure numpy.
+
+Input: ``BodyPoints`` (centres of head, hands and feet, world metres). Output: ``Pose`` on
+the H-Anim LOA1 skeleton (``skeleton.py``), following the ``Pose`` convention in
+``tracking/types.py``. Solved in sequence, as the paper does, vectorised over frames:
+
+1. **Lost parts** are filled first, so that no NaN reaches the joints once a part has been
+   seen: a lost foot holds its last position (feet are planted far more often than not), a
+   lost head moves with the feet's centroid, a lost hand with the head (it keeps its place
+   relative to the body). A part never seen yet sits at its rest-pose offset from the body.
+2. **Heading** (rotation about the vertical). Only head, hands and feet are seen, so the
+   trunk's facing is not measured directly. What is observable is the left-right layout:
+   ``l_foot - r_foot`` and ``l_hand - r_hand`` point to the performer's left, plus or minus
+   the stride and the arm swing, which are fore-aft and (in walking) in anti-phase, so
+   their sum cancels much of both. Per frame the measured "left" is the weighted sum of the
+   unit foot vector and the unit hand vector; the hand vector is ignored when it disagrees
+   with the current heading by more than ``hand_gate`` (hands crossed, hand on the far
+   side) or the hands are close together. The measured heading is then low-passed with a
+   time constant ``heading_time_constant`` (temporal continuity; it also averages the
+   stride's oscillation), the feet alone being trusted more when the performer stands.
+3. **External DOFs** (whole-body translation and rotation, paper fig. 7). The humanoid root
+   lies on a vertical between the line through the feet centroid (the paper's rule: the
+   body's centroid is above the feet) and the line under the head (``root_under_head``
+   blends them, 0 = the paper's rule), at the rest distance from the head centre, so that
+   crouching lowers it and a head ahead of the feet leans the trunk. The trunk
+   (head-chest-abdomen, one rigid segment) is turned by the heading, then leaned by the
+   smallest rotation taking its rest root-to-head direction to the measured one: that is
+   the paper's "head gives the trunk's lean". Hips, shoulders and skullbase follow.
+4. **Limbs**: each arm and leg with the analytic two-bone method (``two_bone``): law of
+   cosines, the target clamped into reach (the residual is reported), the bend plane from a
+   pole: knees forward along the heading (slightly outward), elbows back, down and
+   outward, in the trunk's frame; a fallback pole (knees: up, elbows: outward) takes over
+   smoothly when the pole is nearly along the limb. The middle joint always bends towards
+   its pole, so knees and elbows never hyperextend. The end effectors are part centres, not
+   joints: the hand centre lies on the forearm's line, so the arm is solved to the hand
+   centre with the forearm lengthened by the hand offset and the wrist placed back on it;
+   the foot centre is turned into the ankle with the foot's orientation (next rule).
+5. **Rules** for the remaining H-Anim joints: the feet keep their soles flat and point
+   along the heading (a foot is seen as a point, its orientation is not observable);
+   the toes (metatarsophalangeal) and the wrists follow their foot and forearm; the head
+   (skullbase) keeps the trunk's orientation; sacroiliac and vl5 carry no extra rotation
+   (the rigid head-chest-abdomen segment of the paper's model).
+
+Degrees of freedom: 6 external, 3 at each hip and shoulder (two swing angles plus the
+twist the pole fixes), 1 at each knee and elbow (a hinge about the limb's rest bend axis):
+22, more than the paper's 17.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..tracking.types import FEET, HANDS, HEAD, L_FOOT, L_HAND, R_FOOT, R_HAND, BodyPoints, Pose
+from . import kinematics as kin
+from .ik_frame import FrameConstants, solve_frame
+from .skeleton import (
+    HAND_CENTRE_FROM_WRIST,
+    JOINT_INDEX,
+    N_JOINTS,
+    RATIOS,
+    Skeleton,
+    part_centres,
+)
+
+J = JOINT_INDEX
+UP = np.array([0.0, 0.0, 1.0])
+# Limbs in the order used by every (..., 4, ...) array: (upper, middle, end) joint names.
+LIMBS = (("l_shoulder", "l_elbow", "l_radiocarpal"), ("r_shoulder", "r_elbow", "r_radiocarpal"),
+         ("l_hip", "l_knee", "l_talocrural"), ("r_hip", "r_knee", "r_talocrural"))
+LIMB_NAMES = ("l_arm", "r_arm", "l_leg", "r_leg")
+ARMS, LEGS = (0, 1), (2, 3)
+# The rigid trunk: joints carried by the root's rotation.
+TRUNK = list(J[n] for n in ("sacroiliac", "l_hip", "r_hip", "vl5", "skullbase",
+                             "l_shoulder", "r_shoulder"))
+FOOT_JOINTS = ((J["l_talocrural"], J["l_metatarsophalangeal_2"]),
+               (J["r_talocrural"], J["r_metatarsophalangeal_2"]))
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """Tunable heuristics of the solver (defaults chosen with ``bench/bench_body.py``)."""
+
+    root_under_head: float = 0.5  # 0: root above the feet centroid (paper), 1: under the head
+    sway_time_constant: float = 0.4  # s: the head's offset from over the feet is low-passed
+    heading_cutoff: float = 1.5  # Hz, One-Euro min cut-off of the heading, standing
+    walking_cutoff: float = 0.6  # Hz, the same while walking (arm swing)
+    heading_beta: float = 2.0  # Hz per rad/s: the cut-off opens while turning
+    heading_rate_cutoff: float = 1.0  # Hz, low-pass of the heading's rate
+    heading_cue_scale: float = math.radians(30.0)  # Cauchy scale of cue disagreement
+    foot_heading_weight: float = 1.0  # weight of the unit l_foot - r_foot vector
+    hand_heading_weight: float = 1.0  # weight of the unit l_hand - r_hand vector
+    agreement_power: float = 2.0  # a cue counts by cos(disagreement) ** power
+    min_hand_spread: float = 0.15  # m: hands closer than this say nothing about heading
+    travel_heading_weight: float = 2.0  # weight of the travel direction (walking forwards)
+    heading_prior_weight: float = 0.5  # weight of the previous heading among the cues
+    walking_foot_discount: float = 0.7  # the feet's weight drops by this share when walking
+    feet_apart: float = 0.15  # x H: feet farther apart than this count less (striding)
+    travel_speed: float = 0.3  # m/s: travel counts from this speed, fully from twice it
+    # travel counts when it is within 60 (fully 45) degrees of the heading's fore-aft axis
+    travel_gate_cos: tuple[float, float] = (0.5, 0.7071)
+    velocity_time_constant: float = 0.3  # s, low-pass of the head's horizontal velocity
+    elbow_pole: tuple[float, float, float] = (0.6, 1.0, 0.4)  # back, down, outward (trunk)
+    knee_pole: tuple[float, float] = (1.0, 0.15)  # forward, outward (heading frame)
+    pole_fallback_below: float = 0.3  # |pole across the limb| below which the fallback blends
+    frame_rate: float = 30.0  # Hz, assumed when timestamps do not advance
+
+
+# --- small vectorised helpers (few numpy calls: a single frame must solve in microseconds) --
+
+_C1 = np.array([1, 2, 0])
+_C2 = np.array([2, 0, 1])
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.einsum("...i,...i->...", a, b)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return a[..., _C1] * b[..., _C2] - a[..., _C2] * b[..., _C1]
+
+
+def _unit(v: np.ndarray, eps: float = 1e-12) -> np.ndarray:
+    return v / np.maximum(np.sqrt(_dot(v, v)), eps)[..., None]
+
+
+def _yaw_matrices(theta: np.ndarray) -> np.ndarray:
+    c, s = np.cos(theta), np.sin(theta)
+    m = np.zeros(np.shape(theta) + (3, 3))
+    m[..., 0, 0] = c
+    m[..., 0, 1] = -s
+    m[..., 1, 0] = s
+    m[..., 1, 1] = c
+    m[..., 2, 2] = 1.0
+    return m
+
+
+def _frames(a: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) with columns a, n, a x n (a, n unit and orthogonal)."""
+    return np.stack([a, n, _cross(a, n)], axis=-1)
+
+
+def _alpha(cutoff: float, dt: float) -> float:
+    """Smoothing factor of a first-order low-pass of cut-off ``cutoff`` Hz over ``dt`` s."""
+    return 1.0 / (1.0 + 1.0 / (2.0 * math.pi * cutoff * dt))
+
+
+def _wrap(a):
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+# --- two-bone IK --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class TwoBone:
+    """Result of ``two_bone`` (arrays with the inputs' leading shape)."""
+
+    middle: np.ndarray  # (..., 3) middle joint (knee, elbow)
+    end: np.ndarray  # (..., 3) reached end point (the target when reachable)
+    residual: np.ndarray  # (...,) distance from the target to the reached end point
+    axis: np.ndarray  # (..., 3) unit bend axis: the limb flexes positively about it
+    flexion: np.ndarray  # (...,) radians, angle between the two bones' directions, >= 0
+
+
+def two_bone(root, target, l1, l2, pole, fallback_pole=None, *, fallback_below: float = 0.3,
+             margin: float = 1e-6) -> TwoBone:
+    """Analytic two-bone IK (law of cosines), vectorised over leading axes.
+
+    ``root`` (..., 3) is the fixed upper joint, ``target`` (..., 3) the end point wanted,
+    ``l1``/``l2`` the upper and lower bone lengths, ``pole`` (..., 3) the direction the
+    middle joint should move towards (knees forward, elbows back). The target's distance
+    is clamped into ``[|l1 - l2| + margin, l1 + l2 - margin]``; the residual says by how
+    much it was missed. Where the pole is nearly along root -> target (its unit component
+    across the limb below ``fallback_below``) it is blended smoothly with
+    ``fallback_pole`` (default: any direction across the limb). The middle joint always
+    lies on the pole's side, so the limb never bends the other way.
+    """
+    root = np.asarray(root, dtype=np.float64)
+    target = np.asarray(target, dtype=np.float64)
+    shape = np.broadcast_shapes(root.shape, target.shape, np.shape(pole))
+    l1 = np.broadcast_to(np.asarray(l1, dtype=np.float64), shape[:-1])
+    l2 = np.broadcast_to(np.asarray(l2, dtype=np.float64), shape[:-1])
+    pole = _unit(np.broadcast_to(np.asarray(pole, dtype=np.float64), shape))
+    fb = None if fallback_pole is None else _unit(
+        np.broadcast_to(np.asarray(fallback_pole, dtype=np.float64), shape))
+    return _two_bone(np.broadcast_to(root, shape), np.broadcast_to(target, shape), l1, l2,
+                     pole, fb, fallback_below, margin)
+
+
+def _two_bone(root, target, l1, l2, pole, fallback, fallback_below, margin) -> TwoBone:
+    """``two_bone`` on arrays already broadcast to one shape, ``pole`` unit."""
+    delta = target - root
+    dist = np.sqrt(_dot(delta, delta))
+    e = delta / np.maximum(dist, 1e-12)[..., None]
+    if np.any(dist < 1e-9):  # target on the root: reach straight down
+        e = np.where((dist < 1e-9)[..., None], -UP, e)
+    d = np.clip(dist, np.abs(l1 - l2) + margin, l1 + l2 - margin)
+    across = pole - _dot(pole, e)[..., None] * e
+    size = np.sqrt(_dot(across, across))
+    w = 1.0 - size / fallback_below
+    if np.any(w > 0.0):  # pole nearly along the limb: blend in the fallback
+        if fallback is None:
+            ref = np.where(np.abs(e[..., :1]) < 0.9, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+            fallback = _unit(_cross(e, ref))
+        w = np.clip(w, 0.0, 1.0)[..., None]
+        across = across + w * (fallback - _dot(fallback, e)[..., None] * e)
+        size = np.sqrt(_dot(across, across))
+        if np.any(size < 1e-9):
+            ref = np.where(np.abs(e[..., :1]) < 0.9, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+            across = np.where((size < 1e-9)[..., None], _cross(e, ref), across)
+            size = np.sqrt(_dot(across, across))
+    side = across / size[..., None]
+    cos_a = np.clip((l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d), -1.0, 1.0)
+    sin_a = np.sqrt(1.0 - cos_a * cos_a)
+    middle = root + l1[..., None] * (cos_a[..., None] * e + sin_a[..., None] * side)
+    cos_t = np.clip((l1 * l1 + l2 * l2 - d * d) / (2.0 * l1 * l2), -1.0, 1.0)
+    return TwoBone(middle=middle, end=root + d[..., None] * e, residual=np.abs(dist - d),
+                   axis=_cross(side, e), flexion=np.pi - np.arccos(cos_t))
+
+
+# --- the solver ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class TakeSolution:
+    """A whole take solved at once (arrays over T frames)."""
+
+    index: np.ndarray  # (T,) frame indices
+    timestamps: np.ndarray  # (T,)
+    root_translation: np.ndarray  # (T, 3)
+    rotations: np.ndarray  # (T, N_JOINTS, 4) local quaternions (w, x, y, z)
+    joints: np.ndarray  # (T, N_JOINTS, 3) world joint centres
+    heading: np.ndarray  # (T,) radians about +Z, 0 = facing -Y
+    residuals: np.ndarray  # (T, 4) m, unreached distance per limb (LIMB_NAMES order)
+
+    def __len__(self) -> int:
+        return len(self.timestamps)
+
+    def pose(self, i: int) -> Pose:
+        return Pose(index=int(self.index[i]), timestamp=float(self.timestamps[i]),
+                    root_translation=self.root_translation[i].copy(),
+                    rotations=self.rotations[i].copy(), joints=self.joints[i].copy())
+
+    def poses(self) -> list[Pose]:
+        return [self.pose(i) for i in range(len(self))]
+
+
+@dataclass
+class _Heading:
+    theta: float  # radians about +Z, 0 = facing -Y
+    velocity: tuple[float, float]  # low-passed horizontal velocity of the head, m/s
+    head: tuple[float, float]  # last head position (horizontal)
+    meas: float  # last raw heading measurement
+    rate: float = 0.0  # low-passed rate of the measurement, rad/s
+    sway: tuple[float, float] = (0.0, 0.0)  # low-passed head offset from over the feet, m
+
+
+@dataclass
+class _History:
+    heading: _Heading
+    parts: np.ndarray  # (5, 3) the last filled part positions
+    timestamp: float
+    pose: Pose | None = None
+
+
+class BodySolver:
+    """Heuristic IK from five part centres to a ``Pose`` on ``skeleton``.
+
+    Live: ``solve(points)`` once per frame (the solver remembers the previous frame; pass
+    ``previous`` to continue from another pose, ``reset()`` to start a new take). Offline:
+    ``solve_take(points)`` solves a whole take, vectorised. ``last_residuals`` holds the
+    unreached distance per limb (``LIMB_NAMES``) of the last ``solve``.
+    """
+
+    def __init__(self, skeleton: Skeleton, config: SolverConfig | None = None):
+        self.skeleton = skeleton
+        self.config = config or SolverConfig()
+        self._prepare()
+        self.reset()
+
+    def reset(self) -> None:
+        self._history: _History | None = None
+        self.last_residuals = np.zeros(4)
+
+    # -- rest-pose constants ----------------------------------------------------------------
+    def _prepare(self) -> None:
+        s, c = self.skeleton, self.config
+        rest, H = s.rest, s.height
+        centres = part_centres(rest, H)
+        self.rest_parts = centres
+        self.r0 = rest[J["humanoid_root"]].copy()
+        self.feet0 = centres[list(FEET)].mean(axis=0)
+        self._sway_rest = tuple(float(x) for x in (centres[HEAD] - self.feet0)[:2])
+        self.head_from_root = centres[HEAD] - self.r0  # rigid in the trunk
+        self.trunk_length = float(np.linalg.norm(self.head_from_root))
+        self.trunk_offsets_t = (rest[list(TRUNK)] - self.r0).T.copy()  # (3, 7)
+        idx = np.array([[J[a], J[b], J[e]] for a, b, e in LIMBS])
+        self.limb_idx = idx
+        upper = rest[idx[:, 1]] - rest[idx[:, 0]]
+        lower = rest[idx[:, 2]] - rest[idx[:, 1]]
+        self.l1 = np.linalg.norm(upper, axis=1)
+        self.l2 = np.linalg.norm(lower, axis=1)
+        hand = HAND_CENTRE_FROM_WRIST * RATIOS["hand"] * H
+        self.reach2 = self.l2 + np.array([hand, hand, 0.0, 0.0])  # arms reach the hand centre
+        self.wrist_share = (self.l2 / self.reach2)[:, None]
+        a0, b0 = upper / self.l1[:, None], lower / self.l2[:, None]
+        n0 = _unit(np.cross(a0, b0))  # the rest bend axis: knees +X, elbows -X
+        self.hinge_axis = n0
+        self.flex0 = np.arctan2(np.linalg.norm(np.cross(a0, b0), axis=1), np.sum(a0 * b0, 1))
+        self.upper_rest_t = np.swapaxes(_frames(a0, n0), -1, -2)  # (4, 3, 3) F(a0, n0)^T
+        self.shank_rest = _frames(b0[2:], n0[2:])  # (2, 3, 3) F(b0, n0) of the shanks
+        # Vectors turned by the heading alone (columns): root from the feet centroid, head
+        # from the root, ankles from the foot centres, toes from the ankles, knee poles.
+        fwd, kout = c.knee_pole
+        knee = _unit(np.array([[kout, -fwd, 0.0], [-kout, -fwd, 0.0]]))
+        ankles = [rest[a] - centres[f] for (a, _), f in zip(FOOT_JOINTS, FEET, strict=True)]
+        toes = [rest[m] - rest[a] for a, m in FOOT_JOINTS]
+        self.yaw_vectors = np.stack([self.r0 - self.feet0, self.head_from_root, *ankles, *toes,
+                                     *knee], axis=1)  # (3, 8)
+        # Elbow poles and fallbacks (columns) in the trunk's frame (forward -Y, left +X).
+        back, down, out = c.elbow_pole
+        elbow = _unit(np.array([[out, back, -down], [-out, back, -down]]))
+        self.trunk_vectors = np.concatenate([elbow, [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]]]).T
+        self.knee_fallback = np.broadcast_to(UP, (2, 3))
+        self.upper_idx = idx[:, 0]
+        self.middle_idx = idx[:, 1]
+        self.end_idx = idx[:, 2]
+        self.ankle_idx = idx[2:, 2]
+        self.mtp_idx = np.array([m for _, m in FOOT_JOINTS])
+        self.shoulder_hip = np.array([TRUNK.index(J[n]) for n in
+                                      ("l_shoulder", "r_shoulder", "l_hip", "r_hip")])
+
+        def vecs(a):
+            return tuple(tuple(float(x) for x in v) for v in np.asarray(a))
+
+        def mats(a):
+            return tuple(tuple(float(x) for x in m.ravel()) for m in np.asarray(a))
+
+        self._frame_constants = FrameConstants(
+            root_under_head=float(c.root_under_head), trunk_length=self.trunk_length,
+            pole_fallback_below=float(c.pole_fallback_below),
+            yaw_vectors=vecs(self.yaw_vectors.T), trunk_offsets=vecs(self.trunk_offsets_t.T),
+            trunk_vectors=vecs(self.trunk_vectors.T),
+            shoulder_hip=tuple(int(i) for i in self.shoulder_hip),
+            l1=tuple(map(float, self.l1)), reach2=tuple(map(float, self.reach2)),
+            l2=tuple(map(float, self.l2)), wrist_share=tuple(map(float, self.wrist_share[:, 0])),
+            flex0=tuple(map(float, self.flex0)), hinge_axis=vecs(self.hinge_axis),
+            upper_rest_t=mats(self.upper_rest_t), shank_rest=mats(self.shank_rest),
+            trunk_idx=tuple(TRUNK), upper_idx=tuple(map(int, self.upper_idx)),
+            middle_idx=tuple(map(int, self.middle_idx)), end_idx=tuple(map(int, self.end_idx)),
+            ankle_idx=tuple(map(int, self.ankle_idx)), mtp_idx=tuple(map(int, self.mtp_idx)))
+
+    # -- public API ---------------------------------------------------------------------------
+    def solve(self, points: BodyPoints, previous: Pose | None = None) -> Pose:
+        """The pose for one frame, continuing from ``previous`` (default: the last solve)."""
+        hist = self._history
+        if previous is not None and (hist is None or hist.pose is not previous):
+            head = part_centres(previous.joints, self.skeleton.height)[HEAD, :2]
+            theta = pose_heading(previous)
+            hist = _History(heading=_Heading(theta, (0.0, 0.0), (float(head[0]), float(head[1])),
+                                             theta),
+                            parts=part_centres(previous.joints, self.skeleton.height),
+                            timestamp=float(previous.timestamp), pose=previous)
+        positions = np.asarray(points.positions, dtype=np.float64).reshape(1, 5, 3)
+        t = float(points.timestamp)
+        if hist is None:
+            filled = self._fill_first(positions[0])
+            heading = None
+            dt = 1.0 / self.config.frame_rate
+        else:
+            filled = self._fill_from(positions[0], hist.parts)
+            heading = hist.heading
+            dt = t - hist.timestamp
+            if not dt > 0:
+                dt = 1.0 / self.config.frame_rate
+        heading = self._sway_step(self._heading_step(heading, filled, dt), heading, filled, dt)
+        root, rotations, joints, residuals = solve_frame(self._frame_constants, filled,
+                                                         heading.theta, heading.sway)
+        pose = Pose(index=int(points.index), timestamp=t, root_translation=root,
+                    rotations=rotations, joints=joints)
+        self.last_residuals = residuals
+        self._history = _History(heading=heading, parts=filled, timestamp=t, pose=pose)
+        return pose
+
+    def solve_take(self, points: Sequence[BodyPoints] | None = None, *,
+                   positions: np.ndarray | None = None,
+                   timestamps: np.ndarray | None = None) -> TakeSolution:
+        """Solve a whole take: ``BodyPoints`` or arrays (T, 5, 3) positions, (T,) seconds.
+
+        Independent of the solver's live state (``solve``); the same heuristics.
+        """
+        if points is not None:
+            positions = np.array([p.positions for p in points], dtype=np.float64)
+            timestamps = np.array([p.timestamp for p in points], dtype=np.float64)
+            index = np.array([p.index for p in points], dtype=np.int64)
+        else:
+            positions = np.asarray(positions, dtype=np.float64)
+            if timestamps is None:
+                timestamps = np.arange(len(positions)) / self.config.frame_rate
+            timestamps = np.asarray(timestamps, dtype=np.float64)
+            index = np.arange(len(positions))
+        n = len(positions)
+        if n == 0:
+            empty = np.zeros((0,))
+            return TakeSolution(index=index, timestamps=empty, root_translation=np.zeros((0, 3)),
+                                rotations=np.zeros((0, N_JOINTS, 4)),
+                                joints=np.zeros((0, N_JOINTS, 3)), heading=empty,
+                                residuals=np.zeros((0, 4)))
+        filled = self._fill_take(positions)
+        dts = np.diff(timestamps, prepend=timestamps[0])
+        dts = np.where(dts > 0, dts, 1.0 / self.config.frame_rate)
+        theta = np.empty(n)
+        sway = np.empty((n, 2))
+        heading = None
+        for i in range(n):
+            heading = self._sway_step(self._heading_step(heading, filled[i], dts[i]), heading,
+                                      filled[i], dts[i])
+            theta[i] = heading.theta
+            sway[i] = heading.sway
+        root, rot, joints, res = self._solve_arrays(filled, theta, sway)
+        return TakeSolution(index=index, timestamps=timestamps, root_translation=root,
+                            rotations=rot, joints=joints, heading=theta, residuals=res)
+
+    # -- lost parts -------------------------------------------------------------------------
+    def _anchor_offsets(self, theta: float) -> np.ndarray:
+        """Rest offsets of each part from its anchor, turned to heading ``theta``."""
+        rz = _yaw_matrices(np.asarray(theta))
+        rp = self.rest_parts
+        off = np.empty((5, 3))
+        off[HEAD] = rp[HEAD] - self.feet0
+        off[L_HAND], off[R_HAND] = rp[L_HAND] - rp[HEAD], rp[R_HAND] - rp[HEAD]
+        off[L_FOOT], off[R_FOOT] = rp[L_FOOT] - rp[R_FOOT], rp[R_FOOT] - rp[L_FOOT]
+        return off @ rz.T
+
+    def _fill_first(self, p: np.ndarray) -> np.ndarray:
+        """Parts never seen: at their rest offsets from the seen ones (facing -Y)."""
+        p = p.copy()
+        lost = np.isnan(p).any(axis=1)
+        if not lost.any():
+            return p
+        if lost.all():
+            return self.rest_parts.copy()
+        theta = 0.0
+        if not lost[L_FOOT] and not lost[R_FOOT]:
+            v = p[L_FOOT] - p[R_FOOT]
+            theta = math.atan2(v[1], v[0])
+        off = self._anchor_offsets(theta)
+        for f, other in ((L_FOOT, R_FOOT), (R_FOOT, L_FOOT)):
+            if lost[f] and not lost[other]:
+                p[f] = p[other] + off[f]
+        if lost[L_FOOT] and lost[R_FOOT]:  # from the head (or a hand) downwards
+            top = p[HEAD] if not lost[HEAD] else (
+                p[next(h for h in HANDS if not lost[h])] - off[next(h for h in HANDS
+                                                                   if not lost[h])])
+            base = top - off[HEAD]
+            p[L_FOOT] = base + 0.5 * off[L_FOOT]
+            p[R_FOOT] = base + 0.5 * off[R_FOOT]
+        if lost[HEAD]:
+            p[HEAD] = p[list(FEET)].mean(axis=0) + off[HEAD]
+        for h in HANDS:
+            if lost[h]:
+                p[h] = p[HEAD] + off[h]
+        return p
+
+    @staticmethod
+    def _fill_from(p: np.ndarray, prev: np.ndarray) -> np.ndarray:
+        """Lost parts from the previous frame: feet hold, head follows the feet, hands the
+        head (the order matters: each anchor is filled before it is used)."""
+        lost = np.isnan(p).any(axis=1)
+        if not lost.any():
+            return p.copy()
+        p = p.copy()
+        for f in FEET:
+            if lost[f]:
+                p[f] = prev[f]
+        if lost[HEAD]:
+            p[HEAD] = prev[HEAD] + p[list(FEET)].mean(axis=0) - prev[list(FEET)].mean(axis=0)
+        for h in HANDS:
+            if lost[h]:
+                p[h] = prev[h] + p[HEAD] - prev[HEAD]
+        return p
+
+    def _fill_take(self, positions: np.ndarray) -> np.ndarray:
+        """``_fill_from`` over a whole take, vectorised (telescoped anchor displacements)."""
+        p = positions.copy()
+        lost = np.isnan(p).any(axis=2)
+        if not lost.any():
+            return p
+        n = len(p)
+        first = int(np.argmax(~lost.all(axis=1))) if (~lost).any() else n
+        if first == n:
+            return np.broadcast_to(self.rest_parts, p.shape).copy()
+        p[first] = self._fill_first(p[first])
+        lost[first] = False
+        frames = np.arange(n)
+
+        def last_seen(part: int) -> np.ndarray:
+            seen = np.where(~lost[:, part], frames, 0)
+            return np.maximum.accumulate(seen)
+
+        for f in FEET:
+            k = last_seen(f)
+            p[:, f] = p[k, f]
+        feet = p[:, list(FEET)].mean(axis=1)
+        k = last_seen(HEAD)
+        p[:, HEAD] = p[k, HEAD] + feet - feet[k]
+        for h in HANDS:
+            k = last_seen(h)
+            p[:, h] = p[k, h] + p[:, HEAD] - p[k, HEAD]
+        p[:first] = p[first]
+        return p
+
+    # -- heading ------------------------------------------------------------------------------
+    def _heading_step(self, state: _Heading | None, p: np.ndarray, dt: float) -> _Heading:
+        """The heading for one frame from the parts' layout, the travel and the history.
+
+        Cues, each a unit "left" direction on the floor with a weight:
+
+        * the feet's layout ``l_foot - r_foot``, weighted by its agreement with the current
+          heading and by how close together the feet are (a stride swings it by up to 90
+          degrees, while feet side by side are exactly lateral);
+        * the hands' layout ``l_hand - r_hand`` when both hands hang low and apart (a raised
+          or crossed hand says nothing about the shoulders' line);
+        * while walking, the travel direction of the head (people walk forwards, or
+          backwards; travel across the heading, a side step, is ignored);
+        * the previous heading itself (temporal continuity).
+
+        The measurement is their robust circular mean (Cauchy weights, scale
+        ``heading_cue_scale``), started from the candidate of least robust cost so that
+        cues that agree with each other win over a stale heading; it is then low-passed with
+        a time constant that is short when standing (hands and feet are then exact) and
+        longer when walking (arm swing).
+        """
+        c = self.config
+        hx, hy, hz = float(p[HEAD, 0]), float(p[HEAD, 1]), float(p[HEAD, 2])
+        fx, fy = float(p[L_FOOT, 0] - p[R_FOOT, 0]), float(p[L_FOOT, 1] - p[R_FOOT, 1])
+        gx, gy = float(p[L_HAND, 0] - p[R_HAND, 0]), float(p[L_HAND, 1] - p[R_HAND, 1])
+        nf, ng = math.hypot(fx, fy), math.hypot(gx, gy)
+        H = self.skeleton.height
+        cues: list[tuple[float, float, float]] = []  # (x, y, weight) of unit left vectors
+        low = min(float(hz - p[L_HAND, 2]), float(hz - p[R_HAND, 2])) / H
+        hand_w = c.hand_heading_weight * min(max((low - 0.25) / 0.15, 0.0), 1.0)
+        if hand_w > 0.0 and ng > c.min_hand_spread:
+            cues.append((gx / ng, gy / ng, hand_w))
+        vx = vy = walking = 0.0
+        if state is not None:
+            # Travel: the head's horizontal velocity, low-passed (it sways with the steps).
+            a_v = dt / (c.velocity_time_constant + dt)
+            vx, vy = state.velocity
+            vx += a_v * ((hx - state.head[0]) / dt - vx)
+            vy += a_v * ((hy - state.head[1]) / dt - vy)
+            speed = math.hypot(vx, vy)
+            walking = min(max((speed - c.travel_speed) / c.travel_speed, 0.0), 1.0)
+            px, py = math.cos(state.theta), math.sin(state.theta)
+            if walking > 0.0:
+                sx, sy = -vy / speed, vx / speed  # the travel direction turned to the left
+                # Forwards or backwards along the heading or the hands' layout; travel
+                # across both (a side step) does not count.
+                along = max(abs(sx * px + sy * py),
+                            abs(sx * gx + sy * gy) / ng if hand_w > 0.0 and ng > 1e-6 else 0.0)
+                gate = min(max((along - c.travel_gate_cos[0])
+                               / (c.travel_gate_cos[1] - c.travel_gate_cos[0]), 0.0), 1.0)
+                k = math.copysign(1.0, sx * px + sy * py)
+                if gate > 0.0:
+                    cues.append((k * sx, k * sy, c.travel_heading_weight * walking * gate))
+            cues.append((px, py, c.heading_prior_weight))
+        if nf > 1e-6:
+            spread = max(nf / H - c.feet_apart, 0.0) / c.feet_apart
+            foot_w = c.foot_heading_weight / (1.0 + spread * spread)
+            foot_w *= 1.0 - c.walking_foot_discount * walking
+            if state is not None:
+                agree = (fx * px + fy * py) / nf
+                foot_w *= max(agree, 0.0) ** c.agreement_power
+            cues.append((fx / nf, fy / nf, foot_w))
+        if not cues:
+            theta = 0.0 if state is None else state.theta
+            return _Heading(theta=theta, velocity=(vx, vy), head=(hx, hy), meas=theta)
+        scale = 1.0 / c.heading_cue_scale ** 2
+
+        def cost(mx: float, my: float) -> float:
+            total = 0.0
+            for x, y, w in cues:
+                r = math.atan2(mx * y - my * x, mx * x + my * y)
+                total += w * math.log1p(r * r * scale)
+            return total
+
+        mx, my, _ = min(cues, key=lambda q: cost(q[0], q[1]))
+        for _ in range(3):  # iteratively reweighted circular mean
+            sx = sy = 0.0
+            for x, y, w in cues:
+                r = math.atan2(mx * y - my * x, mx * x + my * y)
+                w = w / (1.0 + r * r * scale)
+                sx += w * x
+                sy += w * y
+            n = math.hypot(sx, sy)
+            if n < 1e-12:
+                break
+            mx, my = sx / n, sy / n
+        meas = math.atan2(my, mx)
+        if state is None:
+            return _Heading(theta=meas, velocity=(vx, vy), head=(hx, hy), meas=meas)
+        # One-Euro on the heading: smooth when it holds still, little lag when it turns.
+        rate = state.rate + _alpha(c.heading_rate_cutoff, dt) * (
+            _wrap(meas - state.meas) / dt - state.rate)
+        cutoff = (c.heading_cutoff + walking * (c.walking_cutoff - c.heading_cutoff)
+                  + c.heading_beta * abs(rate))
+        theta = float(_wrap(state.theta + _alpha(cutoff, dt) * _wrap(meas - state.theta)))
+        return _Heading(theta=theta, velocity=(vx, vy), head=(hx, hy), meas=meas, rate=rate)
+
+    def _sway_step(self, state: _Heading, previous: _Heading | None, p: np.ndarray,
+                   dt: float) -> _Heading:
+        """Low-pass the head's horizontal offset from its rest place over the feet.
+
+        The root is placed from it (``_solve_arrays``): a stride swings the feet's centroid
+        back and forth under a steady trunk, which the low-pass removes, while a slow lean
+        (bending to pick something up) passes.
+        """
+        c, s = math.cos(state.theta), math.sin(state.theta)
+        v = self._sway_rest  # rest head minus rest feet centroid, horizontal
+        dx = float(p[HEAD, 0] - 0.5 * (p[L_FOOT, 0] + p[R_FOOT, 0])) - (c * v[0] - s * v[1])
+        dy = float(p[HEAD, 1] - 0.5 * (p[L_FOOT, 1] + p[R_FOOT, 1])) - (s * v[0] + c * v[1])
+        if previous is None:
+            state.sway = (dx, dy)
+        else:
+            a = dt / (self.config.sway_time_constant + dt)
+            sx, sy = previous.sway
+            state.sway = (sx + a * (dx - sx), sy + a * (dy - sy))
+        return state
+
+    # -- the per-frame geometry, vectorised over frames -------------------------------------
+    def _solve_arrays(self, p: np.ndarray, theta: np.ndarray, sway: np.ndarray):
+        """Root (T, 3), rotations (T, 18, 4), joints (T, 18, 3), residuals (T, 4).
+
+        ``theta`` (T,) the headings, ``sway`` (T, 2) the low-passed head offsets.
+        """
+        c = self.config
+        n = len(p)
+        rz = _yaw_matrices(theta)  # (T, 3, 3): the heading
+        yv = np.swapaxes(rz @ self.yaw_vectors, 1, 2)  # (T, 8, 3)
+        head = p[:, HEAD]
+        # 1. root: under the head, less the share (1 - root_under_head) of the head's steady
+        #    offset from over the feet, at the trunk's length from the head.
+        root = head - yv[:, 1]
+        root[:, :2] -= (1.0 - c.root_under_head) * sway
+        off = head[:, :2] - root[:, :2]
+        rho2 = off[:, 0] ** 2 + off[:, 1] ** 2
+        lim2 = (0.95 * self.trunk_length) ** 2
+        if np.any(rho2 > lim2):  # the head beyond the trunk's length: pull the root under
+            k = np.sqrt(np.minimum(lim2 / np.maximum(rho2, 1e-12), 1.0))[:, None]
+            root[:, :2] = head[:, :2] - k * off
+            rho2 = np.minimum(rho2, lim2)
+        root[:, 2] = head[:, 2] - np.sqrt(self.trunk_length ** 2 - rho2)
+        # 2. trunk: the heading, then the lean taking the rest root->head onto the measured.
+        a = yv[:, 1] / self.trunk_length
+        b = (head - root) / self.trunk_length
+        k = _cross(a, b)
+        cos = _dot(a, b)
+        lean = k[:, :, None] * (k[:, None, :] / (1.0 + cos)[:, None, None])
+        lean[:, 0, 0] += cos
+        lean[:, 1, 1] += cos
+        lean[:, 2, 2] += cos
+        lean[:, 0, 1] -= k[:, 2]
+        lean[:, 1, 0] += k[:, 2]
+        lean[:, 0, 2] += k[:, 1]
+        lean[:, 2, 0] -= k[:, 1]
+        lean[:, 1, 2] -= k[:, 0]
+        lean[:, 2, 1] += k[:, 0]
+        r_trunk = lean @ rz
+        trunk = root[:, None] + np.swapaxes(r_trunk @ self.trunk_offsets_t, 1, 2)  # (T, 7, 3)
+        tv = np.swapaxes(r_trunk @ self.trunk_vectors, 1, 2)  # (T, 4, 3) elbow poles
+        # q_root = q_lean * q_yaw, the lean as the half-way quaternion (1 + a.b, a x b).
+        ql = np.concatenate([(1.0 + cos)[:, None], k], axis=1)
+        ql /= np.sqrt(_dot(ql, ql))[:, None]
+        ch, sh = np.cos(0.5 * theta), np.sin(0.5 * theta)
+        q_root = np.stack([ql[:, 0] * ch - ql[:, 3] * sh, ql[:, 1] * ch + ql[:, 2] * sh,
+                           ql[:, 2] * ch - ql[:, 1] * sh, ql[:, 3] * ch + ql[:, 0] * sh], -1)
+        # 3. feet flat along the heading: the ankles from the foot centres.
+        ankles = p[:, 3:5] + yv[:, 2:4]
+        # 4. the four limbs at once: arms to the hand centres, legs to the ankles.
+        upper = trunk[:, self.shoulder_hip]
+        target = np.concatenate([p[:, 1:3], ankles], axis=1)
+        pole = np.concatenate([tv[:, :2], yv[:, 6:8]], axis=1)
+        fallback = np.concatenate([tv[:, 2:], np.broadcast_to(self.knee_fallback, (n, 2, 3))],
+                                  axis=1)
+        tb = _two_bone(upper, target, np.broadcast_to(self.l1, (n, 4)),
+                       np.broadcast_to(self.reach2, (n, 4)), pole, fallback,
+                       c.pole_fallback_below, 1e-6)
+        mid = tb.middle
+        ends = mid + (tb.end - mid) * self.wrist_share  # wrists short of the hand centres
+        # 5. rotations. Upper limbs: frames (bone, bend axis) in the trunk's rest frame.
+        dirs = np.concatenate([(mid - upper) / self.l1[:, None], tb.axis], axis=1)  # (T, 8, 3)
+        loc = np.swapaxes(np.swapaxes(r_trunk, 1, 2) @ np.swapaxes(dirs, 1, 2), 1, 2)
+        m_upper = _frames(loc[:, :4], loc[:, 4:]) @ self.upper_rest_t  # (T, 4, 3, 3)
+        # Ankles: the foot (heading) in the shank's frame.
+        shank = (tb.end[:, 2:] - mid[:, 2:]) / self.l2[2:, None]
+        sv = np.concatenate([shank, tb.axis[:, 2:]], axis=1)  # (T, 4, 3)
+        sv = np.swapaxes(np.swapaxes(rz, 1, 2) @ np.swapaxes(sv, 1, 2), 1, 2)
+        m_ankle = self.shank_rest @ np.swapaxes(_frames(sv[:, :2], sv[:, 2:]), -1, -2)
+        q = kin.from_matrix(np.concatenate([m_upper, m_ankle], axis=1))  # (T, 6, 4)
+        # Knees and elbows: hinges about their rest bend axes.
+        half = 0.5 * (tb.flexion - self.flex0)
+        hinge = np.concatenate([np.cos(half)[..., None],
+                                np.sin(half)[..., None] * self.hinge_axis], axis=-1)
+        rotations = np.empty((n, N_JOINTS, 4))
+        rotations[:] = kin.IDENTITY
+        rotations[:, 0] = q_root
+        rotations[:, self.upper_idx] = q[:, :4]
+        rotations[:, self.middle_idx] = hinge
+        rotations[:, self.ankle_idx] = q[:, 4:]
+        joints = np.empty((n, N_JOINTS, 3))
+        joints[:, 0] = root
+        joints[:, TRUNK] = trunk
+        joints[:, self.middle_idx] = mid
+        joints[:, self.end_idx] = ends
+        joints[:, self.mtp_idx] = ends[:, 2:] + yv[:, 4:6]
+        return root, rotations, joints, tb.residual
+
+
+def pose_heading(pose: Pose) -> float:
+    """The heading (radians about +Z, 0 = facing -Y) of a pose, from its joints."""
+    return float(heading_of_joints(pose.joints))
+
+
+def heading_of_joints(joints: np.ndarray) -> np.ndarray:
+    """Headings (...,) of joint sets (..., 18, 3): the facing of hips and shoulders.
+
+    The body's left is the sum of the hip and shoulder left-right vectors, projected on the
+    floor; the heading is its angle from +X (so 0 faces -Y, pi/2 faces +X).
+    """
+    joints = np.asarray(joints, dtype=np.float64)
+    left = (joints[..., J["l_hip"], :] - joints[..., J["r_hip"], :]
+            + joints[..., J["l_shoulder"], :] - joints[..., J["r_shoulder"], :])
+    return np.arctan2(left[..., 1], left[..., 0])

@@ -1,0 +1,224 @@
+"""The IK geometry of one frame in plain Python floats (live use). Pure, no numpy in the loop.
+
+``BodySolver._solve_arrays`` (``ik.py``) is the reference: the same steps, vectorised over
+the frames of a take. For a single frame numpy's per-call overhead (about a microsecond a
+call, a few hundred calls) would dominate, so the live path runs this transcription on
+tuples instead; ``tests/test_ik.py`` checks the two agree to 1e-9 on studio and random
+frames. Keep them in step: change both or neither.
+
+Vectors are 3-tuples, matrices 9-tuples in row-major order, quaternions (w, x, y, z).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .skeleton import N_JOINTS
+
+
+def _add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+def _sub(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def _scale(a, k):
+    return (a[0] * k, a[1] * k, a[2] * k)
+
+
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _mv(m, v):
+    return (m[0] * v[0] + m[1] * v[1] + m[2] * v[2], m[3] * v[0] + m[4] * v[1] + m[5] * v[2],
+            m[6] * v[0] + m[7] * v[1] + m[8] * v[2])
+
+
+def _mtv(m, v):
+    """Transpose(m) @ v."""
+    return (m[0] * v[0] + m[3] * v[1] + m[6] * v[2], m[1] * v[0] + m[4] * v[1] + m[7] * v[2],
+            m[2] * v[0] + m[5] * v[1] + m[8] * v[2])
+
+
+def _mm(a, b):
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = a
+    b0, b1, b2, b3, b4, b5, b6, b7, b8 = b
+    return (a0 * b0 + a1 * b3 + a2 * b6, a0 * b1 + a1 * b4 + a2 * b7, a0 * b2 + a1 * b5 + a2 * b8,
+            a3 * b0 + a4 * b3 + a5 * b6, a3 * b1 + a4 * b4 + a5 * b7, a3 * b2 + a4 * b5 + a5 * b8,
+            a6 * b0 + a7 * b3 + a8 * b6, a6 * b1 + a7 * b4 + a8 * b7, a6 * b2 + a7 * b5 + a8 * b8)
+
+
+def _frame(a, n):
+    """Matrix with columns a, n, a x n."""
+    c = _cross(a, n)
+    return (a[0], n[0], c[0], a[1], n[1], c[1], a[2], n[2], c[2])
+
+
+def _frame_t(a, n):
+    """Transpose of ``_frame(a, n)``: rows a, n, a x n."""
+    return (*a, *n, *_cross(a, n))
+
+
+def _quat(m):
+    """Rotation matrix to a unit quaternion with w >= 0, as ``kinematics.from_matrix``."""
+    t = 1.0 + m[0] + m[4] + m[8]
+    if t >= 0.12:
+        s = 2.0 * math.sqrt(t)
+        q = (0.25 * s, (m[7] - m[5]) / s, (m[2] - m[6]) / s, (m[3] - m[1]) / s)
+    else:
+        cands = (t, 1.0 + m[0] - m[4] - m[8], 1.0 - m[0] + m[4] - m[8],
+                 1.0 - m[0] - m[4] + m[8])
+        k = max(range(4), key=cands.__getitem__)
+        s = 2.0 * math.sqrt(max(cands[k], 1e-300))
+        d21, d02, d10 = m[7] - m[5], m[2] - m[6], m[3] - m[1]
+        s01, s02, s12 = m[1] + m[3], m[2] + m[6], m[5] + m[7]
+        q = ((s / 4, d21 / s, d02 / s, d10 / s), (d21 / s, s / 4, s01 / s, s02 / s),
+             (d02 / s, s01 / s, s / 4, s12 / s), (d10 / s, s02 / s, s12 / s, s / 4))[k]
+        if q[0] < 0:
+            q = (-q[0], -q[1], -q[2], -q[3])
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
+
+
+def _perpendicular(e):
+    ref = (1.0, 0.0, 0.0) if abs(e[0]) < 0.9 else (0.0, 1.0, 0.0)
+    return _cross(e, ref)
+
+
+def two_bone(root, target, l1, l2, pole, fallback, fallback_below, margin=1e-6):
+    """``ik._two_bone`` for one limb: (middle, end, residual, axis, flexion)."""
+    delta = _sub(target, root)
+    dist = math.sqrt(_dot(delta, delta))
+    e = (0.0, 0.0, -1.0) if dist < 1e-9 else _scale(delta, 1.0 / max(dist, 1e-12))
+    d = min(max(dist, abs(l1 - l2) + margin), l1 + l2 - margin)
+    across = _sub(pole, _scale(e, _dot(pole, e)))
+    size = math.sqrt(_dot(across, across))
+    w = 1.0 - size / fallback_below
+    if w > 0.0:
+        w = min(w, 1.0)
+        across = _add(across, _scale(_sub(fallback, _scale(e, _dot(fallback, e))), w))
+        size = math.sqrt(_dot(across, across))
+        if size < 1e-9:
+            across = _perpendicular(e)
+            size = math.sqrt(_dot(across, across))
+    side = _scale(across, 1.0 / size)
+    cos_a = min(max((l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d), -1.0), 1.0)
+    sin_a = math.sqrt(1.0 - cos_a * cos_a)
+    middle = _add(root, _scale(_add(_scale(e, cos_a), _scale(side, sin_a)), l1))
+    cos_t = min(max((l1 * l1 + l2 * l2 - d * d) / (2.0 * l1 * l2), -1.0), 1.0)
+    return (middle, _add(root, _scale(e, d)), abs(dist - d), _cross(side, e),
+            math.pi - math.acos(cos_t))
+
+
+@dataclass(frozen=True)
+class FrameConstants:
+    """The solver's rest-pose constants as tuples (built by ``BodySolver``)."""
+
+    root_under_head: float
+    trunk_length: float
+    pole_fallback_below: float
+    yaw_vectors: tuple  # 8 vectors (see BodySolver._prepare)
+    trunk_offsets: tuple  # 7 vectors, TRUNK order
+    trunk_vectors: tuple  # 4 vectors: elbow poles l, r, elbow fallbacks l, r
+    shoulder_hip: tuple  # 4 indices into the trunk joints
+    l1: tuple
+    reach2: tuple
+    l2: tuple
+    wrist_share: tuple
+    flex0: tuple
+    hinge_axis: tuple  # 4 vectors
+    upper_rest_t: tuple  # 4 matrices
+    shank_rest: tuple  # 2 matrices
+    trunk_idx: tuple
+    upper_idx: tuple
+    middle_idx: tuple
+    end_idx: tuple
+    ankle_idx: tuple
+    mtp_idx: tuple
+
+
+def solve_frame(k: FrameConstants, p: np.ndarray, theta: float, sway: tuple[float, float]):
+    """One frame: root (3,), rotations (18, 4), joints (18, 3), residuals (4,) arrays."""
+    head, lh, rh, lf, rf = (tuple(v) for v in p.tolist())
+    c, s = math.cos(theta), math.sin(theta)
+    yv = [(c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]) for v in k.yaw_vectors]
+    rz = (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
+    # 1. root
+    w = 1.0 - k.root_under_head
+    rx = head[0] - yv[1][0] - w * sway[0]
+    ry = head[1] - yv[1][1] - w * sway[1]
+    ox, oy = head[0] - rx, head[1] - ry
+    rho2 = ox * ox + oy * oy
+    lim2 = (0.95 * k.trunk_length) ** 2
+    if rho2 > lim2:
+        f = math.sqrt(min(lim2 / max(rho2, 1e-12), 1.0))
+        rx, ry = head[0] - f * ox, head[1] - f * oy
+        rho2 = lim2
+    root = (rx, ry, head[2] - math.sqrt(k.trunk_length ** 2 - rho2))
+    # 2. trunk
+    L = k.trunk_length
+    a = _scale(yv[1], 1.0 / L)
+    b = _scale(_sub(head, root), 1.0 / L)
+    kx, ky, kz = _cross(a, b)
+    cos = _dot(a, b)
+    f = 1.0 / (1.0 + cos)
+    lean = (kx * kx * f + cos, kx * ky * f - kz, kx * kz * f + ky,
+            ky * kx * f + kz, ky * ky * f + cos, ky * kz * f - kx,
+            kz * kx * f - ky, kz * ky * f + kx, kz * kz * f + cos)
+    rt = _mm(lean, rz)
+    trunk = [_add(root, _mv(rt, v)) for v in k.trunk_offsets]
+    tv = [_mv(rt, v) for v in k.trunk_vectors]
+    qw, qx, qy, qz = 1.0 + cos, kx, ky, kz
+    qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    qw, qx, qy, qz = qw / qn, qx / qn, qy / qn, qz / qn
+    ch, sh = math.cos(0.5 * theta), math.sin(0.5 * theta)
+    q_root = (qw * ch - qz * sh, qx * ch + qy * sh, qy * ch - qx * sh, qz * ch + qw * sh)
+    # 3. feet, 4. limbs
+    ankles = (_add(lf, yv[2]), _add(rf, yv[3]))
+    targets = (lh, rh, ankles[0], ankles[1])
+    poles = (tv[0], tv[1], yv[6], yv[7])
+    fallbacks = (tv[2], tv[3], (0.0, 0.0, 1.0), (0.0, 0.0, 1.0))
+    mids, ends, res, quats, hinges = [], [], [], [], []
+    for i in range(4):
+        upper = trunk[k.shoulder_hip[i]]
+        mid, end, r, axis, flex = two_bone(upper, targets[i], k.l1[i], k.reach2[i], poles[i],
+                                           fallbacks[i], k.pole_fallback_below)
+        mids.append(mid)
+        ends.append(_add(mid, _scale(_sub(end, mid), k.wrist_share[i])))
+        res.append(r)
+        bone = _scale(_sub(mid, upper), 1.0 / k.l1[i])
+        m = _mm(_frame(_mtv(rt, bone), _mtv(rt, axis)), k.upper_rest_t[i])
+        quats.append(_quat(m))
+        half = 0.5 * (flex - k.flex0[i])
+        sn = math.sin(half)
+        n0 = k.hinge_axis[i]
+        hinges.append((math.cos(half), sn * n0[0], sn * n0[1], sn * n0[2]))
+        if i >= 2:
+            shank = _scale(_sub(end, mid), 1.0 / k.l2[i])
+            m = _mm(k.shank_rest[i - 2], _frame_t(_mtv(rz, shank), _mtv(rz, axis)))
+            quats.append(_quat(m))
+    rotations = [(1.0, 0.0, 0.0, 0.0)] * N_JOINTS
+    joints = [None] * N_JOINTS
+    rotations[0] = q_root
+    joints[0] = root
+    for j, v in zip(k.trunk_idx, trunk, strict=True):
+        joints[j] = v
+    for i in range(4):
+        rotations[k.upper_idx[i]] = quats[i if i < 2 else 2 * i - 2]
+        rotations[k.middle_idx[i]] = hinges[i]
+        joints[k.middle_idx[i]] = mids[i]
+        joints[k.end_idx[i]] = ends[i]
+    for i in range(2):
+        rotations[k.ankle_idx[i]] = quats[3 + 2 * i]
+        joints[k.mtp_idx[i]] = _add(ends[2 + i], yv[4 + i])
+    return (np.array(root), np.array(rotations), np.array(joints), np.array(res))
