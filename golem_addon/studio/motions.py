@@ -248,7 +248,7 @@ class Track:
             self.ch[k].append(np.asarray(v, float))
 
     def walk(self, to_xy, *, turn_deg: float = 0.0, gait: str = "walk", step: float = 0.42,
-             step_time: float = 0.55, lift: float = 0.09) -> None:
+             step_time: float = 0.55, lift: float = 0.07) -> None:
         """Step to ``to_xy`` (root), turning by ``turn_deg`` (positive = to the left)."""
         a = self.state.xy.copy()
         b = np.asarray(to_xy, float)
@@ -294,18 +294,19 @@ class Track:
             foot = lead if k % 2 == 0 else 1 - lead
             s0 = k / nstep + m
             s1 = (k + 1) / nstep - m
-            s = smoothstep((sig - s0) / (s1 - s0))
+            lin = np.clip((sig - s0) / (s1 - s0), 0.0, 1.0)
+            s = smoothstep((lin - 0.1) / 0.8)  # the foot lifts before it moves
             new = neutral_at(targets[k])
             pa, ha = prev[foot]
             pb, hb = new
             ankles[:, foot] += s[:, None] * (pb[foot] - pa[foot])
-            ankles[:, foot, 2] += lift * np.sin(np.pi * s)
+            ankles[:, foot, 2] += lift * np.sin(np.pi * lin)
             yaw[:, foot] += s * (hb - ha)
-            pitch[:, foot] += 0.2 * np.sin(2 * np.pi * s) * (gait == "walk")
-            z += 0.02 * np.sin(np.pi * s)
+            pitch[:, foot] += 0.2 * np.sin(2 * np.pi * lin) * (gait == "walk")
+            z += 0.02 * np.sin(np.pi * lin)
             prev[foot] = new
         ramp = smoothstep(np.minimum(sig, 1 - sig) * nstep)
-        drop = 0.05 if gait == "walk" else 0.03
+        drop = 0.06 if gait == "walk" else 0.03
         z = z - drop * ramp
         self._append(xy, hd, z, ankles, yaw, pitch, ramp * (gait == "walk"))
         self.state = State(b, h1)

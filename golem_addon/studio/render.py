@@ -206,14 +206,21 @@ def _hit_capsule(o, d, a, b, r):
     ok = disc > 0
     t[ok] = (-B[ok] - np.sqrt(disc[ok])) / A[ok]
     y = (oa @ w) + t * d_w
-    body = ok & (y >= 0) & (y <= L)
-    cap_a = ok & (y < 0)
-    cap_b = ok & (y > L)
-    if np.any(cap_a):
-        t[cap_a] = _hit_sphere(o, d[cap_a], a, r)
-    if np.any(cap_b):
-        t[cap_b] = _hit_sphere(o, d[cap_b], b, r)
-    t[~(body | cap_a | cap_b) | (t <= 0)] = np.inf
+    caps = np.nonzero(ok & ((y < 0) | (y > L)))[0]
+    t[~ok | (t <= 0)] = np.inf
+    if len(caps):
+        s = np.where((y[caps] < 0)[:, None], a, b)  # the end cap the cylinder hit is beyond
+        dc = d[caps]
+        os_ = o - s
+        aa = np.einsum("ij,ij->i", dc, dc)
+        bb = np.einsum("ij,ij->i", dc, os_)
+        cc = np.einsum("ij,ij->i", os_, os_) - r * r
+        disc2 = bb * bb - aa * cc
+        tc = np.full(len(caps), np.inf)
+        okc = disc2 > 0
+        tc[okc] = (-bb[okc] - np.sqrt(disc2[okc])) / aa[okc]
+        tc[tc <= 0] = np.inf
+        t[caps] = tc
     x = o + np.where(np.isfinite(t), t, 0.0)[:, None] * d
     y = np.clip((x - a) @ w, 0.0, L)
     n = x - (a + y[:, None] * w)
@@ -242,32 +249,49 @@ class ViewRenderer:
                 alb[i] = colours[MATERIAL[name]]
         self.albedo = alb * self.gain
 
+    def boxes(self, prims: Primitives) -> np.ndarray:
+        """Pixel boxes (P, 4) u0, v0, u1, v1 (end exclusive) of the primitives, ellipsoids
+        first; empty boxes (u1 <= u0) for primitives off the image or behind the camera."""
+        cam = self.camera
+        corners = prims.bounds()
+        P = len(corners)
+        flat = corners.reshape(-1, 3)
+        xc = flat @ cam.R.T + cam.t
+        if cam.has_distortion:
+            uv = cam.project(flat)
+        else:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                uv = (xc[:, :2] / xc[:, 2:3]) @ cam.K[:2, :2].T + cam.K[:2, 2]
+        uv = uv.reshape(P, 8, 2)
+        ok = np.all(xc[:, 2].reshape(P, 8) > 1e-6, axis=1) & np.all(np.isfinite(uv), (1, 2))
+        w, h = cam.size
+        lo = np.floor(np.nan_to_num(uv.min(axis=1), nan=0.0))
+        hi = np.ceil(np.nan_to_num(uv.max(axis=1), nan=-1.0)) + 1
+        box = np.stack([np.clip(lo[:, 0], 0, w), np.clip(lo[:, 1], 0, h),
+                        np.clip(hi[:, 0], 0, w), np.clip(hi[:, 1], 0, h)], -1).astype(int)
+        box[~ok] = 0
+        return box
+
     def render(self, prims: Primitives) -> ViewRender:
         cam = self.camera
         w, h = cam.size
         image = self.background.copy()
         labels = np.zeros((h, w), dtype=np.uint8)
         unocc = np.zeros(N_LABELS, dtype=np.int64)
-        boxes = []
-        corners = prims.bounds()
-        n_ell = len(prims.ell_label)
-        for k in range(len(corners)):
-            boxes.append(_bbox(cam, corners[k]))
-        valid = [b for b in boxes if b is not None]
-        if not valid:
+        boxes = self.boxes(prims)
+        valid = (boxes[:, 2] > boxes[:, 0]) & (boxes[:, 3] > boxes[:, 1])
+        if not np.any(valid):
             return ViewRender(image, labels, unocc)
-        U0 = min(b[0] for b in valid)
-        V0 = min(b[1] for b in valid)
-        U1 = max(b[2] for b in valid)
-        V1 = max(b[3] for b in valid)
-        zbuf = np.full((V1 - V0, U1 - U0), np.inf)
-        lbuf = np.zeros((V1 - V0, U1 - U0), dtype=np.uint8)
-        sbuf = np.zeros((V1 - V0, U1 - U0))
+        U0, V0 = boxes[valid, 0].min(), boxes[valid, 1].min()
+        U1, V1 = boxes[valid, 2].max(), boxes[valid, 3].max()
+        rw = U1 - U0
+        zbuf = np.full((V1 - V0) * rw, np.inf)
+        lbuf = np.zeros((V1 - V0) * rw, dtype=np.uint8)
+        sbuf = np.zeros((V1 - V0) * rw)
         o = self.centre
-        for k, box in enumerate(boxes):
-            if box is None:
-                continue
-            u0, v0, u1, v1 = box
+        n_ell = len(prims.ell_label)
+        for k in np.nonzero(valid)[0]:
+            u0, v0, u1, v1 = boxes[k]
             d = self.rays[v0:v1, u0:u1].reshape(-1, 3)
             if k < n_ell:
                 t, n = _hit_ellipsoid(o, d, prims.ell_centre[k], prims.ell_axes[k],
@@ -277,34 +301,29 @@ class ViewRenderer:
                 c = k - n_ell
                 t, n = _hit_capsule(o, d, prims.cap_a[c], prims.cap_b[c], prims.cap_r[c])
                 label = prims.cap_label[c]
-            hitz = o[2] + t * d[:, 2]
-            t[hitz < 0] = np.inf  # below the floor: the floor hides it
-            hit = np.isfinite(t)
-            count = int(np.count_nonzero(hit))
-            if count == 0:
+            t[o[2] + t * d[:, 2] < 0] = np.inf  # below the floor: the floor hides it
+            hit = np.nonzero(np.isfinite(t))[0]
+            if len(hit) == 0:
                 continue
-            unocc[label] += count
-            zs = zbuf[v0 - V0:v1 - V0, u0 - U0:u1 - U0].reshape(-1)
-            win = t < zs
+            unocc[label] += len(hit)
+            bw = u1 - u0
+            idx = (hit // bw + (v0 - V0)) * rw + (hit % bw + (u0 - U0))
+            th = t[hit]
+            win = th < zbuf[idx]
             if not np.any(win):
                 continue
-            nn = n[win]
+            idx = idx[win]
+            nn = n[hit[win]]
             nn /= np.linalg.norm(nn, axis=1, keepdims=True)
-            shade = self.ambient + self.diffuse * np.maximum(nn @ self.light, 0.0)
-            zs[win] = t[win]
-            ls = lbuf[v0 - V0:v1 - V0, u0 - U0:u1 - U0].reshape(-1)
-            ss = sbuf[v0 - V0:v1 - V0, u0 - U0:u1 - U0].reshape(-1)
-            ls[win] = label
-            ss[win] = shade
-            # reshape(-1) of a slice of a contiguous 2D array may copy: write back.
-            zbuf[v0 - V0:v1 - V0, u0 - U0:u1 - U0] = zs.reshape(v1 - v0, u1 - u0)
-            lbuf[v0 - V0:v1 - V0, u0 - U0:u1 - U0] = ls.reshape(v1 - v0, u1 - u0)
-            sbuf[v0 - V0:v1 - V0, u0 - U0:u1 - U0] = ss.reshape(v1 - v0, u1 - u0)
-        fg = lbuf > 0
-        roi = image[V0:V1, U0:U1]
+            zbuf[idx] = th[win]
+            lbuf[idx] = label
+            sbuf[idx] = self.ambient + self.diffuse * np.maximum(nn @ self.light, 0.0)
+        fg = np.nonzero(lbuf)[0]
+        roi = image[V0:V1, U0:U1].reshape(-1, 3)
         roi[fg] = np.clip(self.albedo[lbuf[fg]] * sbuf[fg][:, None] + 0.5, 0, 255).astype(
             np.uint8)
-        labels[V0:V1, U0:U1] = lbuf
+        image[V0:V1, U0:U1] = roi.reshape(V1 - V0, rw, 3)
+        labels[V0:V1, U0:U1] = lbuf.reshape(V1 - V0, rw)
         return ViewRender(image, labels, unocc)
 
 
