@@ -1,5 +1,7 @@
-"""Stereo frame sources on real files written and read back, real OpenCV cameras (the
-unopenable case) and simulated cameras (stopping, dropping, drifting)."""
+"""Stereo frame sources on real files written and read back: takes written by the studio
+(``write_take``: FFV1 videos and PNG sequences, checked frame by frame against the take),
+small videos whose frames show their index (MJPG, natural sorting, real-time pacing), real
+OpenCV cameras (the unopenable case) and simulated cameras (stopping, dropping, drifting)."""
 
 from __future__ import annotations
 
@@ -12,6 +14,9 @@ import numpy as np
 import pytest
 
 from golem_addon.errors import SourceError
+from golem_addon.studio import StudioConfig, render_take
+from golem_addon.studio.take import write_take
+from golem_addon.studio.take import write_video as studio_write_video
 from golem_addon.tracking.sources import (
     CameraStereoSource,
     expand_image_pattern,
@@ -94,11 +99,45 @@ def videos(tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="module")
+def studio(tmp_path_factory):
+    """A small studio take written by the studio: videos and PNG sequences."""
+    config = StudioConfig(size=(W, H), background_frames=4, reference_frames=4,
+                          transition_frames=4)
+    take = render_take("wave", 0.5, config)
+    d = tmp_path_factory.mktemp("take")
+    paths = write_take(take, d, images=True)
+    # the check below can fail: consecutive frames differ (motion, per-frame noise)
+    assert all((take.left[i] != take.left[i + 1]).any() for i in range(len(take) - 1))
+    return take, paths, d
+
+
+def assert_take_frame(pair: FramePair, take, index: int) -> None:
+    assert pair.index == index
+    assert np.array_equal(pair.left, take.left[index]), f"left frame {index}"
+    assert np.array_equal(pair.right, take.right[index]), f"right frame {index}"
+
+
 # --- video files ----------------------------------------------------------------------
-@pytest.mark.parametrize("codec", ["FFV1", "MJPG"])
 @pytest.mark.parametrize("prefetch", [0, 3])
-def test_video_pairs_are_synchronised_and_end_cleanly(videos, codec, prefetch):
-    left, right = videos[codec]
+def test_studio_videos_are_synchronised_and_end_cleanly(studio, prefetch):
+    take, paths, _ = studio
+    with open_stereo(paths["left"], paths["right"], prefetch=prefetch) as src:
+        n = len(take)
+        assert src.kind == "video" and src.size == (W, H) and src.frame_count == n
+        assert src.fps == pytest.approx(take.fps) and "ffv1" in src.describe().lower()
+        pairs = list(src)
+        assert src.read() is None and src.read() is None  # the end is sticky, not an error
+    assert len(pairs) == n
+    for i, pair in enumerate(pairs):
+        assert_take_frame(pair, take, i)
+        assert pair.t_left == pytest.approx(take.timestamp(i), abs=1e-3) and pair.skew == 0
+    assert len(src.events) == 0
+
+
+@pytest.mark.parametrize("prefetch", [0, 3])
+def test_mjpg_pairs_are_synchronised_and_end_cleanly(videos, prefetch):
+    left, right = videos["MJPG"]
     with open_stereo(left, right, prefetch=prefetch) as src:
         assert src.kind == "video" and src.size == (W, H) and src.frame_count == N
         assert src.fps == pytest.approx(FPS)
@@ -115,10 +154,16 @@ def test_video_pairs_are_synchronised_and_end_cleanly(videos, codec, prefetch):
         src.read()
 
 
-def test_mismatched_sizes_name_both(videos):
+def test_mismatched_sizes_name_both(studio, videos, tmp_path):
+    take, paths, _ = studio
+    small = tmp_path / "right_small.avi"
+    studio_write_video(small, np.stack([cv2.resize(f, (128, 96)) for f in take.right]),
+                       take.fps)
     with pytest.raises(SourceError) as e:
-        open_stereo(videos["FFV1"][0], videos["small"])
+        open_stereo(paths["left"], small)
     assert "160x120" in str(e.value) and "128x96" in str(e.value) and "Fix:" in str(e.value)
+    with pytest.raises(SourceError, match="128x96"):
+        open_stereo(videos["FFV1"][0], videos["small"])
 
 
 def test_size_request_is_checked_for_files(videos):
@@ -132,7 +177,13 @@ def test_size_request_is_checked_for_files(videos):
             parse_size(bad)
 
 
-def test_mismatched_frame_counts_name_both(videos):
+def test_mismatched_frame_counts_name_both(studio, videos, tmp_path):
+    take, paths, _ = studio
+    short = tmp_path / "right_short.avi"
+    studio_write_video(short, take.right[:-5], take.fps)
+    with pytest.raises(SourceError) as e:
+        open_stereo(paths["left"], short)
+    assert f"{len(take)} frames" in str(e.value) and f"{len(take) - 5}" in str(e.value)
     with pytest.raises(SourceError) as e:
         open_stereo(videos["FFV1"][0], videos["short"])
     assert f"{N} frames" in str(e.value) and f"{N - 4}" in str(e.value)
@@ -142,37 +193,57 @@ def test_mismatched_frame_counts_name_both(videos):
         assert [e.kind for e in src.events] == ["length"]
 
 
-def test_missing_and_unreadable_files_name_the_side(videos, tmp_path):
-    missing = tmp_path / "nope.mkv"
+def test_missing_and_unreadable_files_name_the_side(studio, tmp_path):
+    _, paths, d = studio
+    missing = d / "nope.avi"
     with pytest.raises(SourceError) as e:
-        open_stereo(missing, videos["FFV1"][1])
+        open_stereo(missing, paths["right"])
     assert e.value.side == "left" and str(missing) in str(e.value)
     assert str(e.value).startswith("left camera: ") and "does not exist" in str(e.value)
     with pytest.raises(SourceError) as e:
-        open_stereo(videos["FFV1"][0], missing)
+        open_stereo(paths["left"], missing)
     assert e.value.side == "right"
     junk = tmp_path / "junk.avi"
     junk.write_text("not a video")
     with pytest.raises(SourceError) as e:
-        open_stereo(videos["FFV1"][0], junk)
+        open_stereo(paths["left"], junk)
     assert e.value.side == "right" and "junk.avi" in str(e.value) and e.value.fix
 
 
 @pytest.mark.parametrize("prefetch", [0, 2])
-def test_a_side_ending_early_is_reported(videos, tmp_path, prefetch):
-    # A recording cut short: its header still promises N frames, its data stops earlier.
-    cut = tmp_path / "right_cut.mkv"
-    data = videos["FFV1"][1].read_bytes()
+def test_a_side_ending_early_is_reported(studio, tmp_path, prefetch):
+    # A recording cut short: its header still promises all frames, its data stops earlier.
+    take, paths, _ = studio
+    cut = tmp_path / "right_cut.avi"
+    data = paths["right"].read_bytes()
     cut.write_bytes(data[: len(data) * 6 // 10])
     got = []
-    with open_stereo(videos["FFV1"][0], cut, prefetch=prefetch) as src:
-        assert src.frame_count == N  # the header's word
+    with open_stereo(paths["left"], cut, prefetch=prefetch) as src:
+        assert src.frame_count == len(take)  # the header's word
         with pytest.raises(SourceError) as e:
             for p in src:
-                got.append(p.index)
-    assert 0 < len(got) < N and got == list(range(len(got)))
+                got.append(p)
+    assert 0 < len(got) < len(take) and [p.index for p in got] == list(range(len(got)))
+    for p in got[:-1]:  # the last one may be a partly decoded frame, cut in the middle
+        assert_take_frame(p, take, p.index)
     assert e.value.side == "right" and f"ended after {len(got)} frames" in str(e.value)
     assert "left one goes on" in str(e.value) and "Fix:" in str(e.value)
+
+
+def test_seek_and_frame_ranges_on_studio_files(studio):
+    take, paths, _ = studio
+    n = len(take)
+    for left, right in ((paths["left"], paths["right"]),
+                        (paths["left_images"], paths["right_images"])):
+        with open_stereo(left, right, prefetch=2) as src:
+            a, b = take.ranges["reference"]
+            for p in src.frames(a, b):
+                assert_take_frame(p, take, p.index)
+            assert p.index == b - 1
+            src.seek(n - 3)
+            assert [p.index for p in src] == [n - 3, n - 2, n - 1]
+            src.seek(2)
+            assert_take_frame(src.read(), take, 2)
 
 
 def test_seek_and_frame_ranges(videos):
@@ -224,6 +295,19 @@ def test_realtime_pacing_and_late_consumer(tmp_path):
 
 
 # --- image sequences --------------------------------------------------------------------
+def test_studio_image_sequences(studio):
+    take, paths, d = studio
+    forms = [(paths["left_images"], paths["right_images"]),  # printf: left/%06d.png
+             (d / "left", d / "right"),  # directories
+             (str(d / "left" / "*.png"), str(d / "right" / "*.png"))]  # globs
+    for left, right in forms:
+        with open_stereo(left, right, fps=take.fps) as src:
+            assert src.kind == "images" and src.frame_count == len(take)
+            for i, p in enumerate(src):
+                assert_take_frame(p, take, i)
+        assert i == len(take) - 1 and not src.events.of("dropped")
+
+
 def test_image_sequences_three_pattern_forms(tmp_path):
     for side in ("left", "right"):
         write_images(tmp_path / "seq", side)
@@ -384,6 +468,9 @@ class FakeCamera:
         self.released = True
 
 
+KEEP_ALL = 1000  # a queue no test fills: a busy machine's slow reads lose no pair
+
+
 def fake_pair(**right_kwargs):
     cams = {0: FakeCamera("left"), 1: FakeCamera("right", **right_kwargs)}
     return cams, (lambda i: cams[i])
@@ -391,7 +478,7 @@ def fake_pair(**right_kwargs):
 
 def test_fake_camera_that_blocks_mid_take_times_out_naming_the_side():
     cams, factory = fake_pair(stop_after=12)
-    src = open_stereo(0, 1, capture_factory=factory, timeout=0.5)
+    src = open_stereo(0, 1, capture_factory=factory, timeout=0.5, queue_size=KEEP_ALL)
     try:
         got = []
         t0 = time.monotonic()
@@ -414,7 +501,7 @@ def test_fake_camera_that_blocks_mid_take_times_out_naming_the_side():
 
 def test_fake_camera_that_fails_reports_and_loses_nothing():
     cams, factory = fake_pair(stop_after=8, stop_mode="fail")
-    with open_stereo(0, 1, capture_factory=factory, timeout=2.0) as src:
+    with open_stereo(0, 1, capture_factory=factory, timeout=2.0, queue_size=KEEP_ALL) as src:
         got = []
         with pytest.raises(SourceError) as e:
             while True:
@@ -427,7 +514,7 @@ def test_fake_camera_that_fails_reports_and_loses_nothing():
 
 def test_dropped_frames_and_clock_drift_are_events_not_errors():
     cams, factory = fake_pair(skip={20: 3, 40: 1})
-    with open_stereo(0, 1, capture_factory=factory, fps=200) as src:
+    with open_stereo(0, 1, capture_factory=factory, fps=200, queue_size=KEEP_ALL) as src:
         pairs = [src.read() for _ in range(60)]
     dropped = src.events.of("dropped")
     assert [(e.side, e.count) for e in dropped] == [("right", 3), ("right", 1)]
@@ -444,7 +531,7 @@ def test_dropped_frames_and_clock_drift_are_events_not_errors():
     assert pairs[30].skew - pairs[10].skew == pytest.approx(3 / 200, abs=1e-6)
 
     cams, factory = fake_pair(clock_rate=1.03)  # the right camera's clock runs 3% fast
-    with open_stereo(0, 1, capture_factory=factory, fps=200) as src:
+    with open_stereo(0, 1, capture_factory=factory, fps=200, queue_size=KEEP_ALL) as src:
         pairs = [src.read() for _ in range(100)]
     skews = src.events.of("skew")
     assert len(skews) >= 3
