@@ -1,10 +1,11 @@
 """Frame sources: read time per stereo pair at 640x480, sequential vs parallel/prefetched.
 
-``python -m bench sources [--quick]``. For each storage format (FFV1 .mkv, MJPG .avi, PNG
-sequences) it times reading every pair of a take, with the decoders in the caller's thread
-(``prefetch=0``) and in two parallel prefetching threads (``prefetch`` 1 and 4); then once
-more with a consumer doing OpenCV work on each pair (what ``golem track`` does), which is
-where decoding in the background pays.
+``python -m bench sources [--quick]``. A studio take is rendered at 640x480 and written by
+the studio itself (``write_take``: its video codec and its PNG sequences); the same frames
+are also written as MJPG for comparison. For each format it times reading every pair with
+the decoders in the caller's thread (``prefetch=0``) and in two parallel prefetching threads
+(``prefetch`` 1 and 4); then again with a consumer doing OpenCV work on each pair (what
+``golem track`` does), which is where decoding in the background pays.
 """
 
 from __future__ import annotations
@@ -14,71 +15,37 @@ import time
 from pathlib import Path
 
 import cv2
-import numpy as np
 
 from bench.table import Table
 from golem_addon.tracking.sources import open_stereo
 
 SIZE = (640, 480)
 FPS = 30.0
-FORMATS = (("FFV1", "mkv"), ("MJPG", "avi"), ("PNG", "png"))
 PREFETCH = (0, 1, 4)
 
 
-def _synthetic_frames(n: int, side: int) -> list[np.ndarray]:
-    """Studio-like frames: a textured room, a moving performer blob, sensor noise."""
-    w, h = SIZE
-    rng = np.random.default_rng(side)
-    coarse = rng.integers(60, 200, (h // 16, w // 16, 3), dtype=np.uint8)
-    room = cv2.GaussianBlur(cv2.resize(coarse, SIZE, interpolation=cv2.INTER_LINEAR), (0, 0), 3)
-    frames = []
-    for i in range(n):
-        img = room.copy()
-        cx = int(w * (0.3 + 0.4 * i / max(1, n - 1))) - 30 * side
-        cv2.ellipse(img, (cx, h // 2), (40, 150), 0, 0, 360, (40, 40, 160), -1)
-        cv2.circle(img, (cx, h // 2 - 170), 25, (120, 160, 220), -1)
-        noise = rng.normal(0, 2.0, img.shape)
-        frames.append(np.clip(img + noise, 0, 255).astype(np.uint8))
-    return frames
+def _studio_files(folder: Path, n: int) -> tuple[list[tuple[str, str, str]], str]:
+    """[(format label, left, right)] written by the studio, plus MJPG of the same frames."""
+    from golem_addon.studio import StudioConfig, render_take
+    from golem_addon.studio.take import VIDEO_EXT, VIDEO_FOURCC, write_take
 
-
-def _studio_frames(n: int):
-    """Frames of a real studio take, when the studio can render one (else None)."""
-    try:
-        import golem_addon.studio as studio
-
-        render_take = getattr(studio, "render_take", None)
-        if render_take is None:
-            from golem_addon.studio.take import render_take
-    except ImportError:
-        return None
-    try:
-        take = render_take("wave", seconds=max(1.0, n / FPS))
-        left, right = take.left[:n], take.right[:n]
-    except Exception:  # noqa: BLE001 - the studio is optional for this benchmark
-        return None
-    if len(left) < n or left[0].shape[:2] != SIZE[::-1]:
-        return None
-    return list(left), list(right)
-
-
-def _write(folder: Path, fmt: str, ext: str, frames) -> tuple[str, str]:
-    out = []
-    for side, name in enumerate(("left", "right")):
-        if fmt == "PNG":
-            d = folder / f"{name}_png"
-            d.mkdir()
-            for i, f in enumerate(frames[side]):
-                cv2.imwrite(str(d / f"{name}_{i:04d}.png"), f)
-            out.append(str(d / f"{name}_%04d.png"))
-        else:
-            path = folder / f"{name}.{ext}"
-            vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fmt), FPS, SIZE)
-            for f in frames[side]:
-                vw.write(f)
-            vw.release()
-            out.append(str(path))
-    return out[0], out[1]
+    k = max(2, n // 9)  # background, reference and transition frames; the rest is motion
+    config = StudioConfig(size=SIZE, fps=FPS, background_frames=k, reference_frames=k,
+                          transition_frames=k)
+    take = render_take("wave", max(0.3, (n - 3 * k) / FPS), config)
+    paths = write_take(take, folder / "take", images=True)
+    files = [(f"{VIDEO_FOURCC} .{VIDEO_EXT} (studio)", str(paths["left"]), str(paths["right"])),
+             ("PNG sequence (studio)", str(paths["left_images"]), str(paths["right_images"]))]
+    mj = []
+    for side, frames in (("left", take.left), ("right", take.right)):
+        path = folder / f"{side}_mjpg.avi"
+        vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), FPS, SIZE)
+        for f in frames:
+            vw.write(f)
+        vw.release()
+        mj.append(str(path))
+    files.insert(1, ("MJPG .avi (same frames)", mj[0], mj[1]))
+    return files, f"studio take 'wave', {len(take)} frames"
 
 
 def _consume(pair) -> None:
@@ -109,25 +76,19 @@ def _time_read(left, right, prefetch: int, work: bool, repeats: int) -> tuple[fl
 def run(quick: bool = False) -> list[Table]:
     n = 30 if quick else 90
     repeats = 1 if quick else 2
-    frames = _studio_frames(n)
-    origin = "the studio's rendered take"
-    if frames is None:
-        frames = (_synthetic_frames(n, 0), _synthetic_frames(n, 1))
-        origin = "synthetic studio-like frames (textured room, blob, noise sigma 2)"
-    probe = frames[0][0]
-    t0 = time.perf_counter()
-    for _ in range(10):
-        _consume(type("P", (), {"left": probe, "right": probe})())
-    work_ms = (time.perf_counter() - t0) / 10 * 1000
-    table = Table(
-        f"Frame sources: read time per stereo pair at {SIZE[0]}x{SIZE[1]} ({n} pairs)",
-        ["format", "prefetch", "read ms/pair", "pairs/s", "cpu ms/pair", "with work ms/pair",
-         "with work pairs/s"])
     with tempfile.TemporaryDirectory(prefix="golem-bench-sources-") as tmp:
-        for fmt, ext in FORMATS:
-            sub = Path(tmp) / fmt
-            sub.mkdir()
-            left, right = _write(sub, fmt, ext, frames)
+        files, origin = _studio_files(Path(tmp), n)
+        with open_stereo(files[0][1], files[0][2]) as src:
+            probe = src.read()
+        t0 = time.perf_counter()
+        for _ in range(10):
+            _consume(probe)
+        work_ms = (time.perf_counter() - t0) / 10 * 1000
+        table = Table(
+            f"Frame sources: read time per stereo pair at {SIZE[0]}x{SIZE[1]}",
+            ["format", "prefetch", "read ms/pair", "pairs/s", "cpu ms/pair",
+             "with work ms/pair", "with work pairs/s"])
+        for fmt, left, right in files:
             for prefetch in PREFETCH:
                 read, cpu = _time_read(left, right, prefetch, False, repeats)
                 work, _ = _time_read(left, right, prefetch, True, repeats)
