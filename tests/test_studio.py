@@ -108,3 +108,27 @@ def test_unknown_motion_lists_known():
     assert "walk_depth" in str(e.value)
     assert {"walk_depth", "side_steps", "wave", "hands_cross", "hand_face", "turn",
             "demo"} <= set(list_motions())
+
+
+def test_truth_pose_reproduces_the_joints(small_take):
+    from golem_addon.body.kinematics import forward_kinematics
+    from golem_addon.body.skeleton import skeleton_for_height
+
+    t = small_take.truth
+    a = small_take.ranges["reference"][0]
+    fk = forward_kinematics(skeleton_for_height(t.height), t.root_translation[a:],
+                            t.rotations[a:])
+    assert np.allclose(fk, t.joints[a:], atol=1e-9)
+    assert np.all(np.isnan(t.rotations[:a]))
+
+
+def test_pairs_and_ranges(small_take):
+    r = small_take.ranges
+    assert r["background"][0] == 0 and r["motion"][1] == len(small_take)
+    assert r["background"][1] == r["reference"][0] and r["reference"][1] == r["transition"][0]
+    assert r["transition"][1] == r["motion"][0]
+    pairs = list(small_take.pairs())
+    assert len(pairs) == len(small_take)
+    p = pairs[9]
+    assert p.index == 9 and p.t_left == p.t_right == pytest.approx(9 / small_take.fps)
+    assert p.left is small_take.left[9] or np.array_equal(p.left, small_take.left[9])
