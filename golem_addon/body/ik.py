@@ -28,7 +28,7 @@ the H-Anim LOA1 skeleton (``skeleton.py``), following the ``Pose`` convention in
    the paper's "head gives the trunk's lean". Hips, shoulders and skullbase follow.
 4. **Limbs**: each arm and leg with the analytic two-bone method (``two_bone``): law of
    cosines, the target clamped into reach (the residual is reported), the bend plane from a
-   pole: knees forward along the heading (slightly outward), elbows back, down and
+   pole: knees forward along the heading, elbows back, down and
    outward, in the trunk's frame; a fallback pole (knees: up, elbows: outward) takes over
    smoothly when the pole is nearly along the limb. The middle joint always bends towards
    its pole, so knees and elbows never hyperextend. The end effectors are part centres, not
@@ -104,7 +104,7 @@ class SolverConfig:
     travel_gate_cos: tuple[float, float] = (0.5, 0.7071)
     velocity_time_constant: float = 0.3  # s, low-pass of the head's horizontal velocity
     elbow_pole: tuple[float, float, float] = (0.6, 1.0, 0.4)  # back, down, outward (trunk)
-    knee_pole: tuple[float, float] = (1.0, 0.15)  # forward, outward (heading frame)
+    knee_pole: tuple[float, float] = (1.0, 0.0)  # forward, outward (heading frame)
     pole_fallback_below: float = 0.3  # |pole across the limb| below which the fallback blends
     frame_rate: float = 30.0  # Hz, assumed when timestamps do not advance
 
@@ -365,6 +365,12 @@ class BodySolver:
                             timestamp=float(previous.timestamp), pose=previous)
         positions = np.asarray(points.positions, dtype=np.float64).reshape(1, 5, 3)
         t = float(points.timestamp)
+        if hist is None and np.isnan(positions).any(axis=2).all():
+            # Nothing seen yet: the rest pose (the history stays empty).
+            self.last_residuals = np.zeros(4)
+            return Pose(index=int(points.index), timestamp=t,
+                        root_translation=self.skeleton.rest[0].copy(),
+                        rotations=kin.identity(N_JOINTS), joints=self.skeleton.rest.copy())
         if hist is None:
             filled = self._fill_first(positions[0])
             heading = None

@@ -14,9 +14,13 @@ Here each part is a 3D point and the speed ``|dx_hat|`` is the norm of its veloc
 does not depend on the world axes. All parts are filtered at once (arrays ``(..., D)``).
 
 * ``min_cutoff`` (Hz) sets the smoothing when the part is still (lower: less jitter, more
-  lag); ``beta`` (s/m) how fast the cut-off opens with speed (higher: less lag when moving).
-  The defaults were chosen with ``bench/bench_body.py`` on studio takes with 1.5 cm of
-  Gaussian noise (see its smoothing table).
+  lag); ``beta`` (s/m) how fast the cut-off opens with speed (higher: less lag when moving);
+  ``d_cutoff`` (Hz) smooths the speed estimate (Casiez et al.'s 1 Hz).
+  The defaults (1 Hz, 4 s/m) were chosen with ``bench/bench_body.py`` (smoothing table) on
+  studio takes at 30 fps with 1.5 cm of Gaussian noise: they halve the noise of still parts
+  and the jitter (RMS acceleration) of moving ones with a lag of 9-17 ms, and give the IK's
+  joints within 0.1 cm of the best setting tried; lower ``beta`` smooths more but lags
+  20-35 ms.
 * Gaps: a NaN row (a lost part) gives NaN out and leaves that part's state untouched; when
   it comes back after more than ``max_gap`` seconds its filter restarts from the new value,
   otherwise it continues across the gap (the time step spans the gap).
@@ -34,7 +38,7 @@ import numpy as np
 from ..tracking.types import BodyPoints
 
 DEFAULT_MIN_CUTOFF = 1.0  # Hz
-DEFAULT_BETA = 2.0  # s/m
+DEFAULT_BETA = 4.0  # s/m
 DEFAULT_D_CUTOFF = 1.0  # Hz
 DEFAULT_MAX_GAP = 0.5  # s
 
@@ -73,6 +77,7 @@ class OneEuroFilter:
         self._t: np.ndarray | None = None  # time of each row's last update
         self._t_last: float | None = None  # time of the last call
         self._out: np.ndarray | None = None
+        self._synced = False  # every row was updated at the last call
 
     def __call__(self, x: np.ndarray, t: float) -> np.ndarray:
         return self.filter(x, t)
@@ -88,6 +93,18 @@ class OneEuroFilter:
             return self._out.copy()
         p = self.params
         seen = ~np.isnan(x).any(axis=-1)
+        if self._synced and seen.all() and 0.0 < t - self._t_last <= p.max_gap:
+            # Every row seen now and at the last call (the live common case): one time step.
+            d = t - self._t_last
+            dx = self._dx + _alpha(p.d_cutoff, d) * ((x - self._x) / d - self._dx)
+            speed = np.sqrt(np.einsum("...i,...i->...", dx, dx))[..., None]
+            a = 1.0 / (1.0 + 1.0 / ((2.0 * math.pi * d) * (p.min_cutoff + p.beta * speed)))
+            self._x = self._x + a * (x - self._x)
+            self._dx = dx
+            self._t[...] = t
+            self._t_last = t
+            self._out = self._x
+            return self._x.copy()
         dt = t - self._t  # per row: time since that row's last update (inf: never)
         restart = (seen & ((dt > p.max_gap) | np.isnan(self._x[..., 0])))[..., None]
         update = seen[..., None] & ~restart
@@ -99,6 +116,7 @@ class OneEuroFilter:
         self._dx = np.where(update, dx, np.where(restart, 0.0, self._dx))
         self._t = np.where(seen, t, self._t)
         self._t_last = t
+        self._synced = bool(seen.all())
         self._out = np.where(update | restart, self._x, np.nan)
         return self._out.copy()
 
