@@ -22,6 +22,7 @@ sequences, ``time.monotonic()`` for cameras and for files read in real-time mode
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import glob as _glob
 import logging
@@ -32,6 +33,7 @@ import re
 import sys
 import threading
 import time
+import weakref
 from collections import Counter, deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -268,6 +270,18 @@ class _Monitor:
 # ---------------------------------------------------------------------------------------
 # The interface.
 # ---------------------------------------------------------------------------------------
+_OPEN_SOURCES: weakref.WeakSet = weakref.WeakSet()
+
+
+@atexit.register
+def _close_open_sources() -> None:
+    """Stop capture/decoder threads before the interpreter goes: a thread still inside
+    OpenCV while Python shuts down can abort the process."""
+    for src in list(_OPEN_SOURCES):
+        with contextlib.suppress(Exception):
+            src.close()
+
+
 class StereoSource:
     """Synchronised frame pairs. A context manager and an iterator of ``FramePair``.
 
@@ -287,6 +301,7 @@ class StereoSource:
         self.realtime = bool(realtime)
         self.events = SourceEvents()
         self._closed = False
+        _OPEN_SOURCES.add(self)
 
     # --- to implement ---------------------------------------------------------------
     def read(self, timeout: float | None = None) -> FramePair | None:
@@ -977,14 +992,14 @@ def _default_capture_factory(backend: int) -> CaptureFactory:
     def make(index: int):
         level = None
         with contextlib.suppress(Exception):  # OpenCV logs noisy warnings for bad indices
-            level = cv2.utils.logging.getLogLevel()
-            cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+            level = cv2.getLogLevel()
+            cv2.setLogLevel(0)  # LOG_LEVEL_SILENT; our SourceError says what went wrong
         try:
             return cv2.VideoCapture(index, backend)
         finally:
             if level is not None:
                 with contextlib.suppress(Exception):
-                    cv2.utils.logging.setLogLevel(level)
+                    cv2.setLogLevel(level)
     return make
 
 
@@ -1057,10 +1072,10 @@ class _CameraWorker:
                 "unplug and replug the camera, close other programs using it, then start "
                 "capture again.", side=side))
         finally:
-            self.ready.set()
-            for cap in self.caps:
+            for cap in self.caps:  # before ``ready``: nobody may exit while we release
                 with contextlib.suppress(Exception):
                     cap.release()
+            self.ready.set()
 
     def _fail(self, err: SourceError) -> None:
         self.failure = err
@@ -1233,13 +1248,14 @@ class CameraStereoSource(StereoSource):
         worker = _CameraWorker(self.indices, factory, self.requested, events, queue_size,
                                timeout)
         if not worker.ready.wait(open_timeout):
-            worker.stop.set()
+            worker.stop.set()  # it releases the captures itself if the call ever returns
             what, side = worker.stage
             raise SourceError(
                 f"camera index {self.indices[SIDES.index(side)]} did not finish {what} "
                 f"within {open_timeout:g} s.", _camera_open_fix(self.indices[0]), side=side)
         if worker.failure is not None:
             worker.stop.set()
+            worker.thread.join(timeout=2.0)
             raise worker.failure
         neg = worker.negotiated
         rates = [n.fps for n in neg if n.fps > 0]
