@@ -68,6 +68,12 @@ class Primitives:
     cap_b: np.ndarray  # (C, 3)
     cap_r: np.ndarray  # (C,)
 
+    def frame(self, i: int) -> Primitives:
+        """One frame of a batch made by ``performer_primitives`` on (F, 18, 3) joints."""
+        return Primitives(self.ell_label, self.ell_centre[i], self.ell_axes[i],
+                          self.ell_semi[i], self.cap_label, self.cap_a[i], self.cap_b[i],
+                          self.cap_r[i])
+
     def bounds(self) -> np.ndarray:
         """(E + C, 8, 3) corners of each primitive's bounding box (world), ellipsoids first."""
         s = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], float)
@@ -83,24 +89,32 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.sum(a * b, axis=-1, keepdims=True)
+
+
 def _frame(left: np.ndarray, up: np.ndarray) -> np.ndarray:
-    """Rows (left, forward, up), orthonormal, with ``up`` kept exactly."""
+    """Rows (left, forward, up) (..., 3, 3), orthonormal, with ``up`` kept exactly."""
     up = _unit(up)
-    left = _unit(left - np.dot(left, up) * up)
+    left = _unit(left - _dot(left, up) * up)
     forward = np.cross(left, up)  # rest pose: left +X, up +Z -> forward -Y
-    return np.stack([left, forward, up])
+    return np.stack([left, forward, up], axis=-2)
 
 
 def performer_primitives(joints: np.ndarray, height: float) -> Primitives:
-    """The performer's primitives for one frame of joint centres ``(18, 3)``."""
+    """The performer's primitives for joint centres ``(..., 18, 3)``: one frame, or a batch
+    of frames (then every array has the same leading axes; see ``Primitives.frame``)."""
     joints = np.asarray(joints, dtype=np.float64)
     H = float(height)
+    lead = joints.shape[:-2]
     parts = part_centres(joints, H)
-    ls, rs = joints[J["l_shoulder"]], joints[J["r_shoulder"]]
+    jt = lambda name: joints[..., J[name], :]  # noqa: E731
+    ls, rs = jt("l_shoulder"), jt("r_shoulder")
     shoulder_mid = 0.5 * (ls + rs)
-    vl5, skull = joints[J["vl5"]], joints[J["skullbase"]]
+    vl5, skull = jt("vl5"), jt("skullbase")
     trunk = _frame(ls - rs, shoulder_mid - vl5)
     head_axes = _frame(ls - rs, skull - vl5)
+    t_left, t_fwd, t_up = trunk[..., 0, :], trunk[..., 1, :], trunk[..., 2, :]
 
     labels, centres, axes, semis = [], [], [], []
 
@@ -108,28 +122,34 @@ def performer_primitives(joints: np.ndarray, height: float) -> Primitives:
         labels.append(LABEL_INDEX[name])
         centres.append(centre)
         axes.append(ax)
-        semis.append(np.asarray(semi, float) * H)
+        semis.append(np.broadcast_to(np.asarray(semi, float) * H, lead + (3,)))
 
-    ell("head", parts[0], head_axes, HEAD_SEMI)
+    ell("head", parts[..., 0, :], head_axes, HEAD_SEMI)
     for side, pi in (("l_", 1), ("r_", 2)):
-        d = _unit(joints[J[side + "radiocarpal"]] - joints[J[side + "elbow"]])
-        a1 = _unit(np.cross(d, trunk[1]) if abs(np.dot(d, trunk[1])) < 0.95
-                   else np.cross(d, trunk[0]))
-        ell(PARTS[pi], parts[pi], np.stack([d, a1, np.cross(d, a1)]), HAND_SEMI)
+        d = _unit(jt(side + "radiocarpal") - jt(side + "elbow"))
+        a1 = _unit(np.where(np.abs(_dot(d, t_fwd)) < 0.95, np.cross(d, t_fwd),
+                            np.cross(d, t_left)))
+        ell(PARTS[pi], parts[..., pi, :], np.stack([d, a1, np.cross(d, a1)], axis=-2),
+            HAND_SEMI)
     for side, pi in (("l_", 3), ("r_", 4)):
-        f, down = _foot_axes(joints[J[side + "talocrural"]],
-                             joints[J[side + "metatarsophalangeal_2"]])
-        ell(PARTS[pi], parts[pi], np.stack([f, np.cross(down, f), down]), SHOE_SEMI)
+        f, down = _foot_axes(jt(side + "talocrural"), jt(side + "metatarsophalangeal_2"))
+        ell(PARTS[pi], parts[..., pi, :], np.stack([f, np.cross(down, f), down], axis=-2),
+            SHOE_SEMI)
     # The chest spans from just below vl5 to just above the shoulders (so it never reaches
     # the head, whatever the skeleton's proportions).
-    top = shoulder_mid + trunk[2] * 0.015 * H
-    bottom = vl5 - trunk[2] * 0.03 * H
-    half = 0.5 * float(np.linalg.norm(top - bottom))
-    chest_c = 0.5 * (top + bottom) + trunk[1] * 0.03 * H
-    ell("chest", chest_c, trunk, (CHEST_SEMI[0], CHEST_SEMI[1], half / H))
-    lh, rh = joints[J["l_hip"]], joints[J["r_hip"]]
-    pelvis_axes = _frame(lh - rh, vl5 - joints[J["humanoid_root"]])
-    pelvis_c = 0.5 * (lh + rh) + pelvis_axes[2] * 0.01 * H + pelvis_axes[1] * 0.01 * H
+    top = shoulder_mid + t_up * 0.015 * H
+    bottom = vl5 - t_up * 0.03 * H
+    half = 0.5 * np.linalg.norm(top - bottom, axis=-1)
+    chest_c = 0.5 * (top + bottom) + t_fwd * 0.03 * H
+    chest_semi = np.stack(np.broadcast_arrays(CHEST_SEMI[0] * H, CHEST_SEMI[1] * H, half), -1)
+    labels.append(LABEL_INDEX["chest"])
+    centres.append(chest_c)
+    axes.append(trunk)
+    semis.append(chest_semi)
+    lh, rh = jt("l_hip"), jt("r_hip")
+    pelvis_axes = _frame(lh - rh, vl5 - jt("humanoid_root"))
+    pelvis_c = (0.5 * (lh + rh) + pelvis_axes[..., 2, :] * 0.01 * H
+                + pelvis_axes[..., 1, :] * 0.01 * H)
     ell("pelvis", pelvis_c, pelvis_axes, PELVIS_SEMI)
 
     clab, ca, cb, cr = [], [], [], []
@@ -138,23 +158,24 @@ def performer_primitives(joints: np.ndarray, height: float) -> Primitives:
         clab.append(LABEL_INDEX[name])
         ca.append(a)
         cb.append(b)
-        cr.append(r * H)
+        cr.append(np.full(lead, r * H))
 
-    up = head_axes[2]
-    cap("neck", shoulder_mid + trunk[2] * 0.02 * H, skull - up * 0.02 * H, RADIUS["neck"])
-    sh_in = trunk[2] * -0.025 * H
+    up = head_axes[..., 2, :]
+    cap("neck", shoulder_mid + t_up * 0.02 * H, skull - up * 0.02 * H, RADIUS["neck"])
+    sh_in = t_up * -0.025 * H
     cap("shoulders", ls + sh_in, rs + sh_in, RADIUS["shoulders"])
     for side in ("l_", "r_"):
-        s, e, w = (joints[J[side + n]] for n in ("shoulder", "elbow", "radiocarpal"))
+        s, e, w = (jt(side + n) for n in ("shoulder", "elbow", "radiocarpal"))
         cap(side + "upper_arm", s, e, RADIUS["upper_arm"])
         r = RADIUS["forearm"] * H
         cap(side + "forearm", e, w - _unit(w - e) * r, RADIUS["forearm"])
-        hip, knee, ankle = (joints[J[side + n]] for n in ("hip", "knee", "talocrural"))
+        hip, knee, ankle = (jt(side + n) for n in ("hip", "knee", "talocrural"))
         cap(side + "thigh", hip, knee, RADIUS["thigh"])
         r = RADIUS["shank"] * H
         cap(side + "shank", knee, ankle + _unit(knee - ankle) * 0.6 * r, RADIUS["shank"])
 
+    n = len(lead)
     return Primitives(
-        ell_label=np.array(labels), ell_centre=np.array(centres), ell_axes=np.array(axes),
-        ell_semi=np.array(semis), cap_label=np.array(clab), cap_a=np.array(ca),
-        cap_b=np.array(cb), cap_r=np.array(cr))
+        ell_label=np.array(labels), ell_centre=np.stack(centres, n),
+        ell_axes=np.stack(axes, n), ell_semi=np.stack(semis, n), cap_label=np.array(clab),
+        cap_a=np.stack(ca, n), cap_b=np.stack(cb, n), cap_r=np.stack(cr, n))

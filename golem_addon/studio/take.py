@@ -40,7 +40,7 @@ from ..body.skeleton import N_JOINTS, part_centres
 from ..errors import TakeError
 from ..tracking.camera import Camera
 from ..tracking.types import N_PARTS, FramePair
-from .body import performer_primitives
+from .body import Primitives, performer_primitives
 from .config import StudioConfig, studio_cameras
 from .render import NoiseBank, ViewRenderer
 
@@ -168,9 +168,10 @@ class Timing:
         self.frames = 0
 
 
-def render_views(joints: np.ndarray | None, height: float, config: StudioConfig,
+def render_views(joints, height: float, config: StudioConfig,
                  frame: int, timing: Timing | None = None):
-    """Render one stereo frame of performer joints (18, 3) (None: empty room).
+    """Render one stereo frame of performer joints (18, 3), or of ready ``Primitives``
+    (None: the empty room).
 
     Returns ``(images (2, H, W, 3), labels (2, H, W), unoccluded (2, n_labels))``.
     """
@@ -180,7 +181,10 @@ def render_views(joints: np.ndarray | None, height: float, config: StudioConfig,
     bank = noise_bank(config)
     t0 = time.perf_counter()
     out_img, out_lab, out_unocc = [], [], []
-    prims = performer_primitives(joints, height) if joints is not None else None
+    if isinstance(joints, Primitives):
+        prims = joints
+    else:
+        prims = performer_primitives(joints, height) if joints is not None else None
     for r in rends:
         if prims is None:
             w, h = config.size
@@ -260,8 +264,9 @@ def render_take(motion: str, seconds: float | None = None,
         truth.rotations[nb:] = np.concatenate(
             [np.repeat(pm.rotations[:1], nr, 0), pm.rotations[1:]])
     thr = float(config.occlusion_threshold)
+    prims_all = performer_primitives(poses, pm.height)
     for i in range(N):
-        jts = None if i < nb else joints_all[i]
+        jts = None if i < nb else prims_all.frame(i - nb)
         imgs, labs, uns = render_views(jts, pm.height, config, i, timing)
         left[i], right[i] = imgs
         if labels is not None:
