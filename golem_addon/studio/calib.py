@@ -89,16 +89,23 @@ def board_corners(board: tuple[int, int], square: float) -> np.ndarray:
     return np.stack([i.ravel() * square, j.ravel() * square, np.zeros(nx * ny)], -1)
 
 
-def board_poses(n_views: int, board: tuple[int, int], square: float, seed: int = 0):
+def board_poses(n_views: int, board: tuple[int, int], square: float, seed: int = 0,
+                cameras: tuple[Camera, Camera] | None = None):
     """(R, t) board-to-world poses: view 0 on the floor at the origin, then poses in the
-    capture volume facing the cameras (random tilts), seen by both cameras."""
+    capture volume facing the cameras (random tilts); with ``cameras``, only poses whose
+    whole board (with its margin) is inside both images, 8 px from the border."""
     nx, ny = board
     centre_b = np.array([(nx - 1) * square / 2, (ny - 1) * square / 2, 0.0])
     rng = np.random.default_rng([seed, 4242])
     poses = [(np.eye(3), np.zeros(3))]
     # Facing the cameras: board x -> world +X, board y -> world +Z, normal -> -Y.
     base = np.stack([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]], axis=1)
-    for _ in range(max(0, n_views - 1)):
+    nx1, ny1 = (nx - 1) * square, (ny - 1) * square
+    m = 1.5 * square
+    outline = np.array([[-m, -m, 0], [nx1 + m, -m, 0], [-m, ny1 + m, 0], [nx1 + m, ny1 + m, 0]])
+    tries = 0
+    while len(poses) < n_views and tries < 100 * n_views:
+        tries += 1
         tilt_x = rng.uniform(-0.5, 0.5)
         tilt_z = rng.uniform(-0.3, 0.3)
         roll = rng.uniform(-0.35, 0.35)
@@ -107,6 +114,15 @@ def board_poses(n_views: int, board: tuple[int, int], square: float, seed: int =
              @ base @ to_matrix(from_axis_angle([0, 0, 1.0], roll)))
         c = np.array([rng.uniform(-0.7, 0.7), rng.uniform(-0.9, 0.6), rng.uniform(0.7, 1.5)])
         t = c - R @ centre_b
+        if cameras is not None:
+            ok = True
+            for cam in cameras:
+                uv = cam.project(outline @ R.T + t)
+                w, h = cam.size
+                ok &= bool(np.all(uv >= 8) and np.all(uv[:, 0] < w - 8)
+                           and np.all(uv[:, 1] < h - 8))
+            if not ok:
+                continue
         poses.append((R, t))
     return poses
 
@@ -174,7 +190,7 @@ def render_board_views(config: StudioConfig | None = None, board: tuple[int, int
     bank = noise_bank(config)
     objp = board_corners(board, square)
     lefts, rights, views = [], [], []
-    for k, (R, t) in enumerate(board_poses(n_views, board, square, config.seed)):
+    for k, (R, t) in enumerate(board_poses(n_views, board, square, config.seed, cams)):
         imgs = [bank.apply(_board_image(r, R, t, board, square), 10_000 + k, s)
                 for s, r in enumerate(rends)]
         lefts.append(imgs[0])
