@@ -1,0 +1,492 @@
+"""Labelling, prediction and occlusion matching (paper section 3 step 2.2-2.3, section 3.1).
+
+Pure. The colour-class regions of a frame (``segment.ClassRegions``) are assigned to the
+five parts: skin regions to head, l_hand, r_hand; shoe regions to l_foot, r_foot.
+
+**Prediction.** Each part keeps a constant-velocity (alpha-beta) filter over its last
+frames: position, velocity (px/frame) and its typical unmerged area. A measured part
+reports its region's own centroid (full-resolution pixels); the filter gives the velocity
+and the next prediction.
+
+**Assignment.** Per class, parts are assigned to regions (a part to one region or to none;
+several parts to one region = a merge) by minimising a cost that sums, per part, the
+distance of its predicted position to its region (normalised by its uncertainty, which
+grows with speed and with frames unseen) and, per region, how well the region's area fits
+the expected areas of its parts (a merged region must be about as large as its parts
+together), with penalties for merges, missing parts and unexplained regions. With at most
+three parts and the few largest regions this is solved exactly by enumeration, vectorised.
+The common unambiguous frame (every region explained by the nearest tracked parts, with
+plausible areas) takes a fast path. Lost parts (no usable history) are recovered from
+unexplained regions with the paper's cues: heuristics about relative positions (the head is
+the top skin region, the performer's left hand and foot are on its left, i.e. on the
+image's right while the performer faces the cameras), areas, and the contour's hot spots
+(large clusters of remaining pixels near a hot spot are preferred).
+
+**Merges and occlusions (section 3.1).** When parts share a region (hand over face, hands
+together) both are kept, marked with one ``merged`` group id and state PREDICTED, and
+followed inside the merged region by a size-aware hard EM (each part a blob of its own
+typical size, started from its prediction). A part whose lobe is resolved (apart from the
+others, and the region large enough to show it) is corrected towards it; a hidden one keeps
+moving as predicted (hands crossing keep their velocity), kept inside the region. Same-size
+twins (the hands, the feet) take the lobes in the order closest to their predictions. When
+the region splits again, parts are matched to the new regions by the same cost: position
+(current and predicted), velocity (through the prediction) and area statistics.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .colour import SHOES, SKIN, PerformerModel
+from .segment import ClassRegions, Segmentation
+from .types import HEAD, L_FOOT, L_HAND, N_PARTS, R_FOOT, R_HAND, PartState
+
+GROUPS: tuple[tuple[int, tuple[int, ...]], ...] = (
+    (SKIN, (HEAD, L_HAND, R_HAND)), (SHOES, (L_FOOT, R_FOOT)))
+TWIN = {L_HAND: R_HAND, R_HAND: L_HAND, L_FOOT: R_FOOT, R_FOOT: L_FOOT}
+LEFT_PARTS = (L_HAND, L_FOOT)
+TRACKED, PREDICTED, LOST = (int(PartState.TRACKED), int(PartState.PREDICTED),
+                            int(PartState.LOST))
+NAN = float("nan")
+
+
+@dataclass(frozen=True)
+class LabelConfig:
+    """Costs and filter gains of the labelling (positions in units of the uncertainty)."""
+
+    velocity_gain: float = 0.5  # beta of the alpha-beta filter
+    merged_gain: float = 0.6  # how much a resolved in-merge lobe corrects the prediction
+    merged_velocity_gain: float = 0.2
+    velocity_damping: float = 0.85  # per frame while a part is unseen (not in a merge)
+    max_predict_frames: int = 12  # then the part is lost
+    sigma: float = 0.025  # base position uncertainty, x silhouette height
+    min_sigma: float = 1.5  # px
+    speed_sigma: float = 0.6  # extra uncertainty per px/frame of speed
+    gate: float = 3.0  # fast path: a region within this many sigmas of its part
+    miss_cost: float = 16.0  # a tracked part left without a region
+    lost_miss_cost: float = 5.0  # a lost part left lost
+    recover_cost: float = 3.0  # a lost part taking a region
+    side_cost: float = 4.0  # ... on the wrong side of its twin (or of the body axis)
+    hot_spot_bonus: float = 1.5  # ... near one of the contour's hot spots
+    head_top_cost: float = 8.0  # the head recovered far below the silhouette's top
+    extra_cost: float = 8.0  # a sizeable region explained by no part
+    merge_cost: float = 3.0  # per extra part in one region
+    area_sigma: float = 0.5  # log area ratio at one unit of cost
+    area_cap: float = 8.0
+    area_rate: float = 0.15  # EMA rate of the typical area
+    max_regions_extra: int = 2  # regions considered per class: parts + this many
+    em_iterations: int = 4
+    em_max_points: int = 600
+
+
+@dataclass(slots=True)
+class PartsEstimate:
+    """Per-part results of one frame (``PARTS`` order), as ``ViewObservation`` wants them."""
+
+    centroids: np.ndarray
+    areas: np.ndarray
+    bboxes: np.ndarray
+    velocities: np.ndarray
+    states: np.ndarray
+    confidence: np.ndarray
+    merged: np.ndarray
+
+
+_COMBOS: dict[tuple[int, int], tuple] = {}
+
+
+def _combos(p: int, r: int):
+    """All assignments of p parts to r regions or none (index r), with derived tables."""
+    key = (p, r)
+    if key not in _COMBOS:
+        combos = np.array(list(itertools.product(range(r + 1), repeat=p)), np.intp)
+        onehot = combos[:, :, None] == np.arange(r)[None, None, :]  # (M, P, R)
+        count = onehot.sum(1)  # (M, R)
+        padded = np.concatenate([count, np.zeros((len(combos), 1), count.dtype)], 1)
+        hosts = np.where(combos < r, np.take_along_axis(padded, combos, 1), 0)
+        _COMBOS[key] = (combos, onehot, count, hosts)
+    return _COMBOS[key]
+
+
+class Labeller:
+    """Per-camera part tracks: prediction, assignment, merges, recovery.
+
+    The per-part state is kept in small Python lists (five parts: plain floats are much
+    cheaper than numpy scalars); numpy is used where arrays are large (EM on a merged
+    region's pixels) or many (the enumeration of assignments).
+    """
+
+    def __init__(self, performer: PerformerModel, config: LabelConfig | None = None):
+        self.config = config or LabelConfig()
+        ref = performer.reference
+        self.ref_height = max(1.0, float(ref.height))
+        areas = [float(a) for a in ref.areas]
+        good = [a for a in areas if a > 0]
+        fallback = sum(good) / len(good) if good else 50.0
+        self.ref_areas = [a if a > 0 else fallback for a in areas]
+        self.size = performer.size
+        self.reset()
+
+    def reset(self) -> None:
+        self.pos = [[NAN, NAN] for _ in range(N_PARTS)]
+        self.vel = [[0.0, 0.0] for _ in range(N_PARTS)]
+        self.alive = [False] * N_PARTS
+        self.miss = [0] * N_PARTS
+        self.area = [0.0] * N_PARTS
+        self.facing = 1.0  # +1: the performer faces the cameras (own left on image right)
+        self.last_index: int | None = None
+
+    # --- one frame ----------------------------------------------------------------------------
+    def update(self, seg: Segmentation, hot_spots: np.ndarray, index: int) -> PartsEstimate:
+        cfg = self.config
+        dt = 1.0 if self.last_index is None else float(min(10, max(1, index - self.last_index)))
+        self.last_index = index
+        res = _Result()
+        if not seg.found:
+            self._coast(range(N_PARTS), dt, res)
+            return res.arrays(self.vel)
+        h_sil = max(4.0, float(seg.bbox[3] - seg.bbox[1] + 1))
+        k_area = (h_sil / self.ref_height) ** 2
+        alive = self.alive
+        expected = [self.area[p] if alive[p] and self.area[p] > 0 else self.ref_areas[p] * k_area
+                    for p in range(N_PARTS)]
+        pred = [[x + vx * dt, y + vy * dt] for (x, y), (vx, vy) in zip(self.pos, self.vel,
+                                                                     strict=True)]
+        base = max(cfg.min_sigma, cfg.sigma * h_sil)
+        sigma = [base * (1 + self.miss[p]) + cfg.speed_sigma * dt * math.hypot(*self.vel[p])
+                 for p in range(N_PARTS)]
+        group_id = 0
+        for code, parts in GROUPS:
+            regions = seg.regions.get(code)
+            if regions is None or len(regions) == 0:
+                self._coast(parts, dt, res)
+                continue
+            n_max = len(parts) + cfg.max_regions_extra
+            if len(regions) > n_max:
+                order = sorted(range(len(regions)), key=lambda k: -regions.areas[k])[:n_max]
+            else:
+                order = list(range(len(regions)))
+            areas = [regions.areas[k] for k in order]
+            cents = [regions.centroids[k] for k in order]
+            boxes = [regions.bboxes[k] for k in order]
+            assign = self._fast(parts, areas, cents, boxes, pred, sigma, expected)
+            if assign is None:
+                assign = self._enumerate(parts, areas, cents, boxes, pred, sigma, expected,
+                                         seg, hot_spots, h_sil)
+            group_id = self._apply(parts, regions, order, assign, areas, cents, boxes, pred,
+                                   sigma, expected, dt, res, group_id)
+        self._update_facing(res, h_sil)
+        return res.arrays(self.vel)
+
+    # --- assignment ---------------------------------------------------------------------------
+    def _fast(self, parts, areas, cents, boxes, pred, sigma, expected) -> list[int] | None:
+        """The unambiguous case, in plain Python; None sends the frame to ``_enumerate``.
+
+        Every tracked part takes the region it is in or nearest to (within ``gate``
+        sigmas); every sizeable region must be so explained, with plausible areas; lost
+        parts stay lost (no region is left for them).
+        """
+        gate2 = self.config.gate ** 2
+        assign = []
+        hosted: dict[int, list[int]] = {}
+        for p in parts:
+            if not self.alive[p]:
+                assign.append(-1)
+                continue
+            px, py = pred[p]
+            s2 = sigma[p] * sigma[p]
+            best, key = -1, None
+            for j, (x0, y0, x1, y1) in enumerate(boxes):
+                dx = max(x0 - px, 0.0, px - x1)
+                dy = max(y0 - py, 0.0, py - y1)
+                cx, cy = cents[j]
+                k = (dx * dx + dy * dy, (cx - px) ** 2 + (cy - py) ** 2)
+                if key is None or k < key:
+                    best, key = j, k
+            if key[0] > gate2 * s2:
+                return None
+            assign.append(best)
+            hosted.setdefault(best, []).append(p)
+        smallest = min(expected[p] for p in parts)
+        for j, area in enumerate(areas):
+            ps = hosted.get(j)
+            if not ps:
+                if area > 0.3 * smallest:
+                    return None
+                continue
+            if len(ps) == 1:
+                p = ps[0]
+                cx, cy = cents[j]
+                px, py = pred[p]
+                ratio = area / expected[p]
+                if ((cx - px) ** 2 + (cy - py) ** 2 > gate2 * sigma[p] ** 2
+                        or not 0.5 < ratio < 2.0):
+                    return None
+            else:
+                ex = [expected[p] for p in ps]
+                if not 0.6 * max(ex) < area < 1.2 * sum(ex):
+                    return None
+        return assign
+
+    def _enumerate(self, parts, areas, cents, boxes, pred, sigma, expected, seg, hot_spots,
+                   h_sil) -> list[int]:
+        """Exact minimum-cost assignment over all combinations (vectorised)."""
+        cfg = self.config
+        P, R = len(parts), len(areas)
+        parts_l = list(parts)
+        alive = np.array([self.alive[p] for p in parts_l])
+        p_hat = np.array([pred[p] if self.alive[p] else (0.0, 0.0) for p in parts_l])
+        sig = np.array([sigma[p] for p in parts_l])
+        exp_a = np.array([expected[p] for p in parts_l])
+        a_reg = np.asarray(areas)
+        cent = np.asarray(cents)
+        bbox = np.asarray(boxes)
+        inv = 1.0 / (sig[:, None] ** 2)
+        d2 = ((cent[None, :, :] - p_hat[:, None, :]) ** 2).sum(2) * inv
+        qx = np.minimum(np.maximum(p_hat[:, None, 0], bbox[None, :, 0]), bbox[None, :, 2])
+        qy = np.minimum(np.maximum(p_hat[:, None, 1], bbox[None, :, 1]), bbox[None, :, 3])
+        e2 = ((qx - p_hat[:, None, 0]) ** 2 + (qy - p_hat[:, None, 1]) ** 2) * inv
+        miss = np.where(alive, cfg.miss_cost, cfg.lost_miss_cost)
+        if not alive.all():
+            prior = self._recovery_prior(parts_l, cent, bbox, pred, seg, hot_spots, h_sil)
+            d2 = np.where(alive[:, None], d2, prior)
+            e2 = np.where(alive[:, None], e2, prior + 2.0 * cfg.merge_cost)
+        combos, onehot, count, hosts = _combos(P, R)
+        cols = np.minimum(combos, R - 1)
+        rows = np.arange(P)[None, :]
+        pos_cost = np.where(hosts >= 2, e2[rows, cols], d2[rows, cols])
+        pos_cost = np.where(combos == R, miss[None, :], pos_cost).sum(1)
+        # Area costs per region: one part explains a region of its size; several parts at
+        # least the largest of them and at most about their sum.
+        w = onehot * exp_a[None, :, None]  # (M, P, R)
+        total = w.sum(1)
+        biggest = w.max(1)
+        a = a_reg[None, :]
+        lr1 = np.log(a / np.maximum(total, 1e-9))
+        lo, hi = 0.6 * biggest, 1.15 * total
+        lrm = np.where(a > hi, np.log(a / np.maximum(hi, 1e-9)),
+                       np.where(a < lo, np.log(np.maximum(lo, 1e-9) / a), 0.0))
+        area1 = np.minimum(cfg.area_cap, (lr1 / cfg.area_sigma) ** 2)
+        aream = (np.minimum(cfg.area_cap, (lrm / cfg.area_sigma) ** 2)
+                 + cfg.merge_cost * (count - 1))
+        extra = cfg.extra_cost * np.minimum(1.0, a_reg / (0.5 * exp_a.min()))
+        area_cost = np.where(count == 0, extra[None, :], np.where(count == 1, area1, aream))
+        best = combos[int(np.argmin(pos_cost + area_cost.sum(1)))]
+        return [int(j) if j < R else -1 for j in best]
+
+    def _recovery_prior(self, parts, cent, bbox, pred, seg, hot_spots, h_sil) -> np.ndarray:
+        """Costs (P, R) for lost parts to take each region: relative positions, hot spots."""
+        cfg = self.config
+        P, R = len(parts), len(cent)
+        prior = np.full((P, R), cfg.recover_cost)
+        if len(hot_spots):
+            lo = bbox[:, None, :2] - 0.06 * h_sil
+            hi = bbox[:, None, 2:] + 0.06 * h_sil
+            near = ((hot_spots[None] >= lo) & (hot_spots[None] <= hi)).all(2).any(1)
+            prior -= cfg.hot_spot_bonus * near[None, :]
+        top = seg.bbox[1]
+        axis = pred[HEAD][0] if self.alive[HEAD] else 0.5 * (seg.bbox[0] + seg.bbox[2])
+        for k, p in enumerate(parts):
+            if self.alive[p]:
+                continue
+            if p == HEAD:
+                depth = (cent[:, 1] - top) / h_sil
+                prior[k] += cfg.head_top_cost * np.clip(depth - 0.12, 0.0, 1.0)
+                continue
+            twin = TWIN[p]
+            sign = self.facing if p in LEFT_PARTS else -self.facing
+            ref_x = pred[twin][0] if self.alive[twin] else axis
+            if p in (L_HAND, R_HAND) and not self.alive[HEAD]:
+                # While the head is missing, a hand is not the top skin region.
+                prior[k] += 0.5 * cfg.head_top_cost * (cent[:, 1] < top + 0.1 * h_sil)
+            wrong = (cent[:, 0] - ref_x) * sign < 0
+            prior[k] += np.where(wrong, cfg.side_cost if self.alive[twin]
+                                 else 0.5 * cfg.side_cost, 0.0)
+        return prior
+
+    # --- applying the assignment --------------------------------------------------------------
+    def _apply(self, parts, regions, order, assign, areas, cents, boxes, pred, sigma,
+               expected, dt, res, group_id) -> int:
+        cfg = self.config
+        hosted: dict[int, list[int]] = {}
+        unassigned = []
+        for p, j in zip(parts, assign, strict=True):
+            if j < 0:
+                unassigned.append(p)
+            else:
+                hosted.setdefault(j, []).append(p)
+        g = cfg.velocity_gain
+        for j, ps in hosted.items():
+            area = areas[j]
+            if len(ps) == 1:
+                p = ps[0]
+                cx, cy = cents[j]
+                if self.alive[p]:
+                    px, py = pred[p]
+                    v = self.vel[p]
+                    self.vel[p] = [v[0] + g * (cx - px) / dt, v[1] + g * (cy - py) / dt]
+                    if 0.5 * self.area[p] < area < 2.0 * self.area[p]:
+                        self.area[p] += cfg.area_rate * (area - self.area[p])
+                else:
+                    self.vel[p] = [0.0, 0.0]
+                    self.area[p] = area
+                self.pos[p] = [cx, cy]
+                self.alive[p] = True
+                self.miss[p] = 0
+                lr = math.log(max(area, 1e-6) / max(expected[p], 1e-6)) / cfg.area_sigma
+                res.set(p, cx, cy, area, boxes[j], TRACKED,
+                        min(1.0, max(0.5, math.exp(-0.5 * lr * lr))), -1)
+            else:
+                self._apply_merge(regions, int(order[j]), ps, boxes[j], pred, sigma,
+                                  expected, dt, res, group_id)
+                group_id += 1
+        if unassigned:
+            self._coast(unassigned, dt, res)
+        return group_id
+
+    def _apply_merge(self, regions, rj, ps, box, pred, sigma, expected, dt, res,
+                     group_id) -> None:
+        cfg = self.config
+        est, share, resolved = self._split(regions, rj, ps, pred, sigma, expected)
+        x0, y0, x1, y1 = box
+        for k, p in enumerate(ps):
+            ex, ey = est[k]
+            if not self.alive[p]:  # recovered straight into a merge
+                self.pos[p] = [ex, ey]
+                self.vel[p] = [0.0, 0.0]
+                self.area[p] = expected[p]
+            elif resolved[k]:  # its own lobe: a (weaker) measurement
+                px, py = pred[p]
+                ix, iy = ex - px, ey - py
+                self.pos[p] = [px + cfg.merged_gain * ix, py + cfg.merged_gain * iy]
+                v = self.vel[p]
+                gv = cfg.merged_velocity_gain / dt
+                self.vel[p] = [v[0] + gv * ix, v[1] + gv * iy]
+            else:  # hidden in the merge: keep moving as predicted, inside the region
+                px, py = pred[p]
+                qx, qy = min(max(px, x0), x1), min(max(py, y0), y1)
+                v = self.vel[p]
+                self.vel[p] = [v[0] if qx == px else 0.0, v[1] if qy == py else 0.0]
+                self.pos[p] = [qx, qy]
+            self.alive[p] = True
+            self.miss[p] = 0
+            x, y = self.pos[p]
+            r = math.sqrt(max(expected[p], 1.0) / math.pi)
+            res.set(p, x, y, float(share[k]), (x - r, y - r, x + r, y + r), PREDICTED,
+                    0.5 if resolved[k] else 0.3, group_id)
+
+    def _split(self, regions: ClassRegions, rj: int, ps: list[int], pred, sigma, expected):
+        """Size-aware hard EM of a merged region's pixels into its parts' lobes.
+
+        Returns estimates (K, 2), area shares (K,) and whether each part has a lobe of its
+        own (``resolved``: farther than the larger radius from every other estimate, and
+        the region larger than the others' expected areas by 40% of its own). Twins (the
+        two hands, the two feet) are the same size, so which lobe is whose is decided by
+        the predictions (the assignment closest to them).
+        """
+        cfg = self.config
+        pts = regions.pixels(rj)
+        if len(pts) > cfg.em_max_points:
+            pts = pts[:: int(math.ceil(len(pts) / cfg.em_max_points))]
+        x0, y0, x1, y1 = regions.bboxes[rj]
+        c = regions.centroids[rj]
+        p_hat = np.array([pred[p] if self.alive[p] else c for p in ps], float)
+        mu = np.stack([np.clip(p_hat[:, 0], x0, x1), np.clip(p_hat[:, 1], y0, y1)], 1)
+        a = np.maximum([expected[p] for p in ps], 1.0)
+        var = a / (4.0 * np.pi)
+        bias = np.log(var) - np.log(a / a.sum())
+        lab = np.zeros(len(pts), np.intp)
+        for _ in range(cfg.em_iterations):
+            d2 = ((pts[:, None, :] - mu[None]) ** 2).sum(2)
+            lab = np.argmin(d2 / (2.0 * var) + bias, axis=1)
+            for k in range(len(ps)):
+                sel = lab == k
+                if sel.any():
+                    mu[k] = pts[sel].mean(0)
+        unit = regions.areas[rj] / max(len(pts), 1)
+        share = np.bincount(lab, minlength=len(ps)) * unit
+        radius = np.sqrt(a / np.pi)
+        sep = np.linalg.norm(mu[:, None] - mu[None], axis=2)
+        np.fill_diagonal(sep, np.inf)
+        shows = regions.areas[rj] - (a.sum() - a) > 0.4 * a
+        resolved = ((sep > np.maximum(radius[:, None], radius[None, :])).all(1)
+                    & shows).tolist()
+        for p in (L_HAND, L_FOOT):
+            if p in ps and TWIN[p] in ps:
+                i, j = ps.index(p), ps.index(TWIN[p])
+                if resolved[i] and resolved[j]:
+                    si, sj = sigma[p] ** 2, sigma[TWIN[p]] ** 2
+                    keep = (((mu[i] - p_hat[i]) ** 2).sum() / si
+                            + ((mu[j] - p_hat[j]) ** 2).sum() / sj)
+                    swap = (((mu[j] - p_hat[i]) ** 2).sum() / si
+                            + ((mu[i] - p_hat[j]) ** 2).sum() / sj)
+                    if swap < keep:
+                        mu[[i, j]] = mu[[j, i]]
+                        share[[i, j]] = share[[j, i]]
+        return mu.tolist(), share, resolved
+
+    def _coast(self, parts, dt, res) -> None:
+        """Parts without a region: predicted for a while, then lost."""
+        cfg = self.config
+        w, h = self.size
+        damp = cfg.velocity_damping ** dt
+        for p in parts:
+            if not self.alive[p]:
+                continue
+            self.miss[p] += 1
+            (x, y), (vx, vy) = self.pos[p], self.vel[p]
+            x, y = x + vx * dt, y + vy * dt
+            if (self.miss[p] > cfg.max_predict_frames
+                    or not (-0.1 * w < x < 1.1 * w and -0.1 * h < y < 1.1 * h)):
+                self.alive[p] = False
+                self.pos[p] = [NAN, NAN]
+                self.vel[p] = [0.0, 0.0]
+                continue
+            self.pos[p] = [x, y]
+            self.vel[p] = [vx * damp, vy * damp]
+            r = math.sqrt(max(self.area[p], 1.0) / math.pi)
+            res.set(p, x, y, 0.0, (x - r, y - r, x + r, y + r), PREDICTED,
+                    0.3 * (1.0 - self.miss[p] / (cfg.max_predict_frames + 1)), -1)
+
+    def _update_facing(self, res: _Result, h_sil: float) -> None:
+        """Which way the performer faces, from the image order of left and right parts."""
+        votes = []
+        for lp, rp in ((L_HAND, R_HAND), (L_FOOT, R_FOOT)):
+            if res.states[lp] == TRACKED and res.states[rp] == TRACKED:
+                dx = res.xy[lp][0] - res.xy[rp][0]
+                if abs(dx) > 0.05 * h_sil:
+                    votes.append(1.0 if dx > 0 else -1.0)
+        if len(votes) == 2 and votes[0] == votes[1]:
+            self.facing = votes[0]
+
+
+class _Result:
+    """Per-part outputs collected as Python values, turned into arrays once."""
+
+    __slots__ = ("xy", "areas", "boxes", "states", "conf", "merged")
+
+    def __init__(self):
+        self.xy = [(NAN, NAN)] * N_PARTS
+        self.areas = [0.0] * N_PARTS
+        self.boxes = [(NAN, NAN, NAN, NAN)] * N_PARTS
+        self.states = [LOST] * N_PARTS
+        self.conf = [0.0] * N_PARTS
+        self.merged = [-1] * N_PARTS
+
+    def set(self, p, x, y, area, box, state, conf, merged) -> None:
+        self.xy[p] = (x, y)
+        self.areas[p] = area
+        self.boxes[p] = tuple(box)
+        self.states[p] = state
+        self.conf[p] = conf
+        self.merged[p] = merged
+
+    def arrays(self, vel) -> PartsEstimate:
+        return PartsEstimate(
+            np.array(self.xy, float), np.array(self.areas, float), np.array(self.boxes, float),
+            np.array(vel, float), np.array(self.states, np.int8), np.array(self.conf, float),
+            np.array(self.merged, np.int8))

@@ -1,0 +1,128 @@
+"""The 2D body tracker of the paper's section 3: one per camera. Pure (numpy/OpenCV).
+
+``Tracker2D(background, performer).track(image, index, timestamp)`` runs, per frame:
+
+1. ``segment.Segmenter``: the multi-resolution scan (7x5 search until found, coarse
+   silhouette in a region of interest, colour-class blocks refined at full resolution),
+2. ``contour.hot_spots``: the contour's short-range curves (head, hand and foot tips),
+3. ``labelling.Labeller``: assignment of colour regions to head, hands and feet, 2D
+   prediction, merges and occlusion matching, recovery of lost parts,
+
+and returns a ``types.ViewObservation``. ``track(..., debug=True)`` also keeps the
+intermediate layers (``DebugLayers``) in ``obs.debug`` for ``overlay.draw_overlay``.
+``Tracker2D.times``, when set to a dict, accumulates seconds per stage (the benchmark's
+breakdown). One tracker per camera; ``reset()`` forgets the tracks (a new take).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from time import perf_counter
+
+import numpy as np
+
+from ..errors import LearningError, SourceError
+from .background import BackgroundModel
+from .colour import PerformerModel
+from .contour import ContourConfig, hot_spots
+from .labelling import LabelConfig, Labeller
+from .segment import SegmentConfig, Segmenter
+from .types import ViewObservation
+
+_NO_SPOTS = np.zeros((0, 2))
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """All the 2D tracker's settings, by stage."""
+
+    segment: SegmentConfig = field(default_factory=SegmentConfig)
+    contour: ContourConfig = field(default_factory=ContourConfig)
+    label: LabelConfig = field(default_factory=LabelConfig)
+
+
+@dataclass(slots=True)
+class DebugLayers:
+    """One frame's intermediate layers (paper fig. 4), in full-resolution pixels."""
+
+    step: int
+    roi: tuple[int, int, int, int]  # cell rows r0:r1, cols c0:c1 of ``silhouette``
+    silhouette: np.ndarray | None  # coarse mask (uint8, 0/1) of the roi
+    contours: list  # [(N, 2) float32 px]
+    class_pixels: np.ndarray  # (n, 2) px of colour-class pixels
+    class_codes: np.ndarray  # (n,) their class codes (colour.CLASS_CODE)
+    regions: dict  # class code -> segment.ClassRegions
+    bbox: np.ndarray  # silhouette x0, y0, x1, y1
+
+
+class Tracker2D:
+    """Tracks head, hands and feet in one camera's images."""
+
+    def __init__(self, background: BackgroundModel, performer: PerformerModel,
+                 config: TrackerConfig | None = None, *, side: str | None = None):
+        self.side = side or background.side or performer.side
+        if tuple(background.size) != tuple(performer.size):
+            raise LearningError(
+                f"the background model is {background.size[0]}x{background.size[1]} but the "
+                f"performer model is {performer.size[0]}x{performer.size[1]}.",
+                "learn both at the camera's current resolution.", side=self.side)
+        self.config = config or TrackerConfig()
+        self.size = background.size
+        self.segmenter = Segmenter(background, performer, self.config.segment)
+        self.labeller = Labeller(performer, self.config.label)
+        self.times: dict[str, float] | None = None
+
+    @property
+    def step(self) -> int:
+        return self.segmenter.step
+
+    def reset(self) -> None:
+        self.segmenter.reset()
+        self.labeller.reset()
+
+    def track(self, image: np.ndarray, index: int = 0, timestamp: float = 0.0,
+              debug: bool = False) -> ViewObservation:
+        w, h = self.size
+        if image.shape != (h, w, 3) or image.dtype != np.uint8:
+            raise SourceError(
+                f"the frame is {image.dtype} {image.shape}, the tracker expects {w}x{h} BGR "
+                "uint8 images.",
+                f"set the camera to {w}x{h} or learn background and performer again at its "
+                "resolution.", side=self.side)
+        seg = self.segmenter.segment(image, debug)
+        t0 = perf_counter()
+        spots = _NO_SPOTS
+        contours_px = []
+        if seg.found:
+            height_steps = seg.sil_cells[3] - seg.sil_cells[1]
+            found = []
+            for c in seg.contours:
+                idx, _ = hot_spots(c, height_steps, self.config.contour)
+                if len(idx):
+                    found.append(c[idx])
+                if debug:
+                    contours_px.append(seg.to_pixels(c))
+            if found:
+                spots = seg.to_pixels(np.concatenate(found)).astype(np.float64)
+        t1 = perf_counter()
+        parts = self.labeller.update(seg, spots, index)
+        t2 = perf_counter()
+        obs = ViewObservation(
+            index=index, timestamp=timestamp, size=(w, h), centroids=parts.centroids,
+            areas=parts.areas, bboxes=parts.bboxes, velocities=parts.velocities,
+            states=parts.states, confidence=parts.confidence, merged=parts.merged,
+            found=seg.found, fraction_analysed=seg.fraction_analysed, hot_spots=spots)
+        if debug:
+            obs.debug = DebugLayers(
+                seg.step, seg.roi, seg.silhouette, contours_px,
+                seg.class_pixels if seg.class_pixels is not None else np.zeros((0, 2)),
+                seg.class_codes if seg.class_codes is not None else np.zeros(0, np.uint8),
+                seg.regions, seg.bbox)
+        if self.times is not None:
+            t = self.times
+            for k, v in seg.times.items():
+                t[k] = t.get(k, 0.0) + v
+            t["contour"] = t.get("contour", 0.0) + (t1 - t0)
+            t["labelling"] = t.get("labelling", 0.0) + (t2 - t1)
+            t["output"] = t.get("output", 0.0) + (perf_counter() - t2)
+        return obs
