@@ -109,3 +109,12 @@ def test_cli_render_and_board(tmp_path):
     assert len(info["views"]) == 3 and info["board"] == [9, 6]
     assert golem(["studio", "render", "nope", "-o", str(tmp_path / "x")]) == 2
     assert golem(["studio", "render", "wave", "-o", str(tmp_path / "x"), "--size", "big"]) == 2
+
+
+def test_mjpg_codec_is_close(small_take, tmp_path):
+    write_take(small_take, tmp_path, codec="mjpg")
+    back = load_take(tmp_path)
+    assert back.left.shape == small_take.left.shape
+    err = np.abs(back.left.astype(int) - small_take.left.astype(int)).mean()
+    assert err < 4.0
+    assert json.loads((tmp_path / "take.json").read_text())["codec"]["lossless"] is False

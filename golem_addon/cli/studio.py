@@ -2,7 +2,7 @@
 
     golem studio list
     golem studio render MOTION -o DIR [--seconds S] [--size 640x480] [--fps 30] [--seed 0]
-                        [--images]
+                        [--images] [--codec ffv1|mjpg]
     golem studio board -o DIR [--board 9x6] [--square S] [--views N] [--size 640x480]
 """
 
@@ -64,7 +64,8 @@ def _render(args) -> int:
     with Progress(None, f"rendering {args.motion}") as p:
         take = render_take(args.motion, args.seconds, config, progress=p.update)
     with Progress(2 * len(take), "writing") as p:
-        paths = write_take(take, args.output, images=args.images, progress=p.update)
+        paths = write_take(take, args.output, images=args.images, progress=p.update,
+                           codec=args.codec)
     print(f"wrote {len(take)} frame pairs ({take.ranges}) to {Path(args.output)}")
     for k in ("left", "right", "cameras", "calib_points", "truth", "take"):
         print(f"  {k}: {paths[k]}")
@@ -109,6 +110,8 @@ def register(subparsers) -> None:
     r.add_argument("--seconds", type=float, default=None,
                    help="length of the motion part (default: the motion's own length)")
     r.add_argument("--images", action="store_true", help="also write PNG sequences")
+    r.add_argument("--codec", choices=("ffv1", "mjpg"), default="ffv1",
+                   help="video codec: ffv1 (lossless, default) or mjpg (small, lossy)")
     common(r)
     r.set_defaults(func=_render)
     b = sub.add_parser("board", help="render chessboard views for calibration")

@@ -313,18 +313,30 @@ def read_json(path: Path):
 
 
 # --- files ------------------------------------------------------------------------------------
+# Codecs. FFV1 in .avi is lossless and OpenCV's bundled FFmpeg writes it and reads it back
+# bit for bit (tested), so the truth stays exact for the decoded frames; its files are big
+# (the sensor noise does not compress: ~0.4 MB per 640x480 frame). MJPG (quality 95) is the
+# small, lossy alternative (about 1-2 grey levels of error, ~8x smaller).
+CODECS: dict[str, tuple[str, str, bool]] = {  # name -> (fourcc, extension, lossless)
+    "ffv1": ("FFV1", "avi", True),
+    "mjpg": ("MJPG", "avi", False),
+}
 VIDEO_EXT = "avi"
-VIDEO_FOURCC = "FFV1"  # lossless; OpenCV's bundled FFmpeg writes and reads it back exactly
+VIDEO_FOURCC = "FFV1"
 
 
-def write_video(path: Path, frames: np.ndarray, fps: float) -> None:
+def write_video(path: Path, frames: np.ndarray, fps: float, codec: str = "ffv1") -> None:
     import cv2
 
+    if codec not in CODECS:
+        raise TakeError(f"unknown video codec {codec!r}.", f"Use one of {sorted(CODECS)}.")
+    fourcc = CODECS[codec][0]
     n, h, w, _ = frames.shape
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*VIDEO_FOURCC), float(fps),
-                             (w, h))
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), float(fps), (w, h))
+    if codec == "mjpg":
+        writer.set(cv2.VIDEOWRITER_PROP_QUALITY, 95)
     if not writer.isOpened():
-        raise TakeError(f"cannot write the video {path} with codec {VIDEO_FOURCC}.",
+        raise TakeError(f"cannot write the video {path} with codec {fourcc}.",
                         "Check that the folder is writable and that OpenCV has FFmpeg.")
     try:
         for f in frames:
@@ -353,14 +365,15 @@ def read_video(path: Path) -> np.ndarray:
     return np.stack(out)
 
 
-def take_metadata(take: Take) -> dict:
+def take_metadata(take: Take, codec: str = "ffv1") -> dict:
     return {
         "format": "golem-studio-take", "version": 1, "motion": take.motion,
         "fps": take.fps, "frames": len(take), "size": list(take.config.size),
         "ranges": {k: list(v) for k, v in take.ranges.items()},
         "seed": take.config.seed, "height": take.truth.height,
         "colours": {k: list(v) for k, v in take.config.colours.items()},
-        "codec": {"fourcc": VIDEO_FOURCC, "ext": VIDEO_EXT, "lossless": True},
+        "codec": {"name": codec, "fourcc": CODECS[codec][0], "ext": CODECS[codec][1],
+                  "lossless": CODECS[codec][2]},
         "source": take.meta.get("source", ""),
         "config": take.config.to_dict(),
         "truth_definitions": __doc__,
@@ -368,10 +381,11 @@ def take_metadata(take: Take) -> dict:
 
 
 def write_take(take: Take, outdir, *, video: bool = True, images: bool = False,
-               progress=None) -> dict[str, Path]:
+               progress=None, codec: str = "ffv1") -> dict[str, Path]:
     """Write a take to ``outdir``; returns the written paths by name.
 
-    ``left.avi``/``right.avi`` (FFV1, lossless), optionally ``left/000000.png`` sequences,
+    ``left.avi``/``right.avi`` (``codec``: "ffv1" lossless, or "mjpg"), optionally
+    ``left/000000.png`` sequences,
     ``cameras.json``, ``calib_points.json`` (+ ``calibration/left.png``, ``right.png``: the
     markers rendered in the empty room), ``truth.npz`` (``Truth`` arrays, plus the label
     maps ``labels_left``/``labels_right`` when the take has them) and ``take.json``.
@@ -380,6 +394,8 @@ def write_take(take: Take, outdir, *, video: bool = True, images: bool = False,
 
     from .calib import calib_points_dict, render_calibration_frame
 
+    if codec not in CODECS:
+        raise TakeError(f"unknown video codec {codec!r}.", f"Use one of {sorted(CODECS)}.")
     out = Path(outdir)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -389,8 +405,8 @@ def write_take(take: Take, outdir, *, video: bool = True, images: bool = False,
     paths: dict[str, Path] = {}
     for side, frames in (("left", take.left), ("right", take.right)):
         if video:
-            p = out / f"{side}.{VIDEO_EXT}"
-            write_video(p, frames, take.fps)
+            p = out / f"{side}.{CODECS[codec][1]}"
+            write_video(p, frames, take.fps, codec)
             paths[side] = p
         if images:
             d = out / side
@@ -418,7 +434,7 @@ def write_take(take: Take, outdir, *, video: bool = True, images: bool = False,
         arrays["labels_right"] = take.labels[1]
     np.savez_compressed(out / "truth.npz", **arrays)
     paths["truth"] = out / "truth.npz"
-    write_json(out / "take.json", take_metadata(take))
+    write_json(out / "take.json", take_metadata(take, codec))
     paths["take"] = out / "take.json"
     return paths
 
