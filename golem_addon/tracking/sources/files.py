@@ -1,0 +1,554 @@
+"""Video files and image sequences: a reader per side, parallel prefetching decoders,
+real-time pacing."""
+
+from __future__ import annotations
+
+import contextlib
+import glob as _glob
+import math
+import os
+import queue
+import re
+import threading
+import time
+from collections import Counter
+from itertools import pairwise
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ...errors import SourceError
+from ..types import SIDES, FramePair
+from .base import (
+    DEFAULT_FPS,
+    DEFAULT_PREFETCH,
+    StereoSource,
+    _fourcc_text,
+    _natural_key,
+    _ocv_message,
+)
+from .events import _Monitor
+
+IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm")
+_GLOB_CHARS = re.compile(r"[*?\[]")
+_PRINTF = re.compile(r"%(0?\d*)d")
+_END = object()  # a side's stream ended cleanly
+
+
+# ---------------------------------------------------------------------------------------
+# Files and sequences: one reader per side.
+# ---------------------------------------------------------------------------------------
+class _SideReader:
+    """Sequential frames from one file or sequence: ``read() -> (pos, frame, t) | _END``."""
+
+    noun = ""
+
+    def __init__(self, side: str):
+        self.side = side
+        self.pos = 0  # index of the next frame read
+        self.size: tuple[int, int] = (0, 0)
+        self.fps = DEFAULT_FPS
+        self.count = 0
+        self.name = ""
+
+    def read(self):  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def seek(self, index: int) -> None:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def close(self) -> None:
+        pass
+
+    def error(self, problem: str, fix: str) -> SourceError:
+        return SourceError(f"{self.noun} {problem}", fix, side=self.side)
+
+
+class _VideoReader(_SideReader):
+    noun = "video"
+
+    def __init__(self, path: Path, side: str, fps: float | None):
+        super().__init__(side)
+        self.path = path
+        self.name = str(path)
+        self.cap = self._open()
+        cap = self.cap
+        self.codec = _fourcc_text(cap.get(cv2.CAP_PROP_FOURCC))
+        file_fps = cap.get(cv2.CAP_PROP_FPS)
+        self.fps_assumed = False
+        if fps:
+            self.fps = float(fps)
+        elif file_fps and 0 < file_fps < 1000:
+            self.fps = float(file_fps)
+        else:
+            self.fps, self.fps_assumed = DEFAULT_FPS, True
+        first = self._read_raw()
+        if first is _END:
+            self.cap.release()
+            raise self.error(f"{path} opened but no frame could be decoded from it.",
+                             "check that it plays in a video player, or re-encode it, e.g. "
+                             "ffmpeg -i IN -c:v ffv1 OUT.mkv.")
+        self._pending = first
+        h, w = first[1].shape[:2]
+        self.size = (w, h)
+        n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+        self.count = n if n > 0 else self._count_by_decoding()
+
+    def _count_by_decoding(self) -> int:
+        """Frame count of a file whose header does not say (grab through a second reader)."""
+        cap = self._open()
+        n = 0
+        try:
+            while cap.grab():
+                n += 1
+        except cv2.error:
+            pass
+        finally:
+            cap.release()
+        return n
+
+    def _open(self):
+        try:
+            cap = cv2.VideoCapture(str(self.path))
+        except cv2.error as err:  # pragma: no cover - OpenCV raises only on odd builds
+            raise self.error(f"{self.path} could not be opened ({_ocv_message(err)}).",
+                             "check the file is a video OpenCV can read (mkv, avi, mp4).") from None
+        if not cap.isOpened():
+            cap.release()
+            raise self.error(f"{self.path} is not a video OpenCV can open.",
+                             "check the file is a complete video (mkv, avi, mp4) that plays in "
+                             "a video player; for an image sequence pass a pattern like "
+                             "left_%04d.png, a glob 'left/*.png' or a directory.")
+        return cap
+
+    def _read_raw(self):
+        try:
+            ok, frame = self.cap.read()
+        except cv2.error as err:
+            raise self.error(f"{self.path}: decoding frame {self.pos} failed "
+                             f"({_ocv_message(err)}).",
+                             "the file may be damaged: re-encode it or record it again.") from None
+        if not ok or frame is None:
+            return _END
+        if frame.ndim == 2:
+            frame = cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
+        ms = self.cap.get(cv2.CAP_PROP_POS_MSEC)
+        t = ms / 1000.0 if ms is not None and math.isfinite(ms) and ms >= 0 else self.pos / self.fps
+        item = (self.pos, frame, t)
+        self.pos += 1
+        return item
+
+    def read(self):
+        if self._pending is not None:
+            item, self._pending = self._pending, None
+            return item
+        return self._read_raw()
+
+    def seek(self, index: int) -> None:
+        self._pending = None
+        if index == self.pos:
+            return
+        ok = False
+        with contextlib.suppress(cv2.error):
+            ok = self.cap.set(cv2.CAP_PROP_POS_FRAMES, index)
+            ok = ok and int(round(self.cap.get(cv2.CAP_PROP_POS_FRAMES))) == index
+        if not ok:  # exact fallback: reopen and skip forward
+            self.cap.release()
+            self.cap = self._open()
+            for _ in range(index):
+                if not self.cap.grab():
+                    break
+        self.pos = index
+
+    def close(self) -> None:
+        self.cap.release()
+
+
+
+def _last_number(path: str) -> int | None:
+    nums = re.findall(r"\d+", Path(path).stem)
+    return int(nums[-1]) if nums else None
+
+
+def expand_image_pattern(pattern: str | os.PathLike, side: str | None = None) -> list[str]:
+    """The image files a printf pattern, a glob or a directory names, sorted naturally.
+
+    Raises ``SourceError`` when there are none.
+    """
+    text = str(pattern)
+    p = Path(text)
+    if p.is_file() and p.suffix.lower() in IMAGE_EXTENSIONS:
+        files, how = [text], ""
+    elif p.is_dir():
+        files = [str(f) for f in p.iterdir()
+                 if f.is_file() and f.suffix.lower() in IMAGE_EXTENSIONS]
+        how = f"the directory {text} holds no images ({', '.join(IMAGE_EXTENSIONS[:4])}...)"
+        files.sort(key=_natural_key)
+    elif _PRINTF.search(p.name):
+        m = _PRINTF.search(p.name)
+        width = m.group(1)
+        digits = rf"\d{{{int(width)}}}" if width.startswith("0") and len(width) > 1 else r"\d+"
+        rx = re.compile(re.escape(p.name[:m.start()]) + f"({digits})"
+                        + re.escape(p.name[m.end():]) + r"\Z")
+        parent = p.parent if str(p.parent) else Path(".")
+        found = []
+        if parent.is_dir():
+            for f in parent.iterdir():
+                mm = rx.match(f.name)
+                if mm and f.is_file():
+                    found.append((int(mm.group(1)), str(f)))
+        found.sort()
+        files = [f for _n, f in found]
+        how = f"no file matches the pattern {text}"
+    elif _GLOB_CHARS.search(text):
+        files = sorted((f for f in _glob.glob(text) if os.path.isfile(f)), key=_natural_key)
+        how = f"no file matches the glob {text}"
+    else:
+        files = []
+        how = f"{text} does not exist"
+    if not files:
+        raise SourceError(
+            f"image sequence: {how}.",
+            "check the path; a sequence is a printf pattern (left_%04d.png), a quoted glob "
+            "('left/*.png') or a directory of images.", side=side)
+    return files
+
+
+class _ImageReader(_SideReader):
+    noun = "image sequence"
+
+    def __init__(self, pattern: str, side: str, fps: float | None):
+        super().__init__(side)
+        self.pattern = pattern
+        self.name = str(pattern)
+        self.paths = expand_image_pattern(pattern, side)
+        self.fps = float(fps) if fps else DEFAULT_FPS
+        self.fps_assumed = not fps
+        self.count = len(self.paths)
+        self.codec = Path(self.paths[0]).suffix.lstrip(".").upper()
+        # Timestamps follow the numbers in the names, so a missing number is a gap (a
+        # dropped frame); the usual step between numbers is one frame period.
+        nums = [_last_number(f) for f in self.paths]
+        steps = [b - a for a, b in pairwise(nums)] if None not in nums else [0]
+        if steps and min(steps) > 0:
+            step = Counter(steps).most_common(1)[0][0]
+            self.numbers = [(n - nums[0]) / step for n in nums]
+        else:
+            self.numbers = [float(i) for i in range(len(self.paths))]
+        first = self._load(0)
+        self.size = (first.shape[1], first.shape[0])
+        self._cache = (0, first)
+
+    def _load(self, i: int) -> np.ndarray:
+        path = self.paths[i]
+        img = None
+        try:
+            img = cv2.imread(path, cv2.IMREAD_COLOR)
+            if img is None and os.path.isfile(path):  # non-ASCII paths on Windows
+                img = cv2.imdecode(np.fromfile(path, dtype=np.uint8), cv2.IMREAD_COLOR)
+        except (cv2.error, OSError, ValueError) as err:
+            raise self.error(f"{path} could not be read ({_ocv_message(err)}).",
+                             "replace or re-export the damaged image.") from None
+        if img is None:
+            raise self.error(f"{path} is missing or not an image OpenCV can read.",
+                             "check the file (PNG, JPEG, BMP or TIFF), or re-export it.")
+        if self.size != (0, 0) and (img.shape[1], img.shape[0]) != self.size:
+            w, h = self.size
+            raise self.error(f"{path} is {img.shape[1]}x{img.shape[0]} but the sequence "
+                             f"started at {w}x{h}.",
+                             "export every image of the sequence at the same size.")
+        return img
+
+    def read(self):
+        i = self.pos
+        if i >= len(self.paths):
+            return _END
+        if self._cache is not None and self._cache[0] == i:
+            img = self._cache[1]
+            self._cache = None
+        else:
+            img = self._load(i)
+        self.pos += 1
+        return (i, img, self.numbers[i] / self.fps)
+
+    def seek(self, index: int) -> None:
+        self.pos = index
+
+
+class _Prefetcher:
+    """A background thread decoding one side ahead into a bounded queue."""
+
+    def __init__(self, reader: _SideReader, depth: int):
+        self.reader = reader
+        self.q: queue.Queue = queue.Queue(maxsize=max(1, depth))
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True,
+                                       name=f"golem-{reader.side}-{reader.noun}")
+        self.thread.start()
+
+    def _run(self) -> None:
+        try:
+            while not self.stop.is_set():
+                item = self.reader.read()
+                self._put(item)
+                if item is _END:
+                    return
+        except SourceError as err:
+            self._put(err)
+        except Exception as err:  # noqa: BLE001 - report in the caller's thread, with the side
+            self._put(self.reader.error(f"{self.reader.name}: reading failed "
+                                        f"({_ocv_message(err)}).",
+                                        "check the file, or re-encode/re-export it."))
+
+    def _put(self, item) -> None:
+        while not self.stop.is_set():
+            try:
+                self.q.put(item, timeout=0.05)
+                return
+            except queue.Full:
+                continue
+
+    def get(self, timeout: float):
+        return self.q.get(timeout=timeout)
+
+    def shutdown(self) -> bool:
+        self.stop.set()
+        with contextlib.suppress(queue.Empty):
+            while True:
+                self.q.get_nowait()
+        self.thread.join(timeout=2.0)
+        return not self.thread.is_alive()
+
+
+class FileStereoSource(StereoSource):
+    """Two video files (kind "video") or two image sequences (kind "images").
+
+    ``prefetch`` > 0 decodes each side in its own background thread, that many frames
+    ahead (both sides in parallel); 0 reads both sides in the caller's thread, one after
+    the other (no timeout protection). ``realtime`` paces delivery at the file's fps on
+    ``time.monotonic()``: timestamps become the wall-clock time each frame is due, and
+    frames whose successor is already due when the consumer asks are skipped (recorded
+    as "late" events), as with a camera. ``allow_length_mismatch`` uses the shorter side's
+    length (with a "length" event) instead of raising.
+    """
+
+    def __init__(self, left, right, *, kind: str, fps: float | None = None,
+                 size: tuple[int, int] | None = None, realtime: bool = False,
+                 timeout: float = 2.0, prefetch: int = DEFAULT_PREFETCH,
+                 allow_length_mismatch: bool = False):
+        if kind not in ("video", "images"):
+            raise ValueError(f"kind must be 'video' or 'images', not {kind!r}")
+        self.kind = kind
+        make = (lambda p, s: _VideoReader(Path(p), s, fps)) if kind == "video" else \
+            (lambda p, s: _ImageReader(str(p), s, fps))
+        readers: list[_SideReader] = []
+        try:
+            for arg, side in zip((left, right), SIDES, strict=True):
+                readers.append(make(arg, side))
+        except BaseException:
+            for r in readers:
+                r.close()
+            raise
+        self._readers = readers
+        lr, rr = readers
+        try:
+            self._check_pair(lr, rr, size, allow_length_mismatch)
+        except BaseException:
+            lr.close()
+            rr.close()
+            raise
+        count = min(lr.count, rr.count)
+        super().__init__(fps=lr.fps, size=lr.size, frame_count=count, timeout=timeout,
+                         realtime=realtime)
+        if lr.count != rr.count:
+            self.events.add("length", None, 0,
+                            f"the left {lr.noun} has {lr.count} frames and the right one "
+                            f"{rr.count}: using the first {count}.")
+        self.prefetch = max(0, int(prefetch))
+        self._workers: list[_Prefetcher] | None = None
+        self._broken: SourceError | None = None
+        self._ended = False
+        self._monitor = _Monitor(self.events, self.fps, lr.noun)
+        self._rt_origin: tuple[float, float] | None = None
+        self._position = 0
+
+    @staticmethod
+    def _check_pair(lr: _SideReader, rr: _SideReader, size, allow_length_mismatch) -> None:
+        noun = lr.noun
+        if lr.size != rr.size:
+            raise SourceError(
+                f"the left {noun} is {lr.size[0]}x{lr.size[1]} but the right {noun} is "
+                f"{rr.size[0]}x{rr.size[1]}.",
+                "record or export both sides at the same resolution (or resize one, e.g. "
+                "ffmpeg -i right.mkv -vf scale=W:H -c:v ffv1 right_resized.mkv).")
+        if size is not None and tuple(size) != lr.size:
+            raise SourceError(
+                f"the {noun}s are {lr.size[0]}x{lr.size[1]} but {size[0]}x{size[1]} was asked.",
+                "omit the size for files, or use files of the size you ask for.")
+        if abs(lr.fps - rr.fps) > 1e-3 * max(lr.fps, rr.fps):
+            raise SourceError(
+                f"the left {noun} runs at {lr.fps:g} fps but the right one at {rr.fps:g} fps.",
+                "record both sides at the same frame rate (or pass fps= to override both).")
+        if lr.count != rr.count and not allow_length_mismatch:
+            raise SourceError(
+                f"the left {noun} has {lr.count} frames but the right {noun} has {rr.count}.",
+                "trim both to the same length (the same first frame on both sides), or allow "
+                "the mismatch to use the first "
+                f"{min(lr.count, rr.count)} frames of each.")
+
+    # --- reading ----------------------------------------------------------------------
+    @property
+    def position(self) -> int:
+        """Index of the next pair ``read`` returns (before real-time skipping)."""
+        return self._position
+
+    def _next_item(self, k: int, timeout: float):
+        reader = self._readers[k]
+        if self._workers is None:
+            return reader.read()
+        try:
+            item = self._workers[k].get(timeout)
+        except queue.Empty:
+            raise SourceError(
+                f"{reader.noun} stopped delivering: no frame decoded from {reader.name} "
+                f"within {timeout:g} s.",
+                "check the disk or network share holding it is responsive, or copy the "
+                "files to a local disk.", side=reader.side) from None
+        if isinstance(item, SourceError):
+            raise item
+        return item
+
+    def _next_stream_pair(self, timeout: float) -> FramePair | None:
+        if self._ended:
+            return None
+        if self._position >= self.frame_count:
+            self._ended = True
+            return None
+        if self._workers is None and self.prefetch > 0:
+            self._workers = [_Prefetcher(r, self.prefetch) for r in self._readers]
+        items = [self._next_item(k, timeout) for k in (0, 1)]
+        ends = [it is _END for it in items]
+        if all(ends):
+            self._ended = True
+            self._note_short_end()
+            return None
+        if any(ends):
+            short, long_ = (0, 1) if ends[0] else (1, 0)
+            r = self._readers[short]
+            raise SourceError(
+                f"{r.noun} {r.name} ended after {self._position} frames but the "
+                f"{SIDES[long_]} one goes on (its header promised {r.count}).",
+                "the file is truncated or damaged: re-export or re-encode both sides with the "
+                "same length.", side=SIDES[short])
+        (il, fl, tl), (ir, fr, tr) = items
+        if il != ir:  # cannot happen with both readers seeked together; guard the contract
+            raise SourceError(f"the sides lost sync (left frame {il}, right frame {ir}).",
+                              "reopen the source.")
+        self._position = il + 1
+        pair = FramePair(il, fl, fr, tl, tr)
+        self._monitor.observe(pair)
+        return pair
+
+    def _note_short_end(self) -> None:
+        n = self._position
+        if n < self.frame_count:
+            self.events.add("length", None, n,
+                            f"the {self._readers[0].noun}s held {n} frames, not the "
+                            f"{self.frame_count} their headers promised.")
+            self.frame_count = n
+
+    def read(self, timeout: float | None = None) -> FramePair | None:
+        self._check_open()
+        if self._broken is not None:
+            raise self._broken
+        timeout = self.timeout if timeout is None else float(timeout)
+        try:
+            if not self.realtime:
+                return self._next_stream_pair(timeout)
+            return self._read_paced(timeout)
+        except SourceError as err:
+            self._broken = err
+            self._stop_workers()
+            raise
+
+    def _read_paced(self, timeout: float) -> FramePair | None:
+        period = 1.0 / self.fps
+        skipped: list[int] = []
+        while True:
+            pair = self._next_stream_pair(timeout)
+            if pair is None:
+                return None
+            now = time.monotonic()
+            if self._rt_origin is None:
+                self._rt_origin = (now, pair.t_left)
+            t0, s0 = self._rt_origin
+            due = t0 + (pair.t_left - s0)
+            if now >= due + period and pair.index + 1 < self.frame_count:
+                skipped.append(pair.index)  # its successor is already due: a camera would
+                continue  # have overwritten it
+            break
+        if skipped:
+            n = len(skipped)
+            self.events.add(
+                "late", None, pair.index,
+                f"real-time playback skipped {n} pair{'s' * (n != 1)} ({skipped[0]}"
+                f"{'-' + str(skipped[-1]) if n > 1 else ''}): processing was slower than "
+                f"{self.fps:g} fps.", count=n)
+        if due > now:
+            time.sleep(due - now)
+        return FramePair(pair.index, pair.left, pair.right, due, due + pair.skew)
+
+    def seek(self, index: int) -> None:
+        self._check_open()
+        index = int(index)
+        if not 0 <= index <= self.frame_count:
+            raise SourceError(
+                f"cannot go to frame {index}: the take has {self.frame_count} frames.",
+                f"use a frame between 0 and {self.frame_count - 1}.")
+        if self._stop_workers():
+            raise self._broken
+        try:
+            for r in self._readers:
+                r.seek(index)
+        except cv2.error as err:
+            raise SourceError(f"seeking to frame {index} failed ({_ocv_message(err)}).",
+                              "re-encode the videos with an intra-frame codec (FFV1, MJPG).") \
+                from None
+        self._broken = None
+        self._position = index
+        self._ended = False
+        self._monitor.reset()
+        self._rt_origin = None
+
+    def _stop_workers(self) -> list[str]:
+        """Stop the decoder threads; the sides whose thread is stuck (then broken)."""
+        workers, self._workers = self._workers, None
+        stuck = [w.reader.side for w in workers if not w.shutdown()] if workers else []
+        if stuck:
+            self._broken = SourceError(
+                f"the {' and '.join(stuck)} {self._readers[0].noun} reader is stuck and did "
+                "not stop.", "close the source and open it again.")
+        return stuck
+
+    def describe(self) -> str:
+        lr, rr = self._readers
+        w, h = self.size
+        what = "videos" if self.kind == "video" else "image sequences"
+        fps = f"{self.fps:g} fps" + (" (assumed; pass fps= to set it)"
+                                     if lr.fps_assumed else "")
+        how = (f"decoding in parallel, prefetch {self.prefetch}" if self.prefetch
+               else "decoding sequentially")
+        rt = "; real-time pacing" if self.realtime else ""
+        return (f"{what} {lr.name} and {rr.name}: {w}x{h}, {fps}, {self.frame_count} frames "
+                f"({lr.codec}); {how}{rt}")
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        workers, self._workers = self._workers, None
+        alive = [w.shutdown() for w in workers] if workers else [True, True]
+        for r, ok in zip(self._readers, alive, strict=True):
+            if ok:  # never release a capture a stuck thread may still be using
+                r.close()
