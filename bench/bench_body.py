@@ -28,7 +28,13 @@ import numpy as np
 from bench.table import Table
 from golem_addon.body.height import measure_height
 from golem_addon.body.ik import BodySolver, SolverConfig, heading_of_joints
-from golem_addon.body.skeleton import JOINT_INDEX, JOINTS, part_centres, skeleton_for_height
+from golem_addon.body.skeleton import (
+    JOINT_INDEX,
+    JOINTS,
+    Skeleton,
+    part_centres,
+    skeleton_for_height,
+)
 from golem_addon.body.smoothing import OneEuroParams, PointSmoother, smooth_positions
 from golem_addon.studio.config import StudioConfig
 from golem_addon.studio.mocap import resolve_motion
@@ -103,18 +109,22 @@ def _positions(points) -> tuple[np.ndarray, np.ndarray]:
 def evaluate(points: Sequence[BodyPoints] | np.ndarray, truth_joints: np.ndarray, *,
              reference: slice, timestamps: np.ndarray | None = None,
              height: float | None = None, height_true: float | None = None,
-             config: SolverConfig | None = None) -> Evaluation:
+             config: SolverConfig | None = None,
+             skeleton: Skeleton | None = None) -> Evaluation:
     """Solve ``points`` (any source) and compare with ``truth_joints`` (T, 18, 3).
 
-    The performer's height is measured on the ``reference`` frames unless given; errors
-    are taken on the frames after the reference.
+    The performer's height is measured on the ``reference`` frames unless given (or a
+    ``skeleton`` is given, which replaces ``skeleton_for_height``); errors are taken on the
+    frames after the reference.
     """
     pos, ts = _positions(points)
     if timestamps is not None:
         ts = np.asarray(timestamps, dtype=np.float64)
-    if height is None:
+    if skeleton is not None:
+        height = skeleton.height
+    elif height is None:
         height = measure_height(pos[reference]).height
-    solver = BodySolver(skeleton_for_height(height), config)
+    solver = BodySolver(skeleton or skeleton_for_height(height), config)
     sol = solver.solve_take(positions=pos, timestamps=ts)
     keep = slice(reference.stop, None)
     truth = truth_joints[keep]
@@ -200,13 +210,15 @@ def smoothing_rows(st: StudioTruth, sigma: float, settings, seed: int = 0) -> li
 
 # --- speed ----------------------------------------------------------------------------------
 
-def _best(fn, reps: int) -> float:
-    out = []
+def _best(fn, reps: int) -> tuple[float, float]:
+    """Best wall-clock and best CPU time (s) of ``fn()`` over ``reps`` runs."""
+    wall, cpu = [], []
     for _ in range(reps):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        out.append(time.perf_counter() - t0)
-    return min(out)
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return min(wall), min(cpu)
 
 
 def speed_rows(st: StudioTruth, reps: int) -> list[list]:
@@ -239,8 +251,8 @@ def speed_rows(st: StudioTruth, reps: int) -> list[list]:
     for label, fn in (("IK, one frame (live)", ik), ("One-Euro, one frame (live)", smooth),
                       ("smoothing + IK, one frame (live)", live),
                       ("IK, whole take (batch)", take)):
-        per = _best(fn, reps) / n
-        rows.append([label, n, float(per * 1e6), float(1.0 / per)])
+        wall, cpu = _best(fn, reps)
+        rows.append([label, n, float(cpu / n * 1e6), float(wall / n * 1e6), float(n / cpu)])
     return rows
 
 
@@ -271,6 +283,23 @@ def run(quick: bool) -> list[Table]:
         "Mocap takes keep the subject's own proportions (studio/mocap.py), so they measure "
         "the anthropometric model as much as the IK.",
     ]
+    own = Table("Mocap takes: the same IK on the subject's own skeleton (diagnostic)",
+                ACCURACY_COLUMNS)
+    for n, st in truths.items():
+        if n.startswith("mocap_"):
+            ref = st.joints[0] - st.joints[0, 0] * [1.0, 1.0, 0.0]
+            yaw = -float(heading_of_joints(ref))  # turn the reference to face -Y exactly
+            c, s_ = np.cos(yaw), np.sin(yaw)
+            rest = ref @ np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]]).T
+            sk = Skeleton(height=st.height, rest=rest, sites={})
+            own.add(*accuracy_row(n, evaluate(st.parts, st.joints, reference=st.reference,
+                                              timestamps=st.timestamps, skeleton=sk,
+                                              height_true=st.height)))
+    own.notes += ["The rest pose is the take's own reference pose (its truth joints, turned to "
+                  "face -Y), so "
+                  "segment lengths and trunk shape are the subject's: what is left is the "
+                  "error of the heuristics (root, lean, heading, poles), not of the body "
+                  "model."]
     smooth = Table("One-Euro smoothing on truth + Gaussian noise (per part, 3D)",
                    ["take", "input", "still err cm", "moving err cm", "RMS accel m/s2",
                     "lag ms", "IK MPJPE cm"])
@@ -286,9 +315,11 @@ def run(quick: bool) -> list[Table]:
                      "frame-to-frame jitter. lag: delay of the smoothed velocities behind "
                      "the truth's (cross-correlation).",
                      "IK MPJPE with the true height, so only the points' noise differs."]
-    speed = Table("Speed (one core; a shared machine gives noisy figures)",
-                  ["what", "frames", "us per frame", "frames per s"])
+    speed = Table("Speed (one thread)",
+                  ["what", "frames", "CPU us/frame", "wall us/frame", "frames/s (CPU)"])
     for r in speed_rows(truths[names[0]], 3 if quick else 7):
         speed.add(*r)
-    speed.notes += ["Best of several runs over the take; target: smoothing + IK <= 200 us."]
-    return [acc, per_joint, smooth, speed]
+    speed.notes += ["Best of several runs over the take; target: smoothing + IK <= 200 us per "
+                    "frame. CPU time is what the process used; wall time also counts waiting "
+                    "for the CPU on a shared machine."]
+    return [acc, per_joint, own, smooth, speed]

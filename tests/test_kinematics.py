@@ -69,3 +69,17 @@ def test_batched_fk_and_local_world_round_trip():
     joints = kin.forward_kinematics(s, np.zeros((3, 3)), local)
     single = kin.forward_kinematics(s, np.zeros(3), local[1])
     assert joints.shape == (3, N_JOINTS, 3) and np.allclose(joints[1], single)
+
+
+def test_from_matrix_is_exact_near_half_turns_and_keeps_w_non_negative():
+    # The direct (trace) formula serves most rotations; near 180 degrees Shepperd's method
+    # takes over: both must give the same rotation to full precision, with w >= 0.
+    axes = rng.normal(size=(4000, 3))
+    angles = np.concatenate([rng.uniform(0, np.pi, 2000), np.pi - rng.uniform(0, 0.3, 2000)])
+    q = kin.from_axis_angle(axes, angles)
+    back = kin.from_matrix(kin.to_matrix(q))
+    assert np.all(back[:, 0] >= 0)
+    np.testing.assert_allclose(np.abs(np.sum(back * q, -1)), 1.0, atol=1e-12)
+    np.testing.assert_allclose(kin.to_matrix(back), kin.to_matrix(q), atol=1e-12)
+    half = kin.from_matrix(np.diag([1.0, -1.0, -1.0]))  # exactly pi about x
+    np.testing.assert_allclose(np.abs(half), [0.0, 1.0, 0.0, 0.0], atol=1e-12)

@@ -583,21 +583,19 @@ class BodySolver:
         if not cues:
             theta = 0.0 if state is None else state.theta
             return _Heading(theta=theta, velocity=(vx, vy), head=(hx, hy), meas=theta)
-        scale = 1.0 / c.heading_cue_scale ** 2
-
-        def cost(mx: float, my: float) -> float:
+        # Disagreements as squared chords 2 (1 - cos r), which is r^2 for small angles.
+        scale = 2.0 / c.heading_cue_scale ** 2
+        best, mx, my = math.inf, 1.0, 0.0
+        for cx, cy, _ in cues:  # the candidate of least robust cost starts the iteration
             total = 0.0
             for x, y, w in cues:
-                r = math.atan2(mx * y - my * x, mx * x + my * y)
-                total += w * math.log1p(r * r * scale)
-            return total
-
-        mx, my, _ = min(cues, key=lambda q: cost(q[0], q[1]))
+                total += w * math.log1p((1.0 - cx * x - cy * y) * scale)
+            if total < best:
+                best, mx, my = total, cx, cy
         for _ in range(3):  # iteratively reweighted circular mean
             sx = sy = 0.0
             for x, y, w in cues:
-                r = math.atan2(mx * y - my * x, mx * x + my * y)
-                w = w / (1.0 + r * r * scale)
+                w = w / (1.0 + (1.0 - mx * x - my * y) * scale)
                 sx += w * x
                 sy += w * y
             n = math.hypot(sx, sy)

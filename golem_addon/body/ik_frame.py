@@ -97,26 +97,38 @@ def _perpendicular(e):
 
 def two_bone(root, target, l1, l2, pole, fallback, fallback_below, margin=1e-6):
     """``ik._two_bone`` for one limb: (middle, end, residual, axis, flexion)."""
-    delta = _sub(target, root)
-    dist = math.sqrt(_dot(delta, delta))
-    e = (0.0, 0.0, -1.0) if dist < 1e-9 else _scale(delta, 1.0 / max(dist, 1e-12))
+    r0, r1, r2 = root
+    d0, d1, d2 = target[0] - r0, target[1] - r1, target[2] - r2
+    dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    if dist < 1e-9:
+        e0, e1, e2 = 0.0, 0.0, -1.0
+    else:
+        inv = 1.0 / dist
+        e0, e1, e2 = d0 * inv, d1 * inv, d2 * inv
     d = min(max(dist, abs(l1 - l2) + margin), l1 + l2 - margin)
-    across = _sub(pole, _scale(e, _dot(pole, e)))
-    size = math.sqrt(_dot(across, across))
+    p0, p1, p2 = pole
+    k = p0 * e0 + p1 * e1 + p2 * e2
+    a0, a1, a2 = p0 - k * e0, p1 - k * e1, p2 - k * e2
+    size = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
     w = 1.0 - size / fallback_below
     if w > 0.0:
         w = min(w, 1.0)
-        across = _add(across, _scale(_sub(fallback, _scale(e, _dot(fallback, e))), w))
-        size = math.sqrt(_dot(across, across))
+        f0, f1, f2 = fallback
+        k = f0 * e0 + f1 * e1 + f2 * e2
+        a0, a1, a2 = a0 + w * (f0 - k * e0), a1 + w * (f1 - k * e1), a2 + w * (f2 - k * e2)
+        size = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
         if size < 1e-9:
-            across = _perpendicular(e)
-            size = math.sqrt(_dot(across, across))
-    side = _scale(across, 1.0 / size)
+            a0, a1, a2 = _perpendicular((e0, e1, e2))
+            size = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    inv = 1.0 / size
+    s0, s1, s2 = a0 * inv, a1 * inv, a2 * inv
     cos_a = min(max((l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d), -1.0), 1.0)
     sin_a = math.sqrt(1.0 - cos_a * cos_a)
-    middle = _add(root, _scale(_add(_scale(e, cos_a), _scale(side, sin_a)), l1))
+    c, s = l1 * cos_a, l1 * sin_a
+    middle = (r0 + c * e0 + s * s0, r1 + c * e1 + s * s1, r2 + c * e2 + s * s2)
     cos_t = min(max((l1 * l1 + l2 * l2 - d * d) / (2.0 * l1 * l2), -1.0), 1.0)
-    return (middle, _add(root, _scale(e, d)), abs(dist - d), _cross(side, e),
+    return (middle, (r0 + d * e0, r1 + d * e1, r2 + d * e2), abs(dist - d),
+            (s1 * e2 - s2 * e1, s2 * e0 - s0 * e2, s0 * e1 - s1 * e0),
             math.pi - math.acos(cos_t))
 
 
