@@ -1,11 +1,11 @@
 """Frame sources: read time per stereo pair at 640x480, sequential vs parallel/prefetched.
 
 ``python -m bench sources [--quick]``. A studio take is rendered at 640x480 and written by
-the studio itself (``write_take``: its video codec and its PNG sequences); the same frames
-are also written as MJPG for comparison. For each format it times reading every pair with
-the decoders in the caller's thread (``prefetch=0``) and in two parallel prefetching threads
-(``prefetch`` 1 and 4); then again with a consumer doing OpenCV work on each pair (what
-``golem track`` does), which is where decoding in the background pays.
+the studio itself (``write_take``: each of its video codecs, and its PNG sequences). For
+each format it times reading every pair with the decoders in the caller's thread
+(``prefetch=0``) and in two parallel prefetching threads (``prefetch`` 1 and 4); then again
+with a consumer doing OpenCV work on each pair (what ``golem track`` does), which is where
+decoding in the background pays.
 """
 
 from __future__ import annotations
@@ -25,27 +25,26 @@ PREFETCH = (0, 1, 4)
 
 
 def _studio_files(folder: Path, n: int) -> tuple[list[tuple[str, str, str]], str]:
-    """[(format label, left, right)] written by the studio, plus MJPG of the same frames."""
+    """[(format label, left, right)]: the take written by the studio in each of its codecs,
+    and as its PNG sequences."""
     from golem_addon.studio import StudioConfig, render_take
-    from golem_addon.studio.take import VIDEO_EXT, VIDEO_FOURCC, write_take
+    from golem_addon.studio import take as studio_take
 
     k = max(2, n // 9)  # background, reference and transition frames; the rest is motion
     config = StudioConfig(size=SIZE, fps=FPS, background_frames=k, reference_frames=k,
                           transition_frames=k)
     take = render_take("wave", max(0.3, (n - 3 * k) / FPS), config)
-    paths = write_take(take, folder / "take", images=True)
-    files = [(f"{VIDEO_FOURCC} .{VIDEO_EXT} (studio)", str(paths["left"]), str(paths["right"])),
-             ("PNG sequence (studio)", str(paths["left_images"]), str(paths["right_images"]))]
-    mj = []
-    for side, frames in (("left", take.left), ("right", take.right)):
-        path = folder / f"{side}_mjpg.avi"
-        vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), FPS, SIZE)
-        for f in frames:
-            vw.write(f)
-        vw.release()
-        mj.append(str(path))
-    files.insert(1, ("MJPG .avi (same frames)", mj[0], mj[1]))
-    return files, f"studio take 'wave', {len(take)} frames"
+    codecs = getattr(studio_take, "CODECS", {"ffv1": ("FFV1", "avi", True)})
+    files = []
+    for name, (fourcc, ext, lossless) in codecs.items():
+        kw = {"codec": name} if hasattr(studio_take, "CODECS") else {}
+        paths = studio_take.write_take(take, folder / name, images=not files, **kw)
+        label = f"{fourcc} .{ext} ({'lossless' if lossless else 'lossy'})"
+        files.append((label, str(paths["left"]), str(paths["right"])))
+        if "left_images" in paths:
+            png = ("PNG sequence", str(paths["left_images"]), str(paths["right_images"]))
+    files.append(png)
+    return files, f"studio take 'wave' written by write_take, {len(take)} frames"
 
 
 def _consume(pair) -> None:
