@@ -9,23 +9,27 @@ the H-Anim LOA1 skeleton (``skeleton.py``), following the ``Pose`` convention in
    lost head moves with the feet's centroid, a lost hand with the head (it keeps its place
    relative to the body). A part never seen yet sits at its rest-pose offset from the body.
 2. **Heading** (rotation about the vertical). Only head, hands and feet are seen, so the
-   trunk's facing is not measured directly. What is observable is the left-right layout:
-   ``l_foot - r_foot`` and ``l_hand - r_hand`` point to the performer's left, plus or minus
-   the stride and the arm swing, which are fore-aft and (in walking) in anti-phase, so
-   their sum cancels much of both. Per frame the measured "left" is the weighted sum of the
-   unit foot vector and the unit hand vector; the hand vector is ignored when it disagrees
-   with the current heading by more than ``hand_gate`` (hands crossed, hand on the far
-   side) or the hands are close together. The measured heading is then low-passed with a
-   time constant ``heading_time_constant`` (temporal continuity; it also averages the
-   stride's oscillation), the feet alone being trusted more when the performer stands.
-3. **External DOFs** (whole-body translation and rotation, paper fig. 7). The humanoid root
-   lies on a vertical between the line through the feet centroid (the paper's rule: the
-   body's centroid is above the feet) and the line under the head (``root_under_head``
-   blends them, 0 = the paper's rule), at the rest distance from the head centre, so that
-   crouching lowers it and a head ahead of the feet leans the trunk. The trunk
-   (head-chest-abdomen, one rigid segment) is turned by the heading, then leaned by the
-   smallest rotation taking its rest root-to-head direction to the measured one: that is
-   the paper's "head gives the trunk's lean". Hips, shoulders and skullbase follow.
+   trunk's facing is not measured directly. What is observable (``_heading_step``):
+   ``l_foot - r_foot`` and ``l_hand - r_hand`` point to the performer's left, give or
+   take the stride and the arm swing, which are fore-aft (a stride turns the feet's
+   vector by up to 90 degrees, a real arm swing the hands' by up to 50); while walking,
+   the head's travel (people walk forwards or backwards, so travel along the fore-aft axis
+   says where that axis is; side steps, across it, are ignored); and the previous heading
+   (continuity). The feet count by their agreement with the current heading and less when
+   far apart or walking, the hands only when both hang low and apart. A robust (Cauchy)
+   circular mean of these cues, started from the candidate that the others agree with
+   most, is the measurement, so hands and travel turning together overrule a stale
+   heading. It is then smoothed One-Euro style: steady when standing, quick when turning.
+3. **External DOFs** (whole-body translation and rotation, paper fig. 7). The humanoid
+   root is placed at the trunk's rest distance from the head centre (so crouching lowers
+   it), horizontally under the head less a share (``1 - root_under_head``) of the head's
+   *low-passed* offset from its rest place over the feet (``_sway_step``): a slow lean,
+   like bending to pick a box up, keeps the pelvis back over the feet (the paper's rule:
+   the body's centroid stays above the feet), while the stride's back-and-forth of the
+   feet under a steady trunk is filtered out. The trunk (head-chest-abdomen, one rigid
+   segment) is turned by the heading, then leaned by the smallest rotation taking its rest
+   root-to-head direction to the measured one: the paper's "head gives the trunk's lean".
+   Hips, shoulders and skullbase follow.
 4. **Limbs**: each arm and leg with the analytic two-bone method (``two_bone``): law of
    cosines, the target clamped into reach (the residual is reported), the bend plane from a
    pole: knees forward along the heading, elbows back, down and
@@ -93,7 +97,7 @@ class SolverConfig:
     heading_cue_scale: float = math.radians(30.0)  # Cauchy scale of cue disagreement
     foot_heading_weight: float = 1.0  # weight of the unit l_foot - r_foot vector
     hand_heading_weight: float = 1.0  # weight of the unit l_hand - r_hand vector
-    agreement_power: float = 2.0  # a cue counts by cos(disagreement) ** power
+    agreement_power: float = 2.0  # the feet count by cos(disagreement with heading) ** this
     min_hand_spread: float = 0.15  # m: hands closer than this say nothing about heading
     travel_heading_weight: float = 2.0  # weight of the travel direction (walking forwards)
     heading_prior_weight: float = 0.5  # weight of the previous heading among the cues
@@ -254,7 +258,7 @@ class _Heading:
     head: tuple[float, float]  # last head position (horizontal)
     meas: float  # last raw heading measurement
     rate: float = 0.0  # low-passed rate of the measurement, rad/s
-    sway: tuple[float, float] = (0.0, 0.0)  # low-passed head offset from over the feet, m
+    sway: tuple[float, float] | None = None  # low-passed head offset from over the feet, m
 
 
 @dataclass
@@ -625,7 +629,7 @@ class BodySolver:
         v = self._sway_rest  # rest head minus rest feet centroid, horizontal
         dx = float(p[HEAD, 0] - 0.5 * (p[L_FOOT, 0] + p[R_FOOT, 0])) - (c * v[0] - s * v[1])
         dy = float(p[HEAD, 1] - 0.5 * (p[L_FOOT, 1] + p[R_FOOT, 1])) - (s * v[0] + c * v[1])
-        if previous is None:
+        if previous is None or previous.sway is None:  # no history: start from this frame
             state.sway = (dx, dy)
         else:
             a = dt / (self.config.sway_time_constant + dt)
