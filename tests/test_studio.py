@@ -132,3 +132,23 @@ def test_pairs_and_ranges(small_take):
     p = pairs[9]
     assert p.index == 9 and p.t_left == p.t_right == pytest.approx(9 / small_take.fps)
     assert p.left is small_take.left[9] or np.array_equal(p.left, small_take.left[9])
+
+
+def test_optional_shadow_darkens_only_the_floor(medium_config):
+    plain = render_take("wave", seconds=0.2, config=medium_config.replace(noise_sigma=0.0))
+    shade = render_take("wave", seconds=0.2, config=medium_config.replace(noise_sigma=0.0,
+                                                                          shadow=0.4))
+    i = plain.ranges["reference"][0]
+    assert np.array_equal(plain.labels[:, i], shade.labels[:, i])
+    assert np.array_equal(plain.truth.visible, shade.truth.visible)
+    for s in (0, 1):
+        a = (plain.left, plain.right)[s][i].astype(int)
+        b = (shade.left, shade.right)[s][i].astype(int)
+        body = plain.labels[s, i] > 0
+        assert np.array_equal(a[body], b[body])
+        darker = (b.sum(-1) < a.sum(-1) - 30)
+        assert darker.sum() > 50 and not np.any(b > a)
+    # the light comes from the front left: the shadow falls behind the performer, to +X
+    v, u = np.nonzero(darker)
+    feet = plain.truth.parts_px[i, 1, 3:, 0].mean()
+    assert np.median(u) > feet

@@ -58,6 +58,7 @@ class StudioConfig:
     ambient: float = 0.45  # Lambert shading: ambient + diffuse * max(0, n . light)
     diffuse: float = 0.6
     light_dir: tuple[float, float, float] = (-0.35, -0.6, 0.72)  # towards the light
+    shadow: float = 0.0  # floor darkening in the performer's shadow (0 none, e.g. 0.35)
     occlusion_threshold: float = 0.8  # occluded when visible < this x unoccluded pixels
     keep_labels: bool = True  # keep per-pixel primitive label maps in the take
 

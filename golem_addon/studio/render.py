@@ -227,6 +227,24 @@ def _hit_capsule(o, d, a, b, r):
     return t, n
 
 
+def _ray_segment_distance(P: np.ndarray, d: np.ndarray, a: np.ndarray, b: np.ndarray,
+                          length: float = 10.0) -> np.ndarray:
+    """Distances (n,) between the rays P + s d (s in [0, length], |d| = 1) and segment a-b."""
+    e = b - a
+    ee = e @ e
+    de = d @ e
+    w0 = P - a  # (n, 3)
+    wd = w0 @ d
+    we = w0 @ e
+    den = ee - de * de  # |d| = 1
+    s = (de * we - ee * wd) / den if den > 1e-12 else -wd  # parallel: any s works
+    s = np.clip(s, 0.0, length)
+    u = np.clip((we + s * de) / ee, 0.0, 1.0)
+    s = np.clip(u * de - wd, 0.0, length)  # re-solve s for the clamped u
+    diff = w0 + s[:, None] * d - u[:, None] * e
+    return np.linalg.norm(diff, axis=1)
+
+
 class ViewRenderer:
     """Renders primitives for one camera over its static background."""
 
@@ -240,8 +258,11 @@ class ViewRenderer:
         self.diffuse = float(diffuse)
         ld = np.asarray(light_dir, dtype=np.float64)
         self.light = ld / np.linalg.norm(ld)
-        bg, _ = room_background(camera, colours, self.light)
+        bg, pts = room_background(camera, colours, self.light)
         self.background = np.clip(bg * self.gain + 0.5, 0, 255).astype(np.uint8)
+        self.floor_pts = pts.astype(np.float32)
+        self.is_floor = np.abs(pts[..., 2]) < 1e-6
+        self.shadow = 0.0  # darkening of the floor in the performer's shadow (0: none)
         # Albedo per label (BGR), with the camera gain.
         alb = np.zeros((len(LABELS), 3))
         for i, name in enumerate(LABELS):
@@ -272,10 +293,59 @@ class ViewRenderer:
         box[~ok] = 0
         return box
 
+    def shadow_factor(self, prims: Primitives):
+        """The performer's shadow on the floor: ``(box, factor)`` with the pixel box
+        (u0, v0, u1, v1) and the per-pixel brightness factor (h, w) there, or None.
+
+        Each floor pixel's point is tested with a ray towards the (directional) light
+        against every primitive; the hard mask is softened a little (penumbra)."""
+        L = self.light
+        if self.shadow <= 0 or L[2] <= 0.05:
+            return None
+        corners = prims.bounds().reshape(-1, 3)
+        flo = corners - (corners[:, 2:3] / L[2]) * L  # along the light onto z = 0
+        cam = self.camera
+        uv = cam.project(np.concatenate([flo, corners * [1, 1, 0]]))
+        if not np.all(np.isfinite(uv)):
+            return None
+        w, h = cam.size
+        u0, v0 = np.clip(np.floor(uv.min(0)).astype(int) - 2, 0, [w, h])
+        u1, v1 = np.clip(np.ceil(uv.max(0)).astype(int) + 3, 0, [w, h])
+        if u1 <= u0 or v1 <= v0:
+            return None
+        floor = self.is_floor[v0:v1, u0:u1]
+        if not floor.any():
+            return None
+        P = self.floor_pts[v0:v1, u0:u1][floor].astype(np.float64)
+        lit = np.ones(len(P), bool)
+        for k in range(len(prims.ell_label)):
+            M = prims.ell_axes[k] / prims.ell_semi[k][:, None]
+            op = (P - prims.ell_centre[k]) @ M.T
+            dp = M @ L
+            a = dp @ dp
+            b = op @ dp
+            c = np.einsum("ij,ij->i", op, op) - 1.0
+            disc = b * b - a * c
+            lit &= ~((disc > 0) & (-b + np.sqrt(np.maximum(disc, 0.0)) > 0))
+        for k in range(len(prims.cap_label)):
+            lit &= _ray_segment_distance(P, L, prims.cap_a[k], prims.cap_b[k]) > prims.cap_r[k]
+        mask = np.zeros(floor.shape, np.float32)
+        mask[floor] = (~lit).astype(np.float32)
+        import cv2
+
+        k = max(3, int(round(w / 160)) * 2 + 1)
+        mask = cv2.GaussianBlur(mask, (k, k), 0) * floor
+        return (u0, v0, u1, v1), 1.0 - self.shadow * mask
+
     def render(self, prims: Primitives) -> ViewRender:
         cam = self.camera
         w, h = cam.size
         image = self.background.copy()
+        sh = self.shadow_factor(prims)
+        if sh is not None:
+            (a0, b0, a1, b1), f = sh
+            image[b0:b1, a0:a1] = np.clip(image[b0:b1, a0:a1] * f[..., None] + 0.5, 0,
+                                          255).astype(np.uint8)
         labels = np.zeros((h, w), dtype=np.uint8)
         unocc = np.zeros(N_LABELS, dtype=np.int64)
         boxes = self.boxes(prims)

@@ -127,7 +127,7 @@ def _renderer_key(config: StudioConfig) -> tuple:
     return (config.size, config.hfov_deg, config.baseline, config.camera_distance,
             config.camera_height, tuple(config.target), config.gain_right,
             tuple(config.cast_right), tuple(sorted(config.colours.items())), config.ambient,
-            config.diffuse, tuple(config.light_dir))
+            config.diffuse, tuple(config.light_dir), config.shadow)
 
 
 _RENDERERS: dict[tuple, tuple[ViewRenderer, ViewRenderer]] = {}
@@ -145,6 +145,8 @@ def renderers(config: StudioConfig) -> tuple[ViewRenderer, ViewRenderer]:
             ViewRenderer(c, config.colours, gain=g, ambient=config.ambient,
                          diffuse=config.diffuse, light_dir=config.light_dir)
             for c, g in zip(cams, gains, strict=True))
+        for r in _RENDERERS[key]:
+            r.shadow = float(config.shadow)
     return _RENDERERS[key]
 
 
