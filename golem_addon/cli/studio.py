@@ -2,7 +2,7 @@
 
     golem studio list
     golem studio render MOTION -o DIR [--seconds S] [--size 640x480] [--fps 30] [--seed 0]
-                        [--images] [--codec ffv1|mjpg]
+                        [--images] [--codec ffv1|mjpg] [--shadow 0.35]
     golem studio board -o DIR [--board 9x6] [--square S] [--views N] [--size 640x480]
 """
 
@@ -39,7 +39,11 @@ def _config(args):
         raise StudioArgError(f"--size {args.size} is too small.", "Use at least 16x12.")
     if args.fps <= 0:
         raise StudioArgError(f"--fps {args.fps} must be positive.", "Use e.g. --fps 30.")
-    return StudioConfig(size=size, fps=args.fps, seed=args.seed)
+    shadow = float(getattr(args, "shadow", 0.0))
+    if not 0.0 <= shadow < 1.0:
+        raise StudioArgError(f"--shadow {shadow} is outside [0, 1).",
+                             "Use e.g. --shadow 0.35 (0 for no shadow).")
+    return StudioConfig(size=size, fps=args.fps, seed=args.seed, shadow=shadow)
 
 
 def _list(args) -> int:
@@ -110,6 +114,8 @@ def register(subparsers) -> None:
     r.add_argument("--seconds", type=float, default=None,
                    help="length of the motion part (default: the motion's own length)")
     r.add_argument("--images", action="store_true", help="also write PNG sequences")
+    r.add_argument("--shadow", type=float, default=0.0,
+                   help="darken the floor in the performer's shadow by this much (e.g. 0.35)")
     r.add_argument("--codec", choices=("ffv1", "mjpg"), default="ffv1",
                    help="video codec: ffv1 (lossless, default) or mjpg (small, lossy)")
     common(r)

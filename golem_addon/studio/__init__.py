@@ -1,11 +1,18 @@
 """Synthetic stereo studio: renders stereo takes with exact ground truth. Pure (numpy/OpenCV).
 
-The public API (see each module's docstring for the definitions):
+Public API (the definitions are in each module's docstring):
 
-* ``StudioConfig`` and ``studio_cameras(config)`` (``config``),
-* ``render_take(motion, seconds, config) -> Take`` with ``Take.truth`` (``take``),
-* ``list_motions()`` (``mocap``),
-* ``body.LABELS``: the label codes of ``Take.labels``.
+* ``StudioConfig`` (``config``): size, fps, seed, noise, right-camera gain and cast, colours,
+  frame counts of the background / reference / transition parts, performer height, ...
+* ``studio_cameras(config) -> (left, right)``: ``tracking.camera.Camera``, left at -X.
+* ``list_motions() -> {name: description}`` (``mocap``: procedural + CMU clips).
+* ``render_take(motion, seconds=None, config=None) -> Take`` (``take``): ``Take.left``/
+  ``right`` (N, H, W, 3) uint8 BGR, ``cameras``, ``truth`` (``Truth``), ``ranges``, ``fps``,
+  ``motion``, ``config``, ``labels`` (2, N, H, W) per-pixel ``LABELS`` codes, ``pairs()``.
+* ``write_take(take, outdir, *, video=True, images=False, codec="ffv1")``,
+  ``load_take(dir, frames=True)``, ``render_sample_take(outdir)``.
+* Calibration (``calib``): ``calibration_points()``, ``render_calibration_frame(config)``,
+  ``render_board_views(config, board=(9, 6), square=0.12, n_views=16)``.
 """
 
 from .body import LABELS
