@@ -167,3 +167,18 @@ def test_reference_pose_hands_clear_of_hips(small_take):
             n, lab = cv2.connectedComponents(skin, connectivity=8)
             assert n - 1 == 3, (i, s)  # head and two hands, separate
             assert not take.truth.occluded[i, s].any()
+
+
+@pytest.mark.parametrize("name", sorted(CLIPS))
+def test_mocap_reference_blends_smoothly_into_the_clip(name):
+    pm = mocap_motion(name, 30.0, None, 15)
+    seq = np.concatenate([pm.reference[None], pm.transition, pm.motion[:1]])
+    step = np.linalg.norm(np.diff(seq, axis=0), axis=-1).max(axis=1)
+    assert step.max() < 0.06  # m per frame at 30 fps over the 0.5 s blend
+    # reference pose: arms about 25 degrees from the body, legs straight and vertical
+    ref = pm.reference
+    for s in ("l_", "r_"):
+        arm = ref[J[s + "radiocarpal"]] - ref[J[s + "shoulder"]]
+        assert 18 < np.degrees(np.arctan2(np.hypot(arm[0], arm[1]), -arm[2])) < 32
+        leg = ref[J[s + "talocrural"]] - ref[J[s + "hip"]]
+        assert np.degrees(np.arctan2(np.hypot(leg[0], leg[1]), -leg[2])) < 8
