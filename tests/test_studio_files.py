@@ -118,3 +118,15 @@ def test_mjpg_codec_is_close(small_take, tmp_path):
     err = np.abs(back.left.astype(int) - small_take.left.astype(int)).mean()
     assert err < 4.0
     assert json.loads((tmp_path / "take.json").read_text())["codec"]["lossless"] is False
+
+
+def test_streamed_take_equals_the_in_memory_one(small_config, tmp_path):
+    from golem_addon.studio import render_and_write_take, render_take
+
+    take, paths = render_and_write_take("hands_cross", tmp_path, 0.5, small_config)
+    ref = render_take("hands_cross", 0.5, small_config)
+    back = load_take(tmp_path)
+    assert np.array_equal(back.left, ref.left) and np.array_equal(back.right, ref.right)
+    assert np.array_equal(back.truth.visible, ref.truth.visible)
+    assert np.array_equal(back.labels, ref.labels)
+    assert len(take) == len(ref) and json.loads(paths["take"].read_text())["frames"] == len(ref)

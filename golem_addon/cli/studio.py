@@ -55,7 +55,8 @@ def _list(args) -> int:
 
 
 def _render(args) -> int:
-    from ..studio import list_motions, render_take, write_take
+    from ..studio import list_motions
+    from ..studio.take import render_and_write_take
 
     config = _config(args)
     if args.motion not in list_motions():
@@ -65,11 +66,10 @@ def _render(args) -> int:
     if args.seconds is not None and args.seconds <= 0:
         raise StudioArgError(f"--seconds {args.seconds} must be positive.",
                              "Give the motion's length in seconds, e.g. --seconds 5.")
-    with Progress(None, f"rendering {args.motion}") as p:
-        take = render_take(args.motion, args.seconds, config, progress=p.update)
-    with Progress(2 * len(take), "writing") as p:
-        paths = write_take(take, args.output, images=args.images, progress=p.update,
-                           codec=args.codec)
+    with Progress(None, f"rendering {args.motion} to {args.output}", unit="pairs") as p:
+        take, paths = render_and_write_take(args.motion, args.output, args.seconds, config,
+                                            images=args.images, codec=args.codec,
+                                            progress=p.update)
     print(f"wrote {len(take)} frame pairs ({take.ranges}) to {Path(args.output)}")
     for k in ("left", "right", "cameras", "calib_points", "truth", "take"):
         print(f"  {k}: {paths[k]}")

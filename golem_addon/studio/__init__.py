@@ -9,7 +9,9 @@ Public API (the definitions are in each module's docstring):
 * ``render_take(motion, seconds=None, config=None) -> Take`` (``take``): ``Take.left``/
   ``right`` (N, H, W, 3) uint8 BGR, ``cameras``, ``truth`` (``Truth``), ``ranges``, ``fps``,
   ``motion``, ``config``, ``labels`` (2, N, H, W) per-pixel ``LABELS`` codes, ``pairs()``.
-* ``write_take(take, outdir, *, video=True, images=False, codec="ffv1")``,
+* ``write_take(take, outdir, *, video=True, images=False, codec="ffv1")``; for long takes
+  ``render_and_write_take(motion, outdir, seconds, config)`` and ``TakeRenderer`` (frame by
+  frame, nothing kept in memory);
   ``load_take(dir, frames=True)``, ``render_sample_take(outdir)``.
 * Calibration (``calib``): ``calibration_points()``, ``render_calibration_frame(config)``,
   ``render_board_views(config, board=(9, 6), square=0.12, n_views=16)``.
@@ -19,7 +21,16 @@ from .body import LABELS
 from .calib import calibration_points, render_board_views, render_calibration_frame
 from .config import DEFAULT_COLOURS, StudioConfig, studio_cameras
 from .mocap import MotionError, list_motions
-from .take import Take, Truth, load_take, render_sample_take, render_take, write_take
+from .take import (
+    Take,
+    TakeRenderer,
+    Truth,
+    load_take,
+    render_and_write_take,
+    render_sample_take,
+    render_take,
+    write_take,
+)
 
 __all__ = [
     "DEFAULT_COLOURS",
@@ -27,10 +38,12 @@ __all__ = [
     "MotionError",
     "StudioConfig",
     "Take",
+    "TakeRenderer",
     "Truth",
     "calibration_points",
     "list_motions",
     "load_take",
+    "render_and_write_take",
     "render_board_views",
     "render_calibration_frame",
     "render_sample_take",

@@ -101,11 +101,11 @@ class Take:
     meta: dict = field(default_factory=dict)
 
     def __len__(self) -> int:
-        return len(self.left)
+        return len(self.truth.parts)
 
     @property
     def n_frames(self) -> int:
-        return len(self.left)
+        return len(self.truth.parts)
 
     @property
     def height(self) -> float:
@@ -226,6 +226,84 @@ def _view_truth(lab: np.ndarray, unocc: np.ndarray, threshold: float):
     return vis, cen, un, occ, un > 0
 
 
+class TakeRenderer:
+    """Renders a take frame by frame (for long takes that should not sit in memory).
+
+    ``truth``, ``ranges``, ``cameras`` are known up front except the per-view pixel counts
+    (``visible``, ``centroid``, ``unoccluded``, ``occluded``, ``in_view``), which are filled
+    in as each frame is rendered. ``render_take`` is this loop, keeping every frame.
+    """
+
+    def __init__(self, motion: str, seconds: float | None = None,
+                 config: StudioConfig | None = None):
+        from .mocap import resolve_motion
+
+        self.motion = motion
+        self.config = config = config or StudioConfig()
+        pm = resolve_motion(motion, config, seconds)
+        self.source = pm.source
+        self.height = pm.height
+        nb, nr = int(config.background_frames), int(config.reference_frames)
+        nt = len(pm.transition)
+        poses = np.concatenate([np.repeat(pm.reference[None], nr, 0), pm.transition,
+                                pm.motion])
+        self.n_background = nb
+        N = self.n_frames = nb + len(poses)
+        self.ranges = {"background": (0, nb), "reference": (nb, nb + nr),
+                       "transition": (nb + nr, nb + nr + nt), "motion": (nb + nr + nt, N)}
+        self.fps = float(config.fps)
+        truth = self.truth = Truth.empty(N, pm.height)
+        self.cameras = cams = studio_cameras(config)
+        truth.joints[nb:] = poses
+        truth.parts[nb:] = part_centres(poses, pm.height)
+        for s, cam in enumerate(cams):
+            truth.parts_px[:, s] = cam.project(truth.parts)
+            truth.joints_px[:, s] = cam.project(truth.joints)
+        if pm.root_translation is not None:  # reference frame repeated, then the rest
+            truth.root_translation[nb:] = np.concatenate(
+                [np.repeat(pm.root_translation[:1], nr, 0), pm.root_translation[1:]])
+            truth.rotations[nb:] = np.concatenate(
+                [np.repeat(pm.rotations[:1], nr, 0), pm.rotations[1:]])
+        self.prims = performer_primitives(poses, pm.height)
+
+    def __len__(self) -> int:
+        return self.n_frames
+
+    def render(self, i: int, timing: Timing | None = None):
+        """Frame ``i``: ``(left, right, labels (2, H, W))``; fills ``truth`` row i."""
+        import time
+
+        nb = self.n_background
+        prims = None if i < nb else self.prims.frame(i - nb)
+        imgs, labs, uns = render_views(prims, self.height, self.config, i, timing)
+        if prims is not None:
+            t0 = time.perf_counter()
+            thr = float(self.config.occlusion_threshold)
+            t = self.truth
+            for s in (0, 1):
+                vis, cen, un, occ, inv = _view_truth(labs[s], uns[s], thr)
+                t.visible[i, s] = vis
+                t.centroid[i, s] = cen
+                t.unoccluded[i, s] = un
+                t.occluded[i, s] = occ
+                t.in_view[i, s] = inv
+            if timing is not None:
+                timing.truth += time.perf_counter() - t0
+        return imgs[0], imgs[1], np.stack(labs)
+
+    def pairs(self) -> Iterator[FramePair]:
+        """Render and yield every frame pair in order (truth filled as they go)."""
+        for i in range(self.n_frames):
+            left, right, _ = self.render(i)
+            yield FramePair(index=i, left=left, right=right, t_left=i / self.fps,
+                            t_right=i / self.fps)
+
+    def take(self, left, right, labels=None) -> Take:
+        return Take(left=left, right=right, cameras=self.cameras, truth=self.truth,
+                    ranges=self.ranges, fps=self.fps, motion=self.motion, config=self.config,
+                    labels=labels, meta={"source": self.source})
+
+
 def render_take(motion: str, seconds: float | None = None,
                 config: StudioConfig | None = None, *, progress=None,
                 timing: Timing | None = None) -> Take:
@@ -235,60 +313,20 @@ def render_take(motion: str, seconds: float | None = None,
     procedural motions repeat, mocap clips play back and forth to fill a longer time).
     ``progress`` is an optional callable ``progress(n_done_increment)``.
     """
-    import time
-
-    from .mocap import resolve_motion
-
-    config = config or StudioConfig()
-    pm = resolve_motion(motion, config, seconds)
-    nb, nr = int(config.background_frames), int(config.reference_frames)
-    nt = len(pm.transition)
-    poses = np.concatenate([np.repeat(pm.reference[None], nr, 0), pm.transition, pm.motion])
-    N = nb + len(poses)
-    ranges = {"background": (0, nb), "reference": (nb, nb + nr),
-              "transition": (nb + nr, nb + nr + nt), "motion": (nb + nr + nt, N)}
+    tr = TakeRenderer(motion, seconds, config)
+    config = tr.config
+    N = tr.n_frames
     w, h = config.size
     left = np.empty((N, h, w, 3), np.uint8)
     right = np.empty((N, h, w, 3), np.uint8)
     labels = np.zeros((2, N, h, w), np.uint8) if config.keep_labels else None
-    truth = Truth.empty(N, pm.height)
-    cams = studio_cameras(config)
-    joints_all = np.full((N, N_JOINTS, 3), np.nan)
-    joints_all[nb:] = poses
-    truth.joints[:] = joints_all
-    truth.parts[nb:] = part_centres(poses, pm.height)
-    for s, cam in enumerate(cams):
-        truth.parts_px[:, s] = cam.project(truth.parts)
-        truth.joints_px[:, s] = cam.project(truth.joints)
-    if pm.root_translation is not None:  # reference frame repeated, then the rest
-        truth.root_translation[nb:] = np.concatenate(
-            [np.repeat(pm.root_translation[:1], nr, 0), pm.root_translation[1:]])
-        truth.rotations[nb:] = np.concatenate(
-            [np.repeat(pm.rotations[:1], nr, 0), pm.rotations[1:]])
-    thr = float(config.occlusion_threshold)
-    prims_all = performer_primitives(poses, pm.height)
     for i in range(N):
-        jts = None if i < nb else prims_all.frame(i - nb)
-        imgs, labs, uns = render_views(jts, pm.height, config, i, timing)
-        left[i], right[i] = imgs
+        left[i], right[i], labs = tr.render(i, timing)
         if labels is not None:
-            labels[0, i], labels[1, i] = labs
-        if jts is not None:
-            t0 = time.perf_counter()
-            for s in (0, 1):
-                vis, cen, un, occ, inv = _view_truth(labs[s], uns[s], thr)
-                truth.visible[i, s] = vis
-                truth.centroid[i, s] = cen
-                truth.unoccluded[i, s] = un
-                truth.occluded[i, s] = occ
-                truth.in_view[i, s] = inv
-            if timing is not None:
-                timing.truth += time.perf_counter() - t0
+            labels[:, i] = labs
         if progress is not None:
             progress(1)
-    return Take(left=left, right=right, cameras=cams, truth=truth, ranges=ranges,
-                fps=float(config.fps), motion=motion, config=config, labels=labels,
-                meta={"source": pm.source})
+    return tr.take(left, right, labels)
 
 
 def _json_default(o):
@@ -382,20 +420,7 @@ def take_metadata(take: Take, codec: str = "ffv1") -> dict:
     }
 
 
-def write_take(take: Take, outdir, *, video: bool = True, images: bool = False,
-               progress=None, codec: str = "ffv1") -> dict[str, Path]:
-    """Write a take to ``outdir``; returns the written paths by name.
-
-    ``left.avi``/``right.avi`` (``codec``: "ffv1" lossless, or "mjpg"), optionally
-    ``left/000000.png`` sequences,
-    ``cameras.json``, ``calib_points.json`` (+ ``calibration/left.png``, ``right.png``: the
-    markers rendered in the empty room), ``truth.npz`` (``Truth`` arrays, plus the label
-    maps ``labels_left``/``labels_right`` when the take has them) and ``take.json``.
-    """
-    import cv2
-
-    from .calib import calib_points_dict, render_calibration_frame
-
+def _prepare_dir(outdir, codec: str) -> Path:
     if codec not in CODECS:
         raise TakeError(f"unknown video codec {codec!r}.", f"Use one of {sorted(CODECS)}.")
     out = Path(outdir)
@@ -404,20 +429,59 @@ def write_take(take: Take, outdir, *, video: bool = True, images: bool = False,
     except OSError as e:
         raise TakeError(f"cannot create the output folder {out} ({e}).",
                         "Choose a writable folder with -o.") from e
-    paths: dict[str, Path] = {}
-    for side, frames in (("left", take.left), ("right", take.right)):
-        if video:
-            p = out / f"{side}.{CODECS[codec][1]}"
-            write_video(p, frames, take.fps, codec)
-            paths[side] = p
-        if images:
-            d = out / side
-            d.mkdir(exist_ok=True)
-            for i, f in enumerate(frames):
-                cv2.imwrite(str(d / f"{i:06d}.png"), f)
-            paths[f"{side}_images"] = d / "%06d.png"
-        if progress is not None:
-            progress(len(frames))
+    return out
+
+
+class _VideoWriters:
+    """Both sides' video writers (and optional PNG sequences), frame by frame."""
+
+    def __init__(self, out: Path, size: tuple[int, int], fps: float, *, video: bool,
+                 images: bool, codec: str):
+        import cv2
+
+        self.paths: dict[str, Path] = {}
+        self.writers = []
+        self.dirs = []
+        self.n = 0
+        fourcc, ext, _ = CODECS[codec]
+        for side in ("left", "right"):
+            if video:
+                p = out / f"{side}.{ext}"
+                w = cv2.VideoWriter(str(p), cv2.VideoWriter_fourcc(*fourcc), float(fps), size)
+                if codec == "mjpg":
+                    w.set(cv2.VIDEOWRITER_PROP_QUALITY, 95)
+                if not w.isOpened():
+                    raise TakeError(f"cannot write the video {p} with codec {fourcc}.",
+                                    "Check that the folder is writable and that OpenCV "
+                                    "has FFmpeg.", side=side)
+                self.writers.append(w)
+                self.paths[side] = p
+            if images:
+                d = out / side
+                d.mkdir(exist_ok=True)
+                self.dirs.append(d)
+                self.paths[f"{side}_images"] = d / "%06d.png"
+
+    def write(self, left: np.ndarray, right: np.ndarray) -> None:
+        import cv2
+
+        for w, f in zip(self.writers, (left, right), strict=False):
+            w.write(np.ascontiguousarray(f))
+        for d, f in zip(self.dirs, (left, right), strict=False):
+            cv2.imwrite(str(d / f"{self.n:06d}.png"), f)
+        self.n += 1
+
+    def close(self) -> None:
+        for w in self.writers:
+            w.release()
+
+
+def _write_rest(take: Take, out: Path, codec: str, paths: dict) -> dict[str, Path]:
+    """Everything but the frames: cameras, calibration points and frame, truth, take.json."""
+    import cv2
+
+    from .calib import calib_points_dict, render_calibration_frame
+
     cams = {"units": "m", "convention": "opencv: x_cam = R X + t, P = K [R|t]; world Z up",
             "left": take.cameras[0].to_dict(), "right": take.cameras[1].to_dict()}
     write_json(out / "cameras.json", cams)
@@ -436,9 +500,61 @@ def write_take(take: Take, outdir, *, video: bool = True, images: bool = False,
         arrays["labels_right"] = take.labels[1]
     np.savez_compressed(out / "truth.npz", **arrays)
     paths["truth"] = out / "truth.npz"
-    write_json(out / "take.json", take_metadata(take, codec))
+    meta = take_metadata(take, codec)
+    meta["frames"] = int(len(take.truth.parts))
+    write_json(out / "take.json", meta)
     paths["take"] = out / "take.json"
     return paths
+
+
+def write_take(take: Take, outdir, *, video: bool = True, images: bool = False,
+               progress=None, codec: str = "ffv1") -> dict[str, Path]:
+    """Write a take to ``outdir``; returns the written paths by name.
+
+    ``left.avi``/``right.avi`` (``codec``: "ffv1" lossless, or "mjpg"), optionally
+    ``left/000000.png`` sequences, ``cameras.json``, ``calib_points.json`` (+
+    ``calibration/left.png``, ``right.png``: the markers rendered in the empty room),
+    ``truth.npz`` (``Truth`` arrays, plus the label maps ``labels_left``/``labels_right``
+    when the take has them) and ``take.json``.
+    """
+    out = _prepare_dir(outdir, codec)
+    w, h = take.config.size
+    vw = _VideoWriters(out, (w, h), take.fps, video=video, images=images, codec=codec)
+    try:
+        for i in range(len(take)):
+            vw.write(take.left[i], take.right[i])
+            if progress is not None:
+                progress(2)
+    finally:
+        vw.close()
+    return _write_rest(take, out, codec, dict(vw.paths))
+
+
+def render_and_write_take(motion: str, outdir, seconds: float | None = None,
+                          config: StudioConfig | None = None, *, images: bool = False,
+                          codec: str = "ffv1", progress=None) -> tuple[Take, dict[str, Path]]:
+    """Render a take straight to files, one frame pair at a time, so long takes need no
+    memory for their frames. Returns a ``Take`` whose ``left``/``right`` are empty (the
+    frames are in the videos) and the paths. Label maps are kept only if
+    ``config.keep_labels``."""
+    tr = TakeRenderer(motion, seconds, config)
+    out = _prepare_dir(outdir, codec)
+    w, h = tr.config.size
+    vw = _VideoWriters(out, (w, h), tr.fps, video=True, images=images, codec=codec)
+    labels = (np.zeros((2, tr.n_frames, h, w), np.uint8) if tr.config.keep_labels else None)
+    try:
+        for i in range(tr.n_frames):
+            left, right, labs = tr.render(i)
+            vw.write(left, right)
+            if labels is not None:
+                labels[:, i] = labs
+            if progress is not None:
+                progress(1)
+    finally:
+        vw.close()
+    empty = np.zeros((0, h, w, 3), np.uint8)
+    take = tr.take(empty, empty, labels)
+    return take, _write_rest(take, out, codec, dict(vw.paths))
 
 
 def load_take(path, *, frames: bool = True) -> Take:
@@ -485,5 +601,5 @@ def render_sample_take(outdir, *, size: tuple[int, int] = (640, 480), progress=N
     """Render and write the deterministic sample take (``demo``, 640x480, seed 0) that
     ``make demo`` uses; returns ``write_take``'s paths."""
     config = StudioConfig(size=size, seed=0)
-    take = render_take(SAMPLE_MOTION, SAMPLE_SECONDS, config, progress=progress)
-    return write_take(take, outdir)
+    return render_and_write_take(SAMPLE_MOTION, outdir, SAMPLE_SECONDS, config,
+                                 progress=progress)[1]
