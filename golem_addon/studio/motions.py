@@ -333,7 +333,8 @@ class Track:
             c, s = np.cos(swing), np.sin(swing)
             y, zz = base[:, 1], base[:, 2]
             base = np.stack([base[:, 0], c * y + s * zz, -s * y + c * zz], -1)
-            qs, qe = rig.arm_rotations(base, side)
+            # Actions blend the hand *target* in and out (a straight, natural hand path),
+            # then one IK solve gives the arm.
             for sd, a, b, fn in self.arm_actions:
                 if sd != side:
                     continue
@@ -342,9 +343,8 @@ class Track:
                 target = fn(t)
                 ramp_n = min(n / 2.0, 0.6 * self.fps)
                 env = smoothstep(np.minimum(np.arange(n), n - 1 - np.arange(n)) / ramp_n)
-                as_, ae = rig.arm_rotations(target, side)
-                qs[a:b] = kin.slerp(qs[a:b], as_, env)
-                qe[a:b] = kin.slerp(qe[a:b], ae, env)
+                base[a:b] = base[a:b] + env[:, None] * (target - base[a:b])
+            qs, qe = rig.arm_rotations(base, side)
             arm_s[:, side] = qs
             arm_e[:, side] = qe
         return rig.build(cat["xy"], cat["heading"], cat["z"], cat["ankles"], cat["yaw"],
