@@ -20,10 +20,10 @@ _BLENDER_MODULES: tuple[str, ...] = (
     "operators.cameras",
     "operators.background",
     "operators.calibration",
-    # "operators.performer",  (lands with the 2D tracker)
+    "operators.performer",
     "operators.rig",
     "operators.live",
-    # "operators.offline",  (lands with the pipeline)
+    "operators.offline",
     "operators.recover",
     "operators.export",
     "ui.panels",

@@ -74,6 +74,9 @@ class GolemSettings(bpy.types.PropertyGroup):
     background_frames: IntProperty(
         name="Frames", description="How many frames of the empty scene to learn the "
         "background from (more: a steadier model)", default=30, min=5, max=600)
+    background_start: IntProperty(
+        name="First Frame", description="Video files: first frame of the empty scene "
+        "(0-based)", default=0, min=0)
     background_path: StringProperty(
         name="Background Model", description="The learned background model file (in the "
         "user data folder)", subtype="FILE_PATH")
@@ -121,6 +124,9 @@ class GolemSettings(bpy.types.PropertyGroup):
     performer_frames: IntProperty(
         name="Frames", description="Frames of the reference pose to learn from",
         default=15, min=3, max=300)
+    reference_start: IntProperty(
+        name="First Frame", description="Video files: first frame of the reference pose "
+        "(0-based; no countdown)", default=0, min=0)
     performer_path: StringProperty(
         name="Performer Model", description="The learned performer model file (in the "
         "user data folder)", subtype="FILE_PATH")
@@ -140,10 +146,12 @@ class GolemSettings(bpy.types.PropertyGroup):
         "Create Rig makes one)", type=bpy.types.Object, poll=_is_armature)
     min_cutoff: FloatProperty(
         name="Min Cutoff", description="One-Euro smoothing when still, in Hz (lower: less "
-        "jitter, more lag)", default=DEFAULT_MIN_CUTOFF, min=0.01, max=30.0)
+        "jitter, more lag); applies from the next Start",
+        default=DEFAULT_MIN_CUTOFF, min=0.01, max=30.0)
     beta: FloatProperty(
         name="Beta", description="How fast smoothing lets go when moving, in s/m (higher: "
-        "less lag in fast moves)", default=DEFAULT_BETA, min=0.0, max=100.0)
+        "less lag in fast moves); applies from the next Start",
+        default=DEFAULT_BETA, min=0.0, max=100.0)
     show_preview: BoolProperty(
         name="Preview", description="Write what the tracker sees into the image "
         "'Golem Preview' a few times per second (show it in an Image Editor)", default=True)

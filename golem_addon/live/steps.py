@@ -85,14 +85,15 @@ class BackgroundResult:
 
 
 def background_job(open_source: SourceOpener, n_frames: int, folder: Path, *,
-                   skip: int = 0):
-    """Learn both cameras' background from ``n_frames`` pairs of the empty scene."""
+                   start: int = 0):
+    """Learn both cameras' background from ``n_frames`` pairs of the empty scene (video
+    files: from frame ``start`` on)."""
     def run(ctl: JobControl) -> BackgroundResult:
         from ..tracking.background import BackgroundModel
 
         with open_source() as src:
-            if skip:
-                grab_pairs(src, skip, ctl, what="skipping", lo=0.0, hi=0.05)
+            if start:
+                src.seek(start)
             pairs = grab_pairs(src, n_frames, ctl, what="empty scene", lo=0.05, hi=0.8)
             size = tuple(src.size)
         ctl.progress(0.85, "learning ...")
@@ -217,3 +218,147 @@ def board_job(open_source: SourceOpener, board: tuple[int, int], square: float,
         return _calibration_result(calib, path)
     return run
 
+
+
+# --- Performer ---------------------------------------------------------------------------------
+@dataclass
+class PerformerResult:
+    stem: Path
+    height: float
+    height_spread: float
+    swatches: dict[str, tuple[float, float, float]]  # class name -> sRGB 0..1
+    frames: int
+
+
+def yuv_to_srgb(yuv) -> tuple[float, float, float]:
+    """An OpenCV YUV colour (U, V offset by 128) as sRGB floats in 0..1 (a swatch)."""
+    import cv2
+    import numpy as np
+
+    px = np.clip(np.round(np.asarray(yuv, dtype=np.float64)), 0, 255).astype(np.uint8)
+    bgr = cv2.cvtColor(px.reshape(1, 1, 3), cv2.COLOR_YUV2BGR)[0, 0]
+    return (bgr[2] / 255.0, bgr[1] / 255.0, bgr[0] / 255.0)
+
+
+def performer_job(open_source: SourceOpener, background_stem: str, calibration_path: str,
+                  n_frames: int, folder: Path, *, countdown: float = 0.0, start: int = 0):
+    """Learn the performer's colours (per camera) and height in the reference pose.
+
+    Live: after a ``countdown`` (seconds to get into the pose) ``n_frames`` pairs are read.
+    Video files: the pairs from frame ``start`` on. The colours are learned per camera
+    against its background; the height is measured from the reference frames tracked in
+    3D with those models (``body.height.measure_height``).
+    """
+    def run(ctl: JobControl) -> PerformerResult:
+        from ..body.height import measure_height
+        from ..tracking.calibration import load_calibration
+        from ..tracking.colour import learn_performer
+        from .process import FrameProcessor, StereoModels
+
+        with open_source() as src:
+            size = tuple(src.size)
+            backgrounds = load_backgrounds(background_stem, size)
+            if not calibration_path:
+                raise CalibrationError("no calibration loaded.",
+                                       "load or make one in the Calibration panel.")
+            calib = load_calibration(calibration_path, (size, size))
+            if start:
+                src.seek(start)
+            for k in range(int(countdown), 0, -1):
+                ctl.progress(0.3 * (1 - k / countdown), f"get into the reference pose: {k}")
+                ctl.sleep(1.0)
+            pairs = grab_pairs(src, n_frames, ctl, what="reference pose", lo=0.3, hi=0.7)
+        ctl.progress(0.75, "learning colours ...")
+        performers = tuple(learn_performer([p.view(k) for p in pairs], backgrounds[k],
+                                           side=side) for k, side in enumerate(SIDES))
+        ctl.progress(0.85, "measuring height ...")
+        proc = FrameProcessor(StereoModels(backgrounds, performers, calib, 1.75))
+        points = [proc.points(p)[0] for p in pairs]
+        h = measure_height(points)
+        ctl.check()
+        stem = Path(folder) / f"performer-{stamp()}"
+        for model, path in zip(performers, side_paths(stem, ".json"), strict=True):
+            model.save(path)
+        left = performers[0].classes
+        swatches = {name: yuv_to_srgb(left[name].mean_yuv) for name in left}
+        return PerformerResult(stem=stem, height=h.height, height_spread=h.spread,
+                               swatches=swatches, frames=len(pairs))
+    return run
+
+
+# --- Recording: two video files into a take ----------------------------------------------------
+@dataclass
+class OfflineResult:
+    poses: list  # one Pose per frame processed (None where nothing was solved)
+    points: list  # the BodyPoints of those frames
+    fps: float
+    first: int  # first input frame processed
+    height: float
+
+
+def offline_job(left: str, right: str, calibration_path: str, *, background: str = "",
+                performer: str = "", height: float = 0.0, background_range: str = "",
+                reference_range: str = "", body: dict | None = None):
+    """Track two video files into poses, with a progress per frame and cancel.
+
+    The models come from frame ranges of the videos themselves (``background_range`` of the
+    empty scene, ``reference_range`` of the reference pose, as ``START:STOP``) or, where a
+    range is empty, from the learned ones (``background``/``performer`` stems and
+    ``height``). Frames after the reference range (all frames when no range is given) are
+    processed.
+    """
+    def run(ctl: JobControl) -> OfflineResult:
+        from ..body.height import measure_height
+        from ..tracking.calibration import load_calibration
+        from ..tracking.colour import learn_performer
+        from ..tracking.sources import open_stereo, parse_frame_range
+        from .process import FrameProcessor, StereoModels, load_performers
+        from .solve import BodySettings
+
+        ctl.progress(0.0, "opening the videos ...")
+        with open_stereo(left, right) as src:
+            size, n = tuple(src.size), src.frame_count
+            calib = load_calibration(calibration_path, (size, size)) if calibration_path \
+                else None
+            if calib is None:
+                raise CalibrationError("no calibration loaded.",
+                                       "load or make one in the Calibration panel.")
+            if background_range:
+                a, b = parse_frame_range(background_range, n)
+                pairs = list(src.frames(a, b))
+                ctl.progress(0.02, "learning the background ...")
+                from ..tracking.background import BackgroundModel
+
+                bgs = tuple(BackgroundModel.learn([p.view(k) for p in pairs], side=side)
+                            for k, side in enumerate(SIDES))
+            else:
+                bgs = load_backgrounds(background, size)
+            first = 0
+            h = height
+            if reference_range:
+                a, first = parse_frame_range(reference_range, n)
+                pairs = list(src.frames(a, first))
+                ctl.progress(0.04, "learning the performer ...")
+                pfs = tuple(learn_performer([p.view(k) for p in pairs], bgs[k], side=side)
+                            for k, side in enumerate(SIDES))
+                probe = FrameProcessor(StereoModels(bgs, pfs, calib, 1.75))
+                h = measure_height([probe.points(p)[0] for p in pairs]).height
+            else:
+                pfs = load_performers(performer, size)
+            if not h or h <= 0:
+                raise LearningError("the performer's height is unknown.",
+                                    "give the reference frames, or learn the performer.")
+            settings = BodySettings(height=h, **(body or {}))
+            proc = FrameProcessor(StereoModels(bgs, pfs, calib, h), settings)
+            poses, points = [], []
+            total = max(1, n - first)
+            for pair in src.frames(first, None):
+                r = proc(pair, False)
+                poses.append(r.pose)
+                points.append(r.points)
+                if len(poses) % 5 == 0 or len(poses) == total:
+                    ctl.progress(0.05 + 0.95 * len(poses) / total,
+                                 f"frame {len(poses)} of {total}")
+            return OfflineResult(poses=poses, points=points, fps=float(src.fps), first=first,
+                                 height=h)
+    return run

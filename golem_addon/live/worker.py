@@ -95,13 +95,14 @@ class LiveWorker:
 
     def __init__(self, open_source: Callable[[], object],
                  process: Callable[[FramePair, bool], Processed], *,
-                 read_timeout: float = 2.0, preview_interval: float = 0.25,
+                 read_timeout: float = 2.0, preview_interval: float | None = 0.25,
                  preview_width: int = 320, clock: Callable[[], float] = time.monotonic,
                  name: str = "golem-live"):
         self._open_source = open_source
-        self._process = process
+        self.process = process
         self.read_timeout = float(read_timeout)
-        self.preview_interval = float(preview_interval)
+        # Seconds between previews (overlays are drawn only for those frames); None: none.
+        self.preview_interval = None if preview_interval is None else float(preview_interval)
         self.preview_width = int(preview_width)
         self.clock = clock
         self.frames: Newest[LiveFrame] = Newest()
@@ -242,8 +243,9 @@ class LiveWorker:
                 if seq != last_seq:
                     last_seq = seq
                     self.last_event = str(last)
-            want_overlay = t_read - last_preview >= self.preview_interval
-            result = self._process(pair, want_overlay)
+            want_overlay = (self.preview_interval is not None
+                            and t_read - last_preview >= self.preview_interval)
+            result = self.process(pair, want_overlay)
             t_ready = self.clock()
             frame = LiveFrame(index=pair.index, timestamp=pair.timestamp,
                               t_captured=t_captured, t_ready=t_ready,

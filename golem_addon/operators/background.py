@@ -22,8 +22,9 @@ class GOLEM_OT_learn_background(JobOperator, bpy.types.Operator):
 
     def make_job(self, context):
         s = settings(context)
+        start = s.background_start if s.source_kind == "FILES" else 0
         return background_job(source_opener(context, realtime=False), s.background_frames,
-                              user_dir("backgrounds"))
+                              user_dir("backgrounds"), start=start)
 
     def finish(self, context, result):
         s = settings(context)

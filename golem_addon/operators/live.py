@@ -86,6 +86,7 @@ class LiveSession:
         self.end_reason = ""
         self._last_redraw = 0.0
         self._latency = None
+        self.last_frame = None  # the LiveFrame whose pose was applied last
 
     # --- the per-tick work (main thread) ----------------------------------------------------
     def tick(self, context=None) -> bool:
@@ -94,9 +95,9 @@ class LiveSession:
         frame = w.frames.take()
         now = w.clock()
         if frame is not None:
-            if frame.pose is not None:
-                self.mapper.apply(frame.pose)
+            if frame.pose is not None and self.mapper.apply(frame.pose) is not False:
                 STATUS.applied += 1
+                self.last_frame = frame
             lat = (w.clock() - frame.t_captured) * 1e3
             self._latency = lat if self._latency is None else 0.8 * self._latency + 0.2 * lat
             STATUS.latency_ms = self._latency
@@ -121,12 +122,20 @@ class LiveSession:
         return not w.finished
 
     # --- recording -----------------------------------------------------------------------------
+    @property
+    def take_fps(self) -> float:
+        """The take's frame rate: what the source delivers (else what was asked for)."""
+        return self.worker.source_fps or self.fps
+
     def start_recording(self, take: str, context) -> Path:
-        s = settings(context)
+        # The journal records the body settings the worker really uses, so that Recover
+        # Take solves the same poses.
+        body = getattr(getattr(self.worker.process, "body", None), "settings", None)
+        extra = body.header() if body is not None else {
+            "height": settings(context).performer_height or None}
         path = journal_path(user_dir("takes"), take)
-        journal = JournalWriter(path, take, height=s.performer_height or None, fps=self.fps,
-                                smoothing={"min_cutoff": s.min_cutoff, "beta": s.beta},
-                                armature=self.armature_name, meta=self.take_meta)
+        journal = JournalWriter(path, take, fps=self.take_fps, armature=self.armature_name,
+                                meta=self.take_meta, **extra)
         self.worker.start_recording(take, journal)
         STATUS.recording = take
         STATUS.recorded = 0
@@ -142,7 +151,7 @@ class LiveSession:
             if rec.journal is not None:
                 rec.journal.close(finished=False)  # left for Recover Take
             return None
-        return bake_recording(rec, self.armature_name, self.fps)
+        return bake_recording(rec, self.armature_name, self.take_fps)
 
 
 def bake_recording(rec: Recording, armature_name: str, fps: float):
@@ -307,9 +316,17 @@ def _timer_tick():
         STATUS.error = str(err)
         going = False
     if not going:
-        end_session(_finish_reason(session))
+        conclude(session)
         return None
     return TIMER_INTERVAL
+
+
+def conclude(session: LiveSession):
+    """End a session whose tick returned False (video ended, camera failed); the action
+    its recording was baked into, or None."""
+    if _session is not session:
+        return None
+    return end_session(_finish_reason(session))[1]
 
 
 def _finish_reason(session: LiveSession) -> str:
@@ -372,8 +389,11 @@ class GOLEM_OT_live_start(bpy.types.Operator):
         return {"RUNNING_MODAL"}
 
     def _remove_timer(self, context) -> None:
+        timer, self._timer = getattr(self, "_timer", None), None
+        if timer is None:
+            return
         try:
-            context.window_manager.event_timer_remove(self._timer)
+            context.window_manager.event_timer_remove(timer)
         except (ReferenceError, AttributeError, ValueError):
             pass  # the window manager went away with a file load
 
@@ -397,7 +417,7 @@ class GOLEM_OT_live_start(bpy.types.Operator):
         if going:
             return {"PASS_THROUGH"}
         self._remove_timer(context)
-        _, action = end_session(_finish_reason(session))
+        action = conclude(session)
         self._report_end(action)
         return {"FINISHED"} if not STATUS.error else {"CANCELLED"}
 

@@ -110,6 +110,8 @@ class GOLEM_PT_background(_GolemPanel, bpy.types.Panel):
         layout.use_property_decorate = False
         layout.label(text="Clear the scene: nobody in view")
         layout.prop(s, "background_frames")
+        if s.source_kind == "FILES":
+            layout.prop(s, "background_start")
         _status(layout, s.background_status,
                 warn=bool(s.background_status) and not s.background_path)
         if not _job(layout, "background"):
@@ -176,7 +178,10 @@ class GOLEM_PT_performer(_GolemPanel, bpy.types.Panel):
         layout.use_property_decorate = False
         layout.label(text="Stand facing the cameras, arms slightly out")
         col = layout.column(align=True)
-        col.prop(s, "countdown")
+        if s.source_kind == "FILES":
+            col.prop(s, "reference_start")
+        else:
+            col.prop(s, "countdown")
         col.prop(s, "performer_frames")
         if s.performer_path:
             box = layout.box()

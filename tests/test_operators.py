@@ -1,0 +1,602 @@
+"""The add-on's operators and panels in real (headless) Blender, on a studio take's videos.
+
+Every operator's execute path runs here; the live session's tick is driven directly (no
+event loop headless) over the take and must move the armature as the pipeline says; the
+worker stops on cancel, unregister and file load; a missing camera and a camera that stops
+mid-take are reported with the camera and the fix. Panels are drawn into a recording
+layout that checks every property and operator they name exists.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+import golem_addon  # noqa: E402
+from golem_addon.operators import common  # noqa: E402
+
+pytestmark = pytest.mark.bpy
+SIZE = (640, 480)
+
+
+@pytest.fixture(scope="module")
+def take():
+    from golem_addon.studio import StudioConfig, render_take
+
+    return render_take("wave", 1.0, StudioConfig(size=SIZE, keep_labels=False))
+
+
+@pytest.fixture(scope="module")
+def written(take, tmp_path_factory):
+    """The take as the studio writes it: left.avi, right.avi (lossless), calib_points.json."""
+    from golem_addon.studio.take import write_take
+
+    return write_take(take, tmp_path_factory.mktemp("take"))
+
+
+@pytest.fixture(scope="module")
+def videos(written):
+    return [written["left"], written["right"]]
+
+
+@pytest.fixture(scope="module")
+def addon(tmp_path_factory):
+    common.set_user_dir(tmp_path_factory.mktemp("golem-user"))
+    bpy.ops.wm.read_homefile(use_empty=True)
+    golem_addon.register()
+    yield golem_addon
+    golem_addon.unregister()
+    common.set_user_dir(None)
+
+
+@pytest.fixture
+def s(addon):
+    return bpy.context.scene.golem
+
+
+def use_videos(s, videos, realtime=False):
+    s.source_kind = "FILES"
+    s.left_video, s.right_video = (str(p) for p in videos)
+    s.realtime = realtime
+
+
+# --- panels --------------------------------------------------------------------------------------
+class Recorder:
+    """Stands in for ``bpy.types.UILayout``: records what a panel draws and checks that
+    every property exists on its data and every operator is registered."""
+
+    def __init__(self, log):
+        self.log = log
+        self.use_property_split = self.use_property_decorate = False
+        self.alert = self.enabled = self.active = False
+        self.scale_y = 1.0
+
+    def _sub(self, *a, **k):
+        return Recorder(self.log)
+
+    row = column = box = split = grid_flow = column_flow = _sub
+
+    def prop(self, data, name, **kw):
+        assert name in data.bl_rna.properties, f"{data} has no property {name!r}"
+        self.log.append(("prop", name))
+
+    def prop_search(self, data, name, search_data, search_name, **kw):
+        assert name in data.bl_rna.properties and hasattr(search_data, search_name)
+        self.log.append(("prop", name))
+
+    def operator(self, idname, **kw):
+        mod, _, op = idname.partition(".")
+        assert hasattr(getattr(bpy.ops, mod), op), idname
+        getattr(getattr(bpy.ops, mod), op).get_rna_type()  # raises when not registered
+        self.log.append(("operator", idname))
+        return type("Props", (), {})()
+
+    def label(self, text="", **kw):
+        self.log.append(("label", text))
+
+    def progress(self, **kw):
+        self.log.append(("progress", kw.get("text", "")))
+
+    def separator(self, **kw):
+        pass
+
+
+def draw_panels(context) -> list:
+    from golem_addon.ui.panels import classes
+
+    log = []
+    for cls in classes:
+        # Blender panels cannot be instantiated outside a UI: call the panel's functions
+        # with a plain object carrying the recording layout as ``self``.
+        panel = types.SimpleNamespace(layout=Recorder(log), done_icon=cls.done_icon)
+        panel.state = types.MethodType(cls.state, panel)
+        log.append(("panel", cls.bl_label))
+        cls.draw_header(panel, context)
+        cls.draw(panel, context)
+    return log
+
+
+def test_panels_draw_in_workflow_order_and_name_real_things(s):
+    assert s.min_cutoff > 0
+    log = draw_panels(bpy.context)
+    panels = [x[1] for x in log if x[0] == "panel"]
+    assert panels == ["Cameras", "Background", "Calibration", "Performer", "Tracking",
+                      "Recording", "Export"]
+    ops = {x[1] for x in log if x[0] == "operator"}
+    assert {"golem.test_cameras", "golem.learn_background", "golem.load_calibration",
+            "golem.calibrate_points", "golem.capture_board", "golem.create_rig",
+            "golem.live_start", "golem.record", "golem.recover_take",
+            "golem.export_fbx", "golem.export_bvh"} <= ops
+
+
+def test_every_operator_and_property_has_a_description(addon):
+    import importlib
+
+    from golem_addon.props import GolemSettings
+
+    for name in golem_addon._BLENDER_MODULES:
+        for cls in getattr(importlib.import_module(f"golem_addon.{name}"), "classes", ()):
+            if cls.__name__.startswith("GOLEM_OT_"):
+                assert (cls.__doc__ or "").strip(), f"{cls.__name__} has no tooltip"
+                assert cls.bl_idname.startswith("golem.")
+                mod, _, op = cls.bl_idname.partition(".")
+                rna = getattr(getattr(bpy.ops, mod), op).get_rna_type()
+                for prop in rna.properties:
+                    if prop.identifier not in ("rna_type",):
+                        assert prop.description, f"{cls.__name__}.{prop.identifier}"
+    for prop in GolemSettings.bl_rna.properties:
+        if prop.identifier not in ("rna_type", "name"):
+            assert prop.description, f"GolemSettings.{prop.identifier} has no tooltip"
+
+
+# --- cameras, background -------------------------------------------------------------------------
+def test_test_cameras_shows_both_images(s, videos):
+    use_videos(s, videos)
+    assert bpy.ops.golem.test_cameras() == {"FINISHED"}
+    assert (s.got_width, s.got_height) == SIZE and s.got_fps == pytest.approx(30.0)
+    img = bpy.data.images[common.PREVIEW_IMAGE]
+    w, h = img.size
+    assert w > 2 * h  # both views side by side
+    px = np.empty(w * h * 4, np.float32)
+    img.pixels.foreach_get(px)
+    assert px.reshape(h, w, 4)[..., :3].std() > 0.05  # a real picture, not a blank
+
+
+def test_missing_video_is_reported_with_the_side(s, videos, tmp_path):
+    use_videos(s, [videos[0], tmp_path / "missing.avi"])
+    with pytest.raises(RuntimeError, match="right camera"):
+        bpy.ops.golem.test_cameras()
+    assert s.source_status.startswith("right camera") and s.got_width == 0
+    s.right_video = ""
+    with pytest.raises(RuntimeError, match="no video file chosen"):
+        bpy.ops.golem.test_cameras()
+
+
+def test_learn_background_saves_both_models(s, videos, take):
+    from golem_addon.live.steps import load_backgrounds
+
+    use_videos(s, videos)
+    s.background_frames = take.ranges["background"][1]
+    assert bpy.ops.golem.learn_background() == {"FINISHED"}
+    left, right = load_backgrounds(s.background_path, SIZE)
+    assert left.frames == right.frames == s.background_frames
+    assert Path(s.background_path).parent == common.user_dir("backgrounds")
+    assert "learned from" in s.background_status
+    s.background_frames = 600  # longer than the video
+    with pytest.raises(RuntimeError, match="ended after"):
+        bpy.ops.golem.learn_background()
+    assert "ended after" in s.background_status
+
+
+# --- calibration ---------------------------------------------------------------------------------
+def points_file(take, path: Path, n=40, noise=0.0) -> Path:
+    rng = np.random.default_rng(3)
+    xyz = rng.uniform([-1.2, -1.2, 0.0], [1.2, 1.2, 2.0], size=(n, 3))
+    pts = []
+    for X in xyz:
+        uv = [take.cameras[k].project(X[None])[0] + rng.normal(0, noise, 2) for k in (0, 1)]
+        pts.append({"xyz": X.tolist(), "left": uv[0].tolist(), "right": uv[1].tolist()})
+    path.write_text(json.dumps({"units": "m", "image_size": list(SIZE), "points": pts}))
+    return path
+
+
+def test_calibrate_from_points_then_load(s, take, written, videos, tmp_path):
+    use_videos(s, videos)
+    bpy.ops.golem.test_cameras()  # the studio's points file has no size: the cameras' is used
+    s.points_path = str(written["calib_points"])  # the studio's markers, measured in images
+    s.points_model = "projective"
+    assert bpy.ops.golem.calibrate_points() == {"FINISHED"}
+    assert s.calibration_model == "projective" and max(s.calibration_rms) < 1.0
+    saved = Path(s.calibration_path)
+    assert saved.parent == common.user_dir("calibrations") and saved.is_file()
+    s.calibration_model = ""
+    assert bpy.ops.golem.load_calibration(filepath=str(saved)) == {"FINISHED"}
+    assert s.calibration_model == "projective"
+    # A poor calibration is flagged.
+    s.points_path = str(points_file(take, tmp_path / "noisy.json", noise=3.0))
+    assert bpy.ops.golem.calibrate_points() == {"FINISHED"}
+    assert max(s.calibration_rms) > 1.0 and "RMS" in s.calibration_status
+    log = draw_panels(bpy.context)
+    assert any(x[0] == "label" and x[1].startswith("Poor") for x in log)
+
+
+def test_bad_calibration_inputs_are_reported(s, tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text("{}")
+    with pytest.raises(RuntimeError, match="not a Golem calibration file"):
+        bpy.ops.golem.load_calibration(filepath=str(bad))
+    few = tmp_path / "few.json"
+    few.write_text(json.dumps({"units": "m", "image_size": [320, 240], "points": [
+        {"xyz": [0, 0, i], "left": [10, 10 + i], "right": [20, 20 + i]} for i in range(3)]}))
+    s.points_path = str(few)
+    with pytest.raises(RuntimeError, match="needs at least 6"):
+        bpy.ops.golem.calibrate_points()
+    assert "needs at least 6" in s.calibration_status
+
+
+# --- performer, rig -----------------------------------------------------------------------------
+def test_learn_performer_measures_height_and_colours(s, take, videos):
+    use_videos(s, videos)
+    assert s.background_path and s.calibration_path  # learned by the tests above
+    s.reference_start = take.ranges["reference"][0]
+    s.performer_frames = 15
+    assert bpy.ops.golem.learn_performer() == {"FINISHED"}
+    assert abs(s.performer_height - take.height) < 0.06
+    assert Path(s.performer_path).parent == common.user_dir("performers")
+    r, g, b = s.skin_colour
+    assert r > g > b  # skin: warm
+    r, g, b = s.shoes_colour
+    assert g > r and g > b  # the studio's green shoes
+    assert "height" in s.performer_status
+
+
+def test_create_rig_sets_the_target(s, take):
+    assert bpy.ops.golem.create_rig() == {"FINISHED"}
+    ob = s.armature
+    assert ob is not None and ob.type == "ARMATURE" and len(ob.data.bones) == 18
+    assert ob.get("golem_height") == pytest.approx(s.performer_height)
+
+
+# --- live ----------------------------------------------------------------------------------------
+def live():
+    from golem_addon.operators import live as live_mod
+
+    return live_mod
+
+
+def drive(session, *, until=None, timeout=30.0, on_tick=None):
+    """What the modal operator's timer does, headless: tick at 100 Hz until the session is
+    over (or ``until()``), then conclude it like the operator."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        going = session.tick(bpy.context)
+        if on_tick is not None:
+            on_tick(session)
+        if not going:
+            return live().conclude(session)
+        if until is not None and until():
+            return None
+        time.sleep(0.01)
+    raise AssertionError("the live session did not end")
+
+
+def bone_joints(ob) -> np.ndarray:
+    from golem_addon.body.skeleton import JOINTS
+
+    bpy.context.view_layer.update()
+    return np.array([np.array(ob.matrix_world @ ob.pose.bones[j].head) for j in JOINTS])
+
+
+def offline_poses(s, videos, upto: int):
+    """The pipeline's poses for frames 0..upto, computed apart from the add-on."""
+    from golem_addon.live.process import FrameProcessor, load_models
+    from golem_addon.live.solve import BodySettings
+    from golem_addon.tracking.sources import open_stereo
+
+    models = load_models(s.background_path, s.performer_path, s.calibration_path,
+                         s.performer_height)
+    proc = FrameProcessor(models, BodySettings(models.height, s.min_cutoff, s.beta))
+    with open_stereo(*videos) as src:
+        return [proc(p).pose for p in src.frames(0, upto + 1)]
+
+
+def test_live_tick_moves_the_armature_as_the_pipeline_says(s, take, videos):
+    # As fast as the worker goes (real-time pacing would drop frames on a busy machine):
+    # the worker sees every frame, the tick the newest of them.
+    use_videos(s, videos, realtime=False)
+    s.show_preview = True
+    assert bpy.ops.golem.live_start() == {"FINISHED"}
+    session = live().active_session()
+    assert session is not None and session.worker.alive
+    checked = []
+
+    def check(session):
+        f = session.last_frame
+        if f is not None and (not checked or checked[-1][0] != f.index):
+            checked.append((f.index, bone_joints(s.armature), f.pose.joints.copy()))
+
+    drive(session, on_tick=check)
+    assert live().active_session() is None and not session.worker.alive
+    st = live().STATUS
+    assert st.state == "ended" and st.error == "" and "video ended" in st.message
+    assert session.worker.processed == take.n_frames
+    assert len(checked) > 10 and st.applied == len(checked)
+    for _, bones, joints in checked:
+        np.testing.assert_allclose(bones, joints, atol=2e-3)  # the pose is what was applied
+    # ... and what was applied is what the pipeline computes for that frame.
+    last = checked[-1][0]
+    poses = offline_poses(s, videos, last)
+    for index, _, joints in checked[-5:]:
+        np.testing.assert_allclose(joints, poses[index].joints, atol=1e-4)
+    # The performer moves in the motion: so does the armature.
+    a, b = take.ranges["motion"]
+    moving = [j for i, _, j in checked if a <= i < b]
+    assert np.ptp(np.array(moving)[:, :, 2], axis=0).max() > 0.2  # a hand rises (wave)
+    img = bpy.data.images[common.PREVIEW_IMAGE]  # the overlay of both views, side by side
+    assert tuple(img.size) == (2 * s.preview_width + 4, s.preview_width * SIZE[1] // SIZE[0])
+    assert st.latency_ms > 0 and live().status_lines()[0].startswith("Golem")
+
+
+def test_record_while_live_bakes_every_frame(s, take, videos):
+    from golem_addon.blender.bake import action_frame_range
+    from golem_addon.live.journal import list_journals, read_journal
+
+    use_videos(s, videos, realtime=False)
+    s.take_name = "Live take"
+    assert bpy.ops.golem.live_start() == {"FINISHED"}
+    session = live().active_session()
+    drive(session, until=lambda: session.worker.processed >= 30)
+    assert bpy.ops.golem.record() == {"FINISHED"}  # start
+    rec = session.worker.recording
+    drive(session, until=lambda: rec.frames >= 45)
+    assert bpy.ops.golem.record() == {"FINISHED"}  # stop: bakes
+    action = bpy.data.actions[s.export_action]
+    assert action.name.startswith("Live take")
+    lo, hi = action_frame_range(action, s.armature)
+    assert lo == 1 and hi >= 45
+    journal = read_journal(rec.journal.path)
+    assert journal.finished and len(journal.points) == rec.frames
+    assert [p.index for p in journal.points] == list(
+        range(journal.points[0].index, journal.points[0].index + rec.frames))
+    assert rec.journal.path not in [j.path for j in list_journals(common.user_dir("takes"),
+                                                                  unfinished_only=True)]
+    assert bpy.ops.golem.live_stop() == {"FINISHED"}
+    assert live().active_session() is None
+
+
+def test_live_ending_while_recording_bakes_the_take(s, videos):
+    use_videos(s, videos, realtime=False)
+    s.take_name = "To the end"
+    bpy.ops.golem.live_start()
+    session = live().active_session()
+    bpy.ops.golem.record()
+    action = drive(session)
+    assert action is not None and action.name.startswith("To the end")
+    assert live().STATUS.last_take == action.name
+
+
+def test_worker_stops_on_cancel(s, videos):
+    use_videos(s, videos, realtime=False)
+    bpy.ops.golem.live_start()
+    session = live().active_session()
+    # What Blender does to a running modal operator on file load or window close.
+    cls = live().GOLEM_OT_live_start
+    op = types.SimpleNamespace(_session=session, _timer=None)
+    op._remove_timer = types.MethodType(cls._remove_timer, op)
+    cls.cancel(op, bpy.context)
+    assert live().active_session() is None and not session.worker.alive
+
+
+def test_worker_stops_on_file_load(s, videos, tmp_path):
+    use_videos(s, videos, realtime=False)
+    saved = tmp_path / "scene.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(saved))
+    bpy.ops.golem.live_start()
+    session = live().active_session()
+    bpy.ops.golem.record()
+    journal = session.worker.recording.journal.path
+    drive(session, until=lambda: session.worker.processed > 10)
+    bpy.ops.wm.open_mainfile(filepath=str(saved))
+    assert live().active_session() is None and not session.worker.alive
+    assert "file was loaded" in live().STATUS.message
+    from golem_addon.live.journal import read_journal
+
+    j = read_journal(journal)  # not baked (its scene is gone) but kept for Recover Take
+    assert not j.finished and len(j.points) > 0
+    assert bpy.ops.golem.recover_take(filepath=str(journal)) == {"FINISHED"}
+    assert read_journal(journal).recovered
+
+
+def test_worker_stops_on_unregister(s, videos):
+    use_videos(s, videos, realtime=False)
+    bpy.ops.golem.live_start()
+    session = live().active_session()
+    golem_addon.unregister()
+    try:
+        assert live().active_session() is None and not session.worker.alive
+        assert not [t for t in threading.enumerate() if t.name == "golem-live"]
+    finally:
+        golem_addon.register()
+
+
+# --- cameras that fail -----------------------------------------------------------------------
+class FileCamera:
+    """A ``cv2.VideoCapture``-like camera playing a video file in a loop; it can refuse to
+    open, or die after N frames (unplugged mid-take)."""
+
+    def __init__(self, path, die_after=None, opens=True):
+        import cv2
+
+        self.cv2 = cv2
+        self.cap = cv2.VideoCapture(str(path)) if opens else None
+        self.die_after, self.grabs = die_after, 0
+
+    def isOpened(self):  # noqa: N802 - OpenCV's name
+        return self.cap is not None and self.cap.isOpened()
+
+    def set(self, prop, value):
+        return False
+
+    def get(self, prop):
+        return self.cap.get(prop)
+
+    def grab(self):
+        self.grabs += 1
+        if self.die_after is not None and self.grabs > self.die_after:
+            return False
+        time.sleep(1 / 30)
+        if not self.cap.grab():
+            self.cap.set(self.cv2.CAP_PROP_POS_FRAMES, 0)
+            return self.cap.grab()
+        return True
+
+    def retrieve(self):
+        return self.cap.retrieve()
+
+    def release(self):
+        if self.cap is not None:
+            self.cap.release()
+
+
+@pytest.fixture
+def cameras(s, videos):
+    from golem_addon.operators.sources import set_capture_factory
+
+    s.source_kind = "CAMERAS"
+    s.left_camera, s.right_camera = 0, 1
+    yield lambda factory: set_capture_factory(factory)
+    set_capture_factory(None)
+
+
+def test_missing_camera_is_reported_with_which_and_what_to_try(s, videos, cameras):
+    cameras(lambda i: FileCamera(videos[i], opens=(i == 0)))
+    assert bpy.ops.golem.live_start() == {"FINISHED"}  # Blender does not wait for the camera
+    session = live().active_session()
+    drive(session, timeout=15)
+    st = live().STATUS
+    assert st.state == "failed" and st.error_side == "right"
+    assert st.error.startswith("right camera: camera index 1 cannot be opened") and "Fix:" in \
+        st.error
+    log = draw_panels(bpy.context)
+    assert any(x[0] == "label" and "right camera" in x[1] for x in log)
+
+
+def test_camera_that_stops_mid_take_is_reported_and_the_take_kept(s, videos, cameras):
+    cameras(lambda i: FileCamera(videos[i], die_after=60 if i == 1 else None))
+    s.take_name = "Unplugged"
+    bpy.ops.golem.live_start()
+    session = live().active_session()
+    drive(session, until=lambda: session.worker.processed >= 5, timeout=15)
+    bpy.ops.golem.record()
+    action = drive(session, timeout=20)
+    st = live().STATUS
+    assert st.state == "failed" and st.error_side == "right"
+    assert "stopped delivering" in st.error and "cable" in st.error
+    assert action is not None and action.name.startswith("Unplugged")  # nothing lost
+
+
+# --- offline -------------------------------------------------------------------------------------
+def test_process_videos_into_a_take(s, take, videos):
+    from golem_addon.blender.bake import action_frame_range
+
+    s.offline_left, s.offline_right = (str(p) for p in videos)
+    s.offline_background = "{}:{}".format(*take.ranges["background"])
+    s.offline_reference = "{}:{}".format(*take.ranges["reference"])
+    s.take_name = "Offline"
+    assert bpy.ops.golem.process_videos() == {"FINISHED"}
+    action = bpy.data.actions[s.export_action]
+    first = take.ranges["reference"][1]
+    assert action_frame_range(action, s.armature) == (1.0, float(take.n_frames - first))
+    assert f"processed {take.n_frames - first} frames" in s.recording_status
+    s.offline_reference = "200:300"
+    with pytest.raises(RuntimeError, match="not valid"):
+        bpy.ops.golem.process_videos()
+
+
+# --- rig, recover, export ------------------------------------------------------------------------
+def journal_of_truth(take, folder: Path, name="Truth take", torn=False) -> Path:
+    """A journal holding the take's true part positions (an interrupted recording)."""
+    from golem_addon.live.journal import JournalWriter, journal_path
+    from golem_addon.tracking.types import BodyPoints
+
+    a, b = take.ranges["motion"]
+    path = journal_path(folder, name)
+    w = JournalWriter(path, name, height=take.height, fps=take.fps,
+                      smoothing={"min_cutoff": 1.0, "beta": 2.0})
+    for i in range(a, b):
+        w.append(BodyPoints(index=i, timestamp=i / take.fps, positions=take.truth.parts[i],
+                            states=np.zeros(5, dtype=np.int8)))
+    w.sync()  # never closed: the recording was interrupted
+    if torn:
+        with open(path, "a") as fh:
+            fh.write('{"i": 999, "t": 3')
+    return path
+
+
+def test_recover_take_rebuilds_the_take(s, take):
+    from golem_addon.blender.bake import action_frame_range
+    from golem_addon.live.journal import list_journals
+    from golem_addon.live.solve import BodySettings, solve_points
+
+    path = journal_of_truth(take, common.user_dir("takes"), torn=True)
+    assert [j.path for j in list_journals(common.user_dir("takes"), unfinished_only=True)] \
+        == [path]
+    assert bpy.ops.golem.recover_take() == {"FINISHED"}  # the newest interrupted journal
+    action = bpy.data.actions[s.export_action]
+    a, b = take.ranges["motion"]
+    assert action_frame_range(action, s.armature) == (1.0, float(b - a))
+    assert f"recovered {b - a} frames" in s.recording_status and "damaged" in s.recording_status
+    assert list_journals(common.user_dir("takes"), unfinished_only=True) == []
+    # The baked take is the solved poses: compare the armature's joints at a frame.
+    from golem_addon.tracking.types import BodyPoints
+
+    pts = [BodyPoints(index=i, timestamp=i / take.fps, positions=take.truth.parts[i],
+                      states=np.zeros(5, dtype=np.int8)) for i in range(a, b)]
+    poses = solve_points(pts, BodySettings(height=take.height))
+    k = (b - a) // 2
+    bpy.context.scene.frame_set(1 + k)
+    ob = s.armature
+    head = np.array(ob.matrix_world @ ob.pose.bones["skullbase"].head)
+    root = np.array(ob.matrix_world @ ob.pose.bones["humanoid_root"].head)
+    from golem_addon.body.skeleton import JOINT_INDEX
+
+    np.testing.assert_allclose(root, poses[k].joints[0], atol=2e-3)
+    assert np.linalg.norm(head - poses[k].joints[JOINT_INDEX["skullbase"]]) < 0.05
+    with pytest.raises(RuntimeError, match="no interrupted recording"):
+        bpy.ops.golem.recover_take()
+
+
+def test_export_fbx_and_bvh(s, take, tmp_path):
+    if not s.export_action:
+        journal_of_truth(take, common.user_dir("takes"), name="For export")
+        bpy.ops.golem.recover_take()
+    fbx, bvh = tmp_path / "take.fbx", tmp_path / "take.bvh"
+    assert bpy.ops.golem.export_fbx(filepath=str(fbx)) == {"FINISHED"}
+    assert fbx.stat().st_size > 10_000 and s.export_status.startswith("wrote take.fbx")
+    assert bpy.ops.golem.export_bvh(filepath=str(bvh)) == {"FINISHED"}
+    text = bvh.read_text()
+    assert "ROOT humanoid_root" in text and "JOINT l_radiocarpal" in text
+    frames = int(text.split("Frames:")[1].split()[0])
+    a, b = take.ranges["motion"]
+    assert frames == b - a
+    s.export_action = "no such take"
+    with pytest.raises(RuntimeError, match="no take 'no such take'"):
+        bpy.ops.golem.export_fbx(filepath=str(fbx))
+
+
+def test_open_user_folder_and_cancel_without_job(s):
+    assert bpy.ops.golem.open_user_folder() == {"FINISHED"}
+    assert bpy.ops.golem.cancel_job(step="background") == {"CANCELLED"}
+
+
+def test_threads_are_ours_only_while_needed():
+    time.sleep(0.1)
+    assert not [t.name for t in threading.enumerate() if t.name.startswith("golem-live")]
