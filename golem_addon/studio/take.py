@@ -115,6 +115,11 @@ class Take:
         return index / self.fps
 
     def pairs(self, start: int = 0, stop: int | None = None) -> Iterator[FramePair]:
+        """The frames as ``FramePair`` (timestamps index / fps, both sides alike)."""
+        if len(self.left) != len(self):
+            raise TakeError("this take's frames are not in memory (they are in its videos).",
+                            "Load it with load_take(folder) (frames=True), or read the "
+                            "videos with a frame source.")
         stop = len(self.left) if stop is None else stop
         for i in range(start, stop):
             t = i / self.fps
