@@ -162,3 +162,154 @@ def test_sigkill_mid_take_loses_at_most_one_second(tmp_path):
         truth = np.random.default_rng(p.index).normal(size=(5, 3))
         np.testing.assert_allclose(p.positions, truth, atol=1e-6)
     assert json.loads(path.read_text().splitlines()[0])["take"] == "killed take"
+
+
+# --- a real recording, killed mid-take, recovered in Blender ----------------------------------
+RECORDING = r"""
+import json, sys, time
+from golem_addon.live.journal import JournalWriter
+from golem_addon.live.process import FrameProcessor, load_models
+from golem_addon.live.solve import BodySettings
+from golem_addon.live.worker import LiveWorker
+from golem_addon.tracking.sources import open_stereo
+
+import cv2
+
+left, right, bg, pf, calib, height, path = sys.argv[1:8]
+
+
+class VideoCamera:
+    # Two "cameras" playing the take's videos in a loop at 30 fps: a take that never ends.
+    def __init__(self, file):
+        self.cap = cv2.VideoCapture(file)
+
+    def isOpened(self):
+        return self.cap.isOpened()
+
+    def set(self, prop, value):
+        return False
+
+    def get(self, prop):
+        return self.cap.get(prop)
+
+    def grab(self):
+        time.sleep(1 / 30)
+        if not self.cap.grab():
+            self.cap.set(cv2.CAP_PROP_POS_FRAMES, 0)
+            return self.cap.grab()
+        return True
+
+    def retrieve(self):
+        return self.cap.retrieve()
+
+    def release(self):
+        self.cap.release()
+
+
+models = load_models(bg, pf, calib, float(height))
+proc = FrameProcessor(models, BodySettings(height=models.height))
+files = (left, right)
+worker = LiveWorker(lambda: open_stereo(0, 1, capture_factory=lambda i: VideoCamera(files[i])),
+                    proc, preview_interval=None)
+journal = JournalWriter(path, "Killed take", fps=30.0, armature="Golem_HAnim",
+                        **proc.body.settings.header())
+rec = worker.start_recording("Killed take", journal)
+worker.start()
+seen = 0
+while not worker.finished:
+    n = len(rec.points)
+    for p, pose in zip(rec.points[seen:n], rec.poses[seen:n]):
+        print(json.dumps({"i": p.index, "t": time.monotonic(),
+                          "root": pose.root_translation.tolist()}), flush=True)
+    seen = n
+    time.sleep(0.005)
+print("FINISHED", worker.state, worker.error, flush=True)
+"""
+
+
+@pytest.fixture(scope="module")
+def learned(tmp_path_factory):
+    """A studio take's videos and the models learned from them (as the panel saves them)."""
+    from golem_addon.live.jobs import Job
+    from golem_addon.live.steps import background_job, performer_job, points_calibration
+    from golem_addon.studio import StudioConfig, render_take
+    from golem_addon.studio.take import write_take
+    from golem_addon.tracking.sources import open_stereo
+
+    take = render_take("wave", 1.0, StudioConfig(keep_labels=False))
+    d = tmp_path_factory.mktemp("killed")
+    paths = write_take(take, d / "take")
+
+    def opener():
+        return open_stereo(paths["left"], paths["right"])
+
+    bg = Job(background_job(opener, take.ranges["background"][1], d)).run_inline()
+    size = (take.config.size, take.config.size)
+    calib = points_calibration(paths["calib_points"], "projective", d, size)
+    pf = Job(performer_job(opener, str(bg.result.stem), str(calib.path), 15, d,
+                           start=take.ranges["reference"][0])).run_inline()
+    assert bg.error is None and pf.error is None, (bg.error, pf.error)
+    return take, paths, bg.result.stem, pf.result, calib.path, d
+
+
+@pytest.mark.bpy
+@pytest.mark.slow
+def test_killed_recording_is_recovered_to_the_last_second(learned):
+    import bpy
+
+    import golem_addon
+    from golem_addon.blender.bake import action_frame_range
+    from golem_addon.operators import common
+
+    take, paths, bg, pf, calib, d = learned
+    path = d / "killed.golemtake"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", RECORDING, str(paths["left"]), str(paths["right"]), str(bg),
+         str(pf.stem), str(calib), str(pf.height), str(path)],
+        cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    written = []
+    for line in proc.stdout:
+        if line.startswith("FINISHED"):
+            break
+        written.append(json.loads(line))
+        if len(written) >= 75:  # a few seconds into the take: pull the plug
+            break
+    proc.send_signal(signal.SIGKILL)
+    t_kill = time.monotonic()
+    rest, _ = proc.communicate()
+    assert not rest.startswith("FINISHED"), "the take ended before the kill"
+    written += [json.loads(x) for x in rest.splitlines() if x.startswith("{")]
+    j = read_journal(path)
+    assert not j.finished
+    got = [p.index for p in j.points]
+    assert got == [w["i"] for w in written[:len(got)]]  # a prefix of what was recorded
+    lost = written[len(got):]
+    assert all(t_kill - w["t"] <= 1.0 for w in lost), "more than one second was lost"
+    assert len(got) >= 40
+
+    # Recover it in Blender and compare the take with the poses the recording made.
+    bpy.ops.wm.read_homefile(use_empty=True)
+    common.set_user_dir(d / "user")
+    golem_addon.register()
+    try:
+        assert bpy.ops.golem.recover_take(filepath=str(path)) == {"FINISHED"}
+        s = bpy.context.scene.golem
+        ob = s.armature
+        action = bpy.data.actions[s.export_action]
+        assert action.name == "Killed take"
+        lo, hi = action_frame_range(action, ob)
+        duration = j.points[-1].timestamp - j.points[0].timestamp
+        assert lo == 1.0 and abs(hi - (1 + round(duration * 30.0))) <= 1
+        # The take is resampled to 30 fps from the capture times: frame f shows the capture
+        # nearest to t0 + f / 30, whose pose the recording process solved live.
+        from golem_addon.live.timeline import resample_indices
+
+        nearest = resample_indices([p.timestamp for p in j.points], 30.0)
+        for frame in (0, len(nearest) // 2, len(nearest) - 1):
+            bpy.context.scene.frame_set(1 + frame)
+            root = np.array(ob.matrix_world @ ob.pose.bones["humanoid_root"].head)
+            np.testing.assert_allclose(root, written[nearest[frame]]["root"], atol=1e-4)
+        assert read_journal(path).recovered
+    finally:
+        golem_addon.unregister()
+        common.set_user_dir(None)
