@@ -25,21 +25,6 @@ from golem_addon.tracking.types import N_PARTS, BodyPoints
 SIZE = (320, 240)
 
 
-def write_videos(take, folder, stop=None):
-    """The take's two views as lossless video files; their paths."""
-    paths = []
-    for name, frames in (("left", take.left), ("right", take.right)):
-        path = folder / f"{name}.avi"
-        h, w = frames.shape[1:3]
-        vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"FFV1"), take.fps, (w, h))
-        assert vw.isOpened()
-        for f in frames[:stop]:
-            vw.write(f)
-        vw.release()
-        paths.append(path)
-    return paths
-
-
 @pytest.fixture(scope="module")
 def take():
     from golem_addon.studio import StudioConfig, render_take
@@ -48,8 +33,16 @@ def take():
 
 
 @pytest.fixture(scope="module")
-def videos(take, tmp_path_factory):
-    return write_videos(take, tmp_path_factory.mktemp("videos"))
+def written(take, tmp_path_factory):
+    """The take as the studio writes it: left.avi, right.avi (lossless), calib_points.json."""
+    from golem_addon.studio.take import write_take
+
+    return write_take(take, tmp_path_factory.mktemp("take"))
+
+
+@pytest.fixture(scope="module")
+def videos(written):
+    return [written["left"], written["right"]]
 
 
 def mean_brightness(pair, want_overlay):
