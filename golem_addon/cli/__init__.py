@@ -14,7 +14,7 @@ import sys
 from ..errors import GolemError
 
 # Subcommand modules, in the order ``golem --help`` lists them.
-COMMAND_MODULES: tuple[str, ...] = ("studio",)
+COMMAND_MODULES: tuple[str, ...] = ("studio", "calibrate", "track")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -330,6 +330,15 @@ class Calibration:
             ur = self.cameras[1].undistort(ur)
         return triangulate_projective(self._P, ul, ur, iterations=1 if refine else 0)
 
+    def triangulate_pairs(self, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``triangulate`` for pixel pairs given as one array (N, 2 views, 2)."""
+        if self.model == "affine":
+            return self.triangulate(uv[:, 0], uv[:, 1])
+        if self._distorted:
+            uv = np.stack([self.cameras[0].undistort(uv[:, 0]),
+                           self.cameras[1].undistort(uv[:, 1])], axis=1)
+        return _triangulate_uv(self._P, uv, 1)
+
     def ray(self, side: int, uv) -> tuple[np.ndarray, np.ndarray]:
         """Origins (N, 3) and unit directions (N, 3) of the rays through pixels (N, 2)."""
         cam = self.cameras[side]
@@ -394,21 +403,24 @@ def triangulate_projective(P: np.ndarray, ul: np.ndarray, ur: np.ndarray,
     well-conditioned pairs). Rows with a NaN pixel give NaN. Written with a few batched
     array operations: it runs once per frame on a handful of points.
     """
-    uv = np.stack([ul, ur], axis=1)  # (N, 2 views, 2)
+    return _triangulate_uv(P, np.stack([ul, ur], axis=1), iterations)
+
+
+def _triangulate_uv(P: np.ndarray, uv: np.ndarray, iterations: int
+                    ) -> tuple[np.ndarray, np.ndarray]:
     n = len(uv)
-    bad = np.isnan(uv).any(axis=(1, 2))
-    has_bad = bool(bad.any())
-    if has_bad:
+    bad = None
+    if np.isnan(uv).any():
+        bad = np.isnan(uv).any(axis=(1, 2))
         uv = np.where(bad[:, None, None], 0.0, uv)
     # rows u * p3 - p1, v * p3 - p2 of each view: (N, 4, 4)
     A = (uv[..., None] * P[:, 2:3, :] - P[:, :2, :]).reshape(n, 4, 4)
-    M = A[..., :3]
-    Mt = M.transpose(0, 2, 1)
-    X = -np.linalg.solve(Mt @ M, Mt @ A[..., 3:])[..., 0]
-    R3 = P[:, :, :3].reshape(6, 3)
+    Mt = A[..., :3].transpose(0, 2, 1)
+    X = -np.linalg.solve(Mt @ A[..., :3], Mt @ A[..., 3:])[..., 0]
+    R3 = P[:, :, :3].reshape(6, 3).T
     t3 = P[:, :, 3].reshape(6)
     for it in range(iterations + 1):
-        h = (X @ R3.T + t3).reshape(n, 2, 3)
+        h = (X @ R3 + t3).reshape(n, 2, 3)
         w = h[..., 2:3]
         proj = h[..., :2] / w
         e = proj - uv
@@ -419,7 +431,7 @@ def triangulate_projective(P: np.ndarray, ul: np.ndarray, ur: np.ndarray,
         Jt = J.transpose(0, 2, 1)
         X = X - np.linalg.solve(Jt @ J, Jt @ e.reshape(n, 4, 1))[..., 0]
     res = np.sqrt(0.5 * (e * e).sum(axis=(1, 2)))
-    if has_bad:
+    if bad is not None:
         X[bad] = np.nan
         res[bad] = np.nan
     return X, res

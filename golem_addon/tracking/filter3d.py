@@ -8,7 +8,8 @@
 * ``BodyModel``: the anthropometric plausibility checks of the paper's second recovery
   system (section 3.1): a hand farther from the shoulders than an arm's length, a foot
   farther from the hips than a leg's length or above the hips, a left foot on the
-  performer's right. The trunk is placed from the head with the proportions of
+  performer's right, a left hand far (more than 0.5 m) on the performer's right of the
+  right hand. The trunk is placed from the head with the proportions of
   ``golem_addon.body.skeleton`` (performer height H).
 """
 
@@ -27,8 +28,9 @@ class FilterConfig:
     accel_sigma: float = 12.0  # white-noise acceleration, m/s^2 (limbs are fast)
     accel_sigma_head: float = 8.0  # the head moves with the trunk
     init_speed_sigma: float = 1.0  # m/s, velocity uncertainty of a new track
-    velocity_decay: float = 4.0  # 1/s: predicted velocity decays as exp(-decay * gap) ...
-    decay_after: float = 0.15  # s: ... once the part has been unmeasured this long
+    velocity_decay: float = 4.0  # 1/s: the velocity decays as exp(-decay * t) ...
+    decay_after: float = 0.15  # s: ... once the part has had no stereo fix for this long
+    ray_velocity_tau: float = 0.15  # s: decay of the velocity along a one-view ray
     max_gap: float = 0.5  # s without any measurement before a part is lost
     dt_default: float = 1.0 / 30.0  # s, when timestamps do not advance
 
@@ -36,27 +38,29 @@ class FilterConfig:
 class PartFilter:
     """Constant-velocity Kalman filter for the five parts, per axis, vectorised.
 
-    State per part and axis: position ``x`` and velocity ``v`` with covariance entries
-    ``pxx``, ``pxv``, ``pvv`` (all arrays (5, 3)). ``gap`` is the time since the last
-    measurement of each part, s.
+    State per part and axis: position ``x`` (5, 3) and velocity ``v`` (5, 3). Process and
+    measurement noise are isotropic, so the three axes of a part share one 2x2 covariance:
+    ``pxx``, ``pxv``, ``pvv`` are (5,). ``gap`` is the time since the last measurement of
+    each part, s; ``alive`` marks the parts with a track.
     """
 
     def __init__(self, config: FilterConfig | None = None):
         self.config = config or FilterConfig()
         q = np.full(N_PARTS, self.config.accel_sigma)
         q[HEAD] = self.config.accel_sigma_head
-        self._q2 = (q**2)[:, None]
+        self._q2 = q**2
         self.reset()
 
     def reset(self) -> None:
-        z = np.zeros((N_PARTS, 3))
-        self.x, self.v = np.full((N_PARTS, 3), np.nan), z.copy()
-        self.pxx, self.pxv, self.pvv = z.copy(), z.copy(), z.copy()
+        self.x, self.v = np.full((N_PARTS, 3), np.nan), np.zeros((N_PARTS, 3))
+        self.pxx, self.pxv, self.pvv = np.zeros(N_PARTS), np.zeros(N_PARTS), np.zeros(N_PARTS)
         self.alive = np.zeros(N_PARTS, dtype=bool)
         self.gap = np.zeros(N_PARTS)
+        self.coast = np.zeros(N_PARTS)  # s since the last full (stereo) measurement
         self.t: float | None = None
 
     def step_dt(self, t: float) -> float:
+        """Seconds since the last frame (``dt_default`` when time does not advance)."""
         dt = self.config.dt_default if self.t is None else t - self.t
         if not (dt > 0) or dt > 1.0:
             dt = self.config.dt_default
@@ -65,28 +69,30 @@ class PartFilter:
 
     def predict(self, dt: float) -> None:
         """Advance the state by dt seconds (in place)."""
-        coast = self.gap > self.config.decay_after  # a long gap: let the velocity die out
+        coast = self.coast > self.config.decay_after  # no stereo fix lately: damp the velocity
         if coast.any():
             self.v = np.where(coast[:, None], self.v * np.exp(-self.config.velocity_decay * dt),
                               self.v)
         self.x = self.x + self.v * dt
         q2 = self._q2
         dt2 = dt * dt
-        pxx = self.pxx + 2 * dt * self.pxv + dt2 * self.pvv + q2 * (dt2 * dt2 / 4)
-        pxv = self.pxv + dt * self.pvv + q2 * (dt2 * dt / 2)
-        self.pvv = self.pvv + q2 * dt2
-        self.pxx, self.pxv = pxx, pxv
+        pvv = self.pvv
+        self.pxx = self.pxx + (2 * dt) * self.pxv + dt2 * pvv + q2 * (dt2 * dt2 / 4)
+        self.pxv = self.pxv + dt * pvv + q2 * (dt2 * dt / 2)
+        self.pvv = pvv + q2 * dt2
         self.gap = self.gap + dt
+        self.coast = self.coast + dt
 
-    def innovation_var(self, sigma) -> np.ndarray:
-        """Variance (5, 3) of a measurement with std ``sigma`` (5,) against the prediction."""
-        return self.pxx + np.asarray(sigma)[:, None] ** 2
+    def update(self, z: np.ndarray, sigma: np.ndarray, mask: np.ndarray,
+               full: np.ndarray | None = None) -> None:
+        """Fuse position measurements z (5, 3) with std ``sigma`` (5,) m where ``mask``.
 
-    def update(self, z: np.ndarray, sigma: np.ndarray, mask: np.ndarray) -> None:
-        """Fuse position measurements z (5, 3) with std ``sigma`` (5,) m where ``mask``."""
+        ``full`` marks the measurements that fix all three coordinates (a stereo pair); the
+        others (one view's ray) leave the velocity along the ray unobserved, so it is damped
+        as in a gap."""
         if not mask.any():
             return
-        r2 = (sigma**2)[:, None]
+        r2 = sigma * sigma
         new = mask & ~self.alive
         if new.any():  # start new tracks at the measurement
             self.x[new] = z[new]
@@ -95,33 +101,44 @@ class PartFilter:
             self.pxv[new] = 0.0
             self.pvv[new] = self.config.init_speed_sigma**2
             self.alive[new] = True
-        old = mask & ~new
-        if old.any():
-            s = self.pxx + r2
-            kx, kv = self.pxx / s, self.pxv / s
-            y = np.where(old[:, None], z - self.x, 0.0)
-            k = old[:, None]
-            self.x = self.x + kx * y
-            self.v = self.v + kv * y
-            pxx = np.where(k, (1 - kx) * self.pxx, self.pxx)
-            pxv = np.where(k, (1 - kx) * self.pxv, self.pxv)
-            pvv = np.where(k, self.pvv - kv * self.pxv, self.pvv)
-            self.pxx, self.pxv, self.pvv = pxx, pxv, pvv
-        self.gap[mask] = 0.0
+            self.coast[new] = 0.0
+            old = mask & ~new
+        else:
+            old = mask
+        s = self.pxx + r2
+        kx = np.where(old, self.pxx / s, 0.0)
+        kv = np.where(old, self.pxv / s, 0.0)
+        y = np.where(old[:, None], z - self.x, 0.0)
+        self.x = self.x + kx[:, None] * y
+        self.v = self.v + kv[:, None] * y
+        self.pvv = self.pvv - kv * self.pxv
+        self.pxv = (1 - kx) * self.pxv
+        self.pxx = (1 - kx) * self.pxx
+        self.gap = np.where(mask, 0.0, self.gap)
+        self.coast = np.where(mask if full is None else full, 0.0, self.coast)
+
+    def unobserved(self, dirs: np.ndarray, dt: float) -> None:
+        """Damp the velocity component along unit directions ``dirs`` (5, 3) (zero rows
+        leave a part alone) with time constant ``ray_velocity_tau``: a one-view measurement
+        cannot see motion along its ray, so an old velocity there would drift unchecked."""
+        keep = np.exp(-dt / self.config.ray_velocity_tau)
+        along = (self.v * dirs).sum(axis=1, keepdims=True)
+        self.v = self.v - (1.0 - keep) * along * dirs
 
     def expire(self) -> np.ndarray:
         """Drop the tracks unmeasured for longer than ``max_gap``; returns the lost mask."""
         lost = ~self.alive | (self.gap > self.config.max_gap)
-        drop = lost & self.alive
-        if drop.any():
-            self.alive[drop] = False
-            self.x[drop] = np.nan
-            self.v[drop] = 0.0
+        if lost.any():
+            drop = lost & self.alive
+            if drop.any():
+                self.alive[drop] = False
+                self.x[drop] = np.nan
+                self.v[drop] = 0.0
         return lost
 
     def swap(self, i: int, j: int) -> None:
         """Exchange the tracks of parts i and j (a 3D relabelling)."""
-        for name in ("x", "v", "pxx", "pxv", "pvv", "alive", "gap"):
+        for name in ("x", "v", "pxx", "pxv", "pvv", "alive", "gap", "coast"):
             a = getattr(self, name)
             a[[i, j]] = a[[j, i]]
 
@@ -153,13 +170,24 @@ class BodyDims:
                    leg_reach=float(np.linalg.norm(pc[L_FOOT] - lh)))
 
 
+# The 8 triangulated rows 1-8 of ``stereo`` (own pairs of l_hand, r_hand, l_foot, r_foot,
+# then the cross pairs of the hands and of the feet): their group (0 hands, 1 feet), and per
+# group and candidate labelling the rows (minus 1) measuring its (left, right) parts.
+_ROW_GROUP = np.array([0, 0, 1, 1, 0, 0, 1, 1])
+_ROW_FOOT = _ROW_GROUP.astype(np.float64)
+_CAND_ROWS_8 = np.array([[[1, 2], [5, 6], [6, 5], [2, 1]],
+                         [[3, 4], [7, 8], [8, 7], [4, 3]]]) - 1
+
+
 @dataclass(frozen=True)
 class PlausibilityConfig:
     reach_margin: float = 0.12  # tolerated excess over a straight arm/leg, fraction of reach
     scale: float = 0.05  # m: an excess of this much costs 1 (squared)
     foot_above_hip: float = 0.08  # fraction of H a foot may rise above the hip estimate
     feet_side_margin: float = 0.04  # m a left foot may be to the right of the right foot
-    feet_side_weight: float = 1.0
+    # Hands cross often (arms folded, clapping), but not by more than this: hands at rest
+    # with their labels exchanged (0.9 m the wrong way round) are not a crossing.
+    hands_side_margin: float = 0.5
 
 
 class BodyModel:
@@ -184,7 +212,8 @@ class BodyModel:
         d, c = self.dims, self.config
         self._hand_reach = (d.arm_reach + d.shoulder_half) * (1 + c.reach_margin)
         self._foot_reach = (d.leg_reach + d.hip_half) * (1 + c.reach_margin)
-        self._reach = np.array([self._hand_reach, self._foot_reach])
+        self._row_reach = np.where(_ROW_GROUP == 0, self._hand_reach, self._foot_reach)
+        self._side_margin = np.array([[c.hands_side_margin], [c.feet_side_margin]])
 
     def anchors(self, head: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Estimated shoulder centre and hip centre (3,) from the head position."""
@@ -193,21 +222,28 @@ class BodyModel:
         return (head - np.array([0.0, 0.0, d.head_to_shoulders]),
                 np.array([head[0], head[1], d.hip_z * drop]))
 
-    def cost_groups(self, head: np.ndarray, pts: np.ndarray) -> np.ndarray:
-        """Implausibility (2, K) of labellings ``pts`` (2, K, 2, 3) of the hands (row 0)
-        and the feet (row 1), each as (left, right) parts; one vectorised pass."""
+    def cost_groups(self, head: np.ndarray, X: np.ndarray) -> np.ndarray:
+        """Implausibility (2, 4) of the candidate labellings of the hands (row 0) and the
+        feet (row 1), from the triangulated points ``X`` (9, 3) of ``stereo``'s pair rows
+        (rows 1-4 the five parts' own pairs, 5-8 the cross pairs); ``stereo._CAND_ROWS``
+        gives each candidate's (left, right) rows. One vectorised pass over the 8 rows."""
         c = self.config
         if not (head[0] == head[0] and head[2] == head[2]):  # NaN head: nothing to judge
-            return np.zeros(pts.shape[:2])
+            return np.zeros((2, 4))
         d = self.dims
-        anchors = np.array(self.anchors(head))
-        dist = np.sqrt(((pts - anchors[:, None, None]) ** 2).sum(-1))  # (2, K, 2)
-        excess = np.maximum(dist - self._reach[:, None, None], 0.0)
-        out = (excess * excess).sum(-1)
-        feet = pts[1]
-        above = np.maximum(feet[..., 2] - (anchors[1, 2] + c.foot_above_hip * d.height), 0.0)
-        crossed = np.maximum(-((feet[:, 0] - feet[:, 1]) @ self.lateral) - c.feet_side_margin,
-                             0.0)
-        out[1] += (above * above).sum(-1) + c.feet_side_weight * crossed * crossed
+        sh_z = head[2] - d.head_to_shoulders
+        hip_z = d.hip_z * max(0.3, head[2] / d.head_z)
+        anchors = np.array([[head[0], head[1], sh_z], [head[0], head[1], hip_z]])
+        P = X[1:9]
+        diff = P - anchors[_ROW_GROUP]
+        excess = np.maximum(np.sqrt((diff * diff).sum(-1)) - self._row_reach, 0.0)
+        above = np.maximum(P[:, 2] - (hip_z + c.foot_above_hip * d.height), 0.0) * _ROW_FOOT
+        row = excess * excess + above * above  # (8,)
+        out = row[_CAND_ROWS_8].sum(-1)  # (2, 4)
+        lat = P @ self.lateral  # (8,) along the performer's left
+        crossed = np.maximum(lat[_CAND_ROWS_8[:, :, 1]] - lat[_CAND_ROWS_8[:, :, 0]]
+                             - self._side_margin, 0.0)  # (2, 4): left part on the right
+        out += crossed * crossed
         out *= 1.0 / c.scale**2
-        return np.nan_to_num(out)
+        return np.where(out == out, out, 0.0)
+

@@ -22,8 +22,12 @@ of one frame pair and returns a ``StereoResult`` holding ``BodyPoints``:
 4. **3D filter** (``filter3d.PartFilter``): a part seen cleanly in both views is
    ``tracked``; a part whose 2D region is merged with another, or predicted by the 2D
    tracker, is a low-weight measurement and ``predicted``; a part seen in one view only is
-   pulled onto that view's ray through its prediction (never triangulated from garbage)
-   and ``predicted``; a part unmeasured for ``FilterConfig.max_gap`` is ``lost``.
+   measured by the point of that view's ray nearest its prediction (never triangulated
+   from garbage) and ``predicted``; a part clean in one view and merged in the other by the
+   point of the clean ray nearest the variance-weighted mean of its prediction and of its
+   triangulation with the merged region (whose depth is that of the merged parts: bounded,
+   where the prediction alone can drift along the ray); a
+   part unmeasured for ``FilterConfig.max_gap`` is ``lost``.
 
 Label changes are reported in ``StereoResult.swaps`` as ``(side, part_a, part_b)``: the
 caller exchanges those labels in that view's 2D tracker so that the next frame arrives
@@ -50,6 +54,7 @@ _SWAP_SIDES = {1: (0,), 2: (1,), 3: (0, 1)}
 # Rows triangulated per frame: the five identity pairs, then per group (L[b], R[a]), (L[a], R[b]).
 _LI = np.array([0, 1, 2, 3, 4, 2, 1, 4, 3])
 _RI = np.array([0, 1, 2, 3, 4, 1, 2, 3, 4])
+_PAIR_ROWS = np.stack([_LI, _RI + N_PARTS], axis=1)  # into concatenate((left, right)): (9, 2)
 # Per group (hands, feet), per candidate, the rows measuring (left part, right part).
 _CAND_ROWS = np.array([[[1, 2], [5, 6], [6, 5], [2, 1]],
                        [[3, 4], [7, 8], [8, 7], [4, 3]]])
@@ -61,6 +66,7 @@ TRACKED, PREDICTED, LOST = (int(PartState.TRACKED), int(PartState.PREDICTED),
 
 @dataclass(frozen=True)
 class StereoConfig:
+    # Residuals: these are widened by the calibration's reprojection RMS (see __init__).
     sigma_px: float = 1.5  # expected reprojection residual of a correct pair, px
     max_residual_px: float = 10.0  # a clean pair with a larger residual is not triangulated
     merged_residual_px: float = 25.0  # the same for a pair involving a merged/predicted region
@@ -68,8 +74,13 @@ class StereoConfig:
     sigma_merged: float = 0.05  # m, std of a part triangulated from a merged region
     sigma_predicted2d: float = 0.08  # m, std of a part the 2D tracker only predicted
     sigma_single: float = 0.05  # m, std of a one-view measurement (across the ray)
+    gate_sigmas: float = 5.0  # a measurement beyond this many sigmas of its prediction ...
+    gate_min: float = 0.15  # ... and beyond this many metres is not fused ...
+    gate_frames: int = 3  # ... unless it persists this many frames (the track restarts)
+    merged_gate: float = 0.15  # m: a merged triangulation farther than this (and 3 sigma)
+    #                            from the prediction does not pull the part's depth
     residual_cap: float = 400.0  # cap of one pair's squared residual score
-    continuity_cap: float = 50.0  # cap of one part's squared prediction distance score
+    continuity_cap: float = 16.0  # cap of one part's squared prediction distance score
     swap_evidence: float = 30.0  # accumulated score advantage that adopts an alternative
     evidence_drift: float = 3.0  # per-frame advantage needed for evidence to build up
     doubt_evidence: float = 8.0  # evidence above which the tracks stop following the labels
@@ -77,6 +88,8 @@ class StereoConfig:
     plausible: float = 1.0  # implausibility under which a labelling counts as plausible
     implausible: float = 4.0  # implausibility above which the current labelling is wrong
     persist_frames: int = 5  # frames of implausibility before relabelling (section 3.1)
+    calm_penalty: float = 6.0  # score cost of swapping a view whose tracker had no trouble ...
+    calm_frames: float = 30.0  # ... with the group (merge, occlusion) for this many frames
     smooth: bool = True  # report the filtered positions (False: the raw triangulation)
 
 
@@ -108,6 +121,14 @@ class StereoSolver:
         self.filter = PartFilter(filter_config)
         self.body = BodyModel(height, plausibility)
         self.own_labels = own_labels
+        # The calibration's own reprojection RMS (large for the affine model on perspective
+        # cameras) widens what counts as a correct pair's residual.
+        rms = float(max(calibration.rms))
+        cfg = self.config
+        self._sigma_px = float(np.hypot(cfg.sigma_px, rms))
+        self._max_res = cfg.max_residual_px + 3.0 * rms
+        self._merged_res = cfg.merged_residual_px + 3.0 * rms
+        self._sigma_clean = np.full(N_PARTS, cfg.sigma_tracked)
         self.reset()
 
     def reset(self) -> None:
@@ -117,6 +138,8 @@ class StereoSolver:
         self._evidence = np.zeros((2, 4))  # CUSUM per group and candidate
         self._persist = [[0, 0], [0, 0]]  # per group: [candidate, frames] (second system)
         self._doubt = [0, 0]  # per group: consecutive frames held in doubt
+        self._calm = np.zeros((2, 2))  # per group and view: frames since it was not clean
+        self._outliers = np.zeros(N_PARTS, dtype=np.int64)  # consecutive gated frames
 
     def set_height(self, height: float) -> None:
         self.body.set_height(height)
@@ -125,37 +148,48 @@ class StereoSolver:
     def solve(self, left: ViewObservation, right: ViewObservation) -> StereoResult:
         cfg = self.config
         f = self.filter
-        pl, pr = self.perm
-        cl, cr = left.centroids[pl], right.centroids[pr]
-        ql, qr = _quality(left)[pl], _quality(right)[pr]
-        X, res = self.calibration.triangulate(cl[_LI], cr[_RI])
+        ql, qr = _quality(left), _quality(right)
+        if self.own_labels:
+            pl, pr = self.perm
+            cl, cr, ql, qr = left.centroids[pl], right.centroids[pr], ql[pl], qr[pr]
+        else:
+            cl, cr = left.centroids, right.centroids
+        X, res = self.calibration.triangulate_pairs(np.concatenate((cl, cr))[_PAIR_ROWS])
         t = 0.5 * (left.timestamp + right.timestamp)
-        f.predict(f.step_dt(t))
+        dt = f.step_dt(t)
+        f.predict(dt)
 
-        rows = np.arange(N_PARTS)  # the triangulated row measuring each part
-        use_l, use_r = np.arange(N_PARTS), np.arange(N_PARTS)  # whose 2D data each part uses
+        qq = ql * qr  # 1: clean in both views
+        clean = qq == 1
+        checkable = clean[_GROUP_PARTS].all(axis=1)  # (2,)
+        # A 2D tracker mislabels right after a merge or an occlusion of the group in its view:
+        # count, per group and view, the frames since that last happened.
+        calm_now = np.stack([ql[_GROUP_PARTS], qr[_GROUP_PARTS]], axis=1).min(axis=-1) == 1
+        self._calm = np.where(calm_now, self._calm + 1, 0.0)
         swaps: list[tuple[int, int, int]] = []
         relabelled: list[str] = []
         events: list[str] = []
-        doubt = np.zeros(N_PARTS, dtype=bool)
-        gp = _GROUP_PARTS
-        checkable = (ql[gp] == 1).all(axis=1) & (qr[gp] == 1).all(axis=1)  # (2,)
+        doubt = None
+        rows = use_l = use_r = None
         if checkable.any():
-            head = X[HEAD] if ql[HEAD] > 0 and qr[HEAD] > 0 else f.x[HEAD]
+            head = X[HEAD] if qq[HEAD] > 0 else f.x[HEAD]
             for gi, (choice, restart) in enumerate(self._check(X, res, head, checkable)):
                 g, a, b = GROUPS[gi]
-                ev = self._evidence[gi]
                 if choice == 0:
                     # evidence against the given labels is building up: hold the tracks on
                     # their prediction rather than follow measurements about to be undone
-                    if checkable[gi] and ev.max() > cfg.doubt_evidence and \
+                    if checkable[gi] and self._evidence[gi].max() > cfg.doubt_evidence and \
                             self._doubt[gi] < cfg.max_doubt_frames:
                         self._doubt[gi] += 1
+                        if doubt is None:
+                            doubt = np.zeros(N_PARTS, dtype=bool)
                         doubt[[a, b]] = True
                     else:
                         self._doubt[gi] = 0
                     continue
                 self._doubt[gi] = 0
+                if rows is None:
+                    rows, use_l, use_r = np.arange(N_PARTS), np.arange(N_PARTS), np.arange(N_PARTS)
                 rows[[a, b]] = _CAND_ROWS[gi, choice]
                 for side in _SWAP_SIDES[choice]:
                     swaps.append((side, a, b))
@@ -178,47 +212,53 @@ class StereoSolver:
             self._doubt = [0, 0]
 
         # --- measurements -----------------------------------------------------------
-        if swaps:
-            qa, qb = ql[use_l], qr[use_r]
+        if rows is None:
+            z, r, qa, qb = X[:N_PARTS], res[:N_PARTS], ql, qr
         else:
-            qa, qb = ql, qr
-        z = X[rows]
-        r = res[rows]
-        clean = (qa == 1) & (qb == 1)
-        both = (qa > 0) & (qb > 0)
-        limit = np.where(clean, cfg.max_residual_px, cfg.merged_residual_px)
-        paired = both & (r <= limit)
+            z, r, qa, qb = X[rows], res[rows], ql[use_l], qr[use_r]
+            clean = (qa * qb) == 1
+        if doubt is None and clean.all():  # the common case: five clean pairs
+            paired = r <= self._max_res
+            sigma = self._sigma_clean
+            single = None
+            if not paired.all():
+                single = ~paired & f.alive
+        else:
+            paired, sigma, single = self._classify(qa, qb, r, clean, doubt)
         mask = paired
-        sigma = np.where(clean, cfg.sigma_tracked, cfg.sigma_merged)
-        if not clean.all():
-            # a part clean in one view and merged/predicted in the other: the clean view's
-            # ray through the prediction (the merged centroid would pull it off the part)
+        if single is not None and single.any():
+            # one usable view (or a garbage pair): the point of that ray nearest the prediction
             half = ~clean & (np.maximum(qa, qb) == 1) & (np.minimum(qa, qb) > 0)
-            paired = paired & ~(half & f.alive)
-            sigma = np.where(np.minimum(qa, qb) >= 0.5, sigma, cfg.sigma_predicted2d)
-        else:
-            half = clean & False
-        if doubt.any():
-            paired = paired & ~(doubt & f.alive)
-        mask = paired
-        # one usable view (or a garbage pair): the point of that ray nearest the prediction
-        single = ~paired & ((qa > 0) | (qb > 0)) & f.alive & ~doubt
-        if single.any():
             va = np.where(half, qa == 1, qa > 0)
             vb = np.where(half, qb == 1, qb > 0)
-            zs = self._single_view(single, va, vb, cl[use_l], cr[use_r])
+            # the point the ray should pass nearest: for a part merged in the other view, the
+            # triangulation with the merged region's centroid (its depth is that of the merged
+            # parts, bounded; the prediction alone drifts along the ray); else the prediction
+            # fused with the prediction by their variances, unless too far from it (a merged
+            # region may hold another part too)
+            var = f.pxx + cfg.sigma_merged**2
+            d2 = ((z - f.x) ** 2).sum(axis=1)
+            near = half & (d2 <= np.maximum(9.0 * var, cfg.merged_gate**2))
+            w = (f.pxx / var)[:, None]
+            anchor = np.where(near[:, None], f.x + w * (z - f.x), f.x)
+            zs, dirs = self._single_view(single, va, vb,
+                                         cl[use_l] if use_l is not None else cl,
+                                         cr[use_r] if use_r is not None else cr, anchor)
             z = np.where(single[:, None], zs, z)
+            f.unobserved(dirs, dt)  # the velocity along the ray is not measurable
             sigma = np.where(single, cfg.sigma_single, sigma)
             mask = paired | (single & ~np.isnan(z[:, 0]))
-        f.update(z, sigma, mask)
+        if f.alive.any():
+            mask, paired = self._gate(z, sigma, mask, paired)
+        f.update(z, sigma, mask, paired)
         lost = f.expire()
 
         states = np.where(paired & clean, TRACKED, PREDICTED).astype(np.int8)
-        states[lost] = LOST
         pos = f.x.copy() if cfg.smooth else np.where((states == TRACKED)[:, None], z, f.x)
-        conf = np.where(paired, np.minimum(qa, qb) * np.clip(1.2 - r / limit, 0.0, 1.0),
+        conf = np.where(paired, np.minimum(qa, qb) * np.clip(1.2 - r / self._max_res, 0.0, 1.0),
                         np.where(mask, 0.3, 0.1))
         if lost.any():
+            states[lost] = LOST
             pos[lost] = np.nan
             conf[lost] = 0.0
         body = BodyPoints(index=left.index, timestamp=t, positions=pos, states=states,
@@ -226,6 +266,48 @@ class StereoSolver:
         raw = np.where(mask[:, None], z, np.nan)
         return StereoResult(body=body, raw=raw, confidence=conf, swaps=tuple(swaps),
                             relabelled=tuple(relabelled), events=events)
+
+    def _gate(self, z, sigma, mask, paired):
+        """Innovation gating: a measurement far outside its prediction's uncertainty (a 2D
+        tracker's wrong region, which the residual cannot see along an epipolar line) is
+        not fused; if it persists for ``gate_frames`` frames the track restarts there."""
+        cfg = self.config
+        f = self.filter
+        d2 = ((z - f.x) ** 2).sum(axis=1)
+        limit = np.maximum(cfg.gate_sigmas**2 * (f.pxx + sigma * sigma), cfg.gate_min**2)
+        out = mask & f.alive & (d2 > limit)
+        if not out.any():
+            self._outliers[:] = 0
+            return mask, paired
+        self._outliers = np.where(out, self._outliers + 1, 0)
+        restart = out & (self._outliers >= cfg.gate_frames)
+        if restart.any():
+            f.alive[restart] = False  # update() starts these tracks at the measurement
+            self._outliers[restart] = 0
+        reject = out & ~restart
+        return mask & ~reject, paired & ~reject
+
+    def _classify(self, qa, qb, r, clean, doubt):
+        """Which parts are measured by their pair, with what std, and which fall back to a
+        single view (see the module doc, step 4)."""
+        cfg = self.config
+        f = self.filter
+        both = (qa > 0) & (qb > 0)
+        limit = np.where(clean, self._max_res, self._merged_res)
+        paired = both & (r <= limit)
+        lo = np.minimum(qa, qb)
+        sigma = np.where(clean, cfg.sigma_tracked,
+                         np.where(lo >= 0.5, cfg.sigma_merged, cfg.sigma_predicted2d))
+        # a part clean in one view and merged/predicted in the other: the clean view's ray
+        # through the prediction (the merged centroid would pull it off the part)
+        half = ~clean & (np.maximum(qa, qb) == 1) & (lo > 0)
+        paired &= ~(half & f.alive)
+        if doubt is not None:
+            paired &= ~(doubt & f.alive)
+        single = ~paired & ((qa > 0) | (qb > 0)) & f.alive
+        if doubt is not None:
+            single &= ~doubt
+        return paired, sigma, single
 
     # --- label checks ----------------------------------------------------------------
     def scores(self, X: np.ndarray, res: np.ndarray, head: np.ndarray
@@ -239,15 +321,19 @@ class StereoSolver:
         f = self.filter
         pts = X[_CAND_ROWS]  # (2, 4, 2, 3)
         rr = res[_CAND_ROWS]  # (2, 4, 2)
-        rs = np.minimum((rr * (1.0 / cfg.sigma_px)) ** 2, cfg.residual_cap).sum(-1)
+        rs = np.minimum((rr * (1.0 / self._sigma_px)) ** 2, cfg.residual_cap).sum(-1)
         rs = np.where(rs == rs, rs, 2 * cfg.residual_cap)  # NaN: a pair not triangulated
         pred = f.x[_GROUP_PARTS]  # (2, 2, 3)
-        var = f.pxx[_GROUP_PARTS].mean(-1) + cfg.sigma_tracked**2  # (2, 2)
+        var = f.pxx[_GROUP_PARTS] + cfg.sigma_tracked**2  # (2, 2)
         d2 = ((pts - pred[:, None]) ** 2).sum(-1) / var[:, None]  # (2, 4, 2)
         alive = f.alive[_GROUP_PARTS][:, None]  # (2, 1, 2)
         cont = np.where(alive & (d2 == d2), np.minimum(d2, cfg.continuity_cap), 0.0).sum(-1)
-        plaus = self.body.cost_groups(head, pts)
-        return rs + cont + plaus, rs, cont, plaus
+        plaus = self.body.cost_groups(head, X)
+        # prior: a view whose 2D tracker had no trouble with the group lately is less likely
+        # to be the one that swapped it
+        calm = np.minimum(self._calm, cfg.calm_frames) * (cfg.calm_penalty / cfg.calm_frames)
+        prior = np.stack([np.zeros(2), calm[:, 0], calm[:, 1], calm.sum(axis=1)], axis=1)
+        return rs + cont + plaus + prior, rs, cont, plaus
 
     def _check(self, X, res, head, checkable) -> list[tuple[int, bool]]:
         """Per group: the labelling to adopt now (index into CANDIDATES) and whether it is
@@ -277,7 +363,7 @@ class StereoSolver:
                 self._persist[gi] = [0, 0]
                 continue
             rr = res[_CAND_ROWS[gi]]  # (4, 2)
-            good = (rr <= cfg.max_residual_px).all(axis=1) & (plaus[gi] < cfg.plausible)
+            good = (rr <= self._max_res).all(axis=1) & (plaus[gi] < cfg.plausible)
             good[0] = False
             if not good.any():
                 self._persist[gi] = [0, 0]
@@ -294,14 +380,15 @@ class StereoSolver:
                 self._persist[gi] = [alt, count]
         return out
 
-    def _single_view(self, single, va, vb, cl, cr) -> np.ndarray:
-        """For parts usable in one view: the point on that view's ray nearest the prediction.
+    def _single_view(self, single, va, vb, cl, cr, anchor) -> np.ndarray:
+        """For parts usable in one view: the point on that view's ray nearest ``anchor``.
 
         ``va``/``vb``: which views may be used per part. When both may (a pair whose
-        residual is over the limit), the view whose ray passes nearer the prediction wins.
+        residual is over the limit), the view whose ray passes nearer the anchor wins.
         """
-        pred = self.filter.x
+        pred = anchor
         out = np.full((N_PARTS, 3), np.nan)
+        dirs = np.zeros((N_PARTS, 3))
         best_d = np.full(N_PARTS, np.inf)
         for side, v, uv in ((0, va, cl), (1, vb, cr)):
             m = single & v
@@ -313,5 +400,6 @@ class StereoSolver:
             dist = np.linalg.norm(p - pred, axis=1)
             take = m & np.isfinite(dist) & (dist < best_d)
             out[take] = p[take]
+            dirs[take] = d[take]
             best_d[take] = dist[take]
-        return out
+        return out, dirs

@@ -1,0 +1,246 @@
+"""The straight line from frame pairs to 3D parts (and poses). Pure (numpy/OpenCV).
+
+Used by ``golem track`` and by the Blender add-on's worker thread alike::
+
+    pipe = build_pipeline(source, calibration, background=(0, 20), reference=(20, 50))
+    for result in run(pipe, source, start=50):
+        result.body        # BodyPoints: 3D head, hands and feet, states, residuals
+        result.views       # the two ViewObservations
+        result.pose        # Pose, when a pose_solver is given (else None)
+
+Stages: ``FramePair`` -> ``Tracker2D`` per view -> ``ViewObservation`` x 2 ->
+``StereoSolver`` -> ``BodyPoints`` -> ``pose_solver(body) -> Pose`` (optional hook: any
+callable taking ``BodyPoints`` and returning a ``types.Pose`` or None; the IK stage plugs
+in here). Label swaps decided by the stereo check are fed back to the 2D tracker of the
+view concerned (``tracker.swap_labels(a, b)``); trackers without that method get their
+labels corrected by the solver itself (``StereoSolver(own_labels=True)``).
+
+``learn_models`` learns each camera's background from the empty-scene frame range and its
+performer colour model from the reference-pose range; ``detect_ranges`` finds both ranges
+automatically when they are not given (the paper lists running without a preset standing
+position as future work): the background is the still start of the take before anything
+enters, the reference the still stretch right after the performer appears.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+from time import perf_counter
+
+import cv2
+import numpy as np
+
+from ..errors import LearningError, SourceError
+from .calibration import Calibration
+from .filter3d import FilterConfig
+from .stereo import StereoConfig, StereoResult, StereoSolver
+from .types import HEAD, SIDES, BodyPoints, FramePair, PartState, ViewObservation
+
+PoseSolver = Callable[[BodyPoints], object]
+
+# Standing, the head part centre is this fraction of the performer's height above the floor
+# (golem_addon.body.skeleton.part_centres on the rest skeleton).
+HEAD_HEIGHT_RATIO = 0.935
+
+
+@dataclass(slots=True)
+class FrameResult:
+    """One frame pair through the pipeline."""
+
+    index: int
+    timestamp: float
+    views: tuple[ViewObservation, ViewObservation]
+    stereo: StereoResult
+    pose: object | None = None
+
+    @property
+    def body(self) -> BodyPoints:
+        return self.stereo.body
+
+
+@dataclass
+class Models:
+    """The learned per-camera models: backgrounds and performer colour models."""
+
+    backgrounds: tuple
+    performers: tuple
+    ranges: dict[str, tuple[int, int]] = field(default_factory=dict)
+
+
+class Pipeline:
+    """pair -> two ViewObservations -> BodyPoints (-> Pose). ``times`` holds seconds/stage."""
+
+    def __init__(self, calibration: Calibration, trackers, *, height: float = 1.75,
+                 stereo_config: StereoConfig | None = None,
+                 filter_config: FilterConfig | None = None,
+                 pose_solver: PoseSolver | None = None):
+        self.calibration = calibration
+        self.trackers = tuple(trackers)
+        self.feedback = all(callable(getattr(t, "swap_labels", None)) for t in self.trackers)
+        self.solver = StereoSolver(calibration, stereo_config, filter_config, height=height,
+                                   own_labels=not self.feedback)
+        self.pose_solver = pose_solver
+        self.times = {"track_left": 0.0, "track_right": 0.0, "stereo": 0.0, "pose": 0.0}
+        self.frames = 0
+        self.ranges: dict[str, tuple[int, int]] = {}
+        self.height: float | None = None  # measured from the reference pose, if known
+
+    def reset(self) -> None:
+        for t in self.trackers:
+            if callable(getattr(t, "reset", None)):
+                t.reset()
+        self.solver.reset()
+
+    def set_height(self, height: float) -> None:
+        self.solver.set_height(height)
+
+    def process(self, pair: FramePair) -> FrameResult:
+        t0 = perf_counter()
+        left = self.trackers[0].track(pair.left, pair.index, pair.t_left)
+        t1 = perf_counter()
+        right = self.trackers[1].track(pair.right, pair.index, pair.t_right)
+        t2 = perf_counter()
+        stereo = self.solver.solve(left, right)
+        if self.feedback:
+            for side, a, b in stereo.swaps:
+                self.trackers[side].swap_labels(a, b)
+        t3 = perf_counter()
+        pose = self.pose_solver(stereo.body) if self.pose_solver is not None else None
+        t4 = perf_counter()
+        tm = self.times
+        tm["track_left"] += t1 - t0
+        tm["track_right"] += t2 - t1
+        tm["stereo"] += t3 - t2
+        tm["pose"] += t4 - t3
+        self.frames += 1
+        return FrameResult(index=pair.index, timestamp=pair.timestamp, views=(left, right),
+                           stereo=stereo, pose=pose)
+
+
+def run(pipeline: Pipeline, source, start: int = 0, stop: int | None = None,
+        progress: Callable[[int], None] | None = None) -> Iterator[FrameResult]:
+    """Process the pairs ``start <= index < stop`` of a source, yielding each result."""
+    for pair in source.frames(start, stop):
+        result = pipeline.process(pair)
+        if progress is not None:
+            progress(1)
+        yield result
+
+
+# --- learning -------------------------------------------------------------------------
+def _read_range(source, rng: tuple[int, int], what: str) -> tuple[list, list]:
+    a, b = rng
+    left, right = [], []
+    for pair in source.frames(a, b):
+        left.append(pair.left)
+        right.append(pair.right)
+    if len(left) < b - a:
+        raise SourceError(f"the {what} range {a}:{b} asks for {b - a} frames but the source "
+                          f"gave {len(left)}.",
+                          f"choose a {what} range inside the take (--{what} A:B)")
+    return left, right
+
+
+def learn_models(source, background: tuple[int, int], reference: tuple[int, int]) -> Models:
+    """Learn each camera's background (empty-scene frames) and performer (reference pose)."""
+    from .background import BackgroundModel
+    from .colour import learn_performer
+
+    bl, br = _read_range(source, background, "background")
+    rl, rr = _read_range(source, reference, "reference")
+    bgs, perf = [], []
+    for side, bframes, rframes in zip(SIDES, (bl, br), (rl, rr), strict=True):
+        bg = BackgroundModel.learn(bframes, side=side)
+        bgs.append(bg)
+        perf.append(learn_performer(rframes, bg, side=side))
+    return Models(tuple(bgs), tuple(perf),
+                  {"background": tuple(background), "reference": tuple(reference)})
+
+
+def make_trackers(models: Models, config=None) -> tuple:
+    from .tracker2d import Tracker2D
+
+    return tuple(Tracker2D(bg, pm, config, side=side)
+                 for side, bg, pm in zip(SIDES, models.backgrounds, models.performers,
+                                         strict=True))
+
+
+def estimate_height(bodies: Iterable[BodyPoints]) -> float | None:
+    """Performer height from reference-pose frames: the head's median height / 0.935."""
+    z = [b.positions[HEAD, 2] for b in bodies if b.states[HEAD] == PartState.TRACKED]
+    if len(z) < 3:
+        return None
+    h = float(np.median(z)) / HEAD_HEIGHT_RATIO
+    return h if 1.0 < h < 2.4 else None
+
+
+def build_pipeline(source, calibration: Calibration, background: tuple[int, int] | None = None,
+                   reference: tuple[int, int] | None = None, *, tracker_config=None,
+                   stereo_config: StereoConfig | None = None,
+                   pose_solver: PoseSolver | None = None) -> Pipeline:
+    """Check the calibration against the source, learn the models, build the pipeline, and
+    run it over the reference range to start the tracks and measure the performer's
+    height. Missing ranges are detected (``detect_ranges``)."""
+    calibration.check_sizes(source.size, source.size)
+    if background is None or reference is None:
+        bg, ref = detect_ranges(source)
+        background = background or bg
+        reference = reference or ref
+    models = learn_models(source, background, reference)
+    pipe = Pipeline(calibration, make_trackers(models, tracker_config),
+                    stereo_config=stereo_config, pose_solver=pose_solver)
+    pipe.ranges = models.ranges
+    warm = [pipe.process(p).body for p in source.frames(*reference)]
+    h = estimate_height(warm)
+    if h is not None:
+        pipe.set_height(h)
+    pipe.height = h
+    return pipe
+
+
+# --- automatic ranges -------------------------------------------------------------------
+def detect_ranges(source, max_frames: int = 900, min_background: int = 5,
+                  min_reference: int = 10, max_reference: int = 30, scale: int = 8
+                  ) -> tuple[tuple[int, int], tuple[int, int]]:
+    """Find the empty-scene and reference-pose ranges at the start of a take.
+
+    On small grey copies of the left view: the background is the frames before anything
+    differs from the first frame by more than the sensor noise; the reference range
+    starts a few frames after the performer appears and lasts while the image stays still
+    (frame-to-frame change at the noise level), ``max_reference`` frames at most.
+    """
+    grey = []
+    stop = source.frame_count if source.frame_count is not None else max_frames
+    for pair in source.frames(0, min(stop, max_frames)):
+        g = cv2.cvtColor(pair.left, cv2.COLOR_BGR2GRAY)
+        grey.append(cv2.resize(g, (g.shape[1] // scale, g.shape[0] // scale),
+                               interpolation=cv2.INTER_AREA).astype(np.float32))
+    if len(grey) < min_background + min_reference + 2:
+        raise LearningError(
+            f"the take has only {len(grey)} frames: too short to find the empty-scene and "
+            "reference ranges.", "give --background A:B and --reference C:D")
+    g = np.stack(grey)
+    d0 = np.abs(g - g[0]).mean(axis=(1, 2))  # change from the first frame
+    dd = np.r_[0.0, np.abs(np.diff(g, axis=0)).mean(axis=(1, 2))]  # frame to frame
+    base = np.median(dd[1:min_background + 1]) if min_background > 0 else 0.0
+    noise = max(base, 0.05)
+    changed = np.flatnonzero(d0 > 4 * noise + 0.5)
+    if len(changed) == 0 or changed[0] < min_background:
+        raise LearningError(
+            "could not find an empty-scene stretch at the start of the take "
+            f"(the scene changes from frame {changed[0] if len(changed) else '-'}).",
+            "start the recording before the performer enters, or give --background A:B")
+    enter = int(changed[0])
+    start = enter + 3  # let the entrance settle
+    still = dd < 3 * noise + 0.3
+    end = start
+    while end < len(g) and still[end] and end - start < max_reference:
+        end += 1
+    if end - start < min_reference:
+        raise LearningError(
+            f"could not find {min_reference} still frames of the reference pose after the "
+            f"performer appears (frame {enter}).",
+            "stand still in the reference pose for a second after entering, or give "
+            "--reference C:D")
+    return (0, enter), (start, end)
