@@ -350,11 +350,11 @@ def main(argv: list[str] | None = None) -> int:
     import tempfile
     import time
 
-    import golem_addon
-    from golem_addon.operators import common
-    from golem_addon.operators import live as live_mod
-    from golem_addon.studio import StudioConfig, render_take
-    from golem_addon.studio.take import write_take
+    from .. import register, unregister
+    from ..operators import common
+    from ..operators import live as live_mod
+    from ..studio import StudioConfig, render_take  # a source checkout (not in the zip)
+    from ..studio.take import write_take
 
     out = Path((argv or sys.argv[1:] or ["docs"])[0])
     out.mkdir(parents=True, exist_ok=True)
@@ -363,7 +363,7 @@ def main(argv: list[str] | None = None) -> int:
     paths = write_take(take, tmp / "take")
     bpy.ops.wm.read_factory_settings(use_empty=True)
     common.set_user_dir(tmp / "user")
-    golem_addon.register()
+    register()
     try:
         s = bpy.context.scene.golem
         s.source_kind = "FILES"
@@ -395,7 +395,7 @@ def main(argv: list[str] | None = None) -> int:
         cv2.imwrite(str(out / "golem_panel.png"), panel_picture(bpy.context))
         session.worker.stop()
         # The avatar where the left camera sees the performer, beside what the tracker saw.
-        from golem_addon.tracking.overlay import draw_overlay
+        from ..tracking.overlay import draw_overlay
 
         obs = session.worker.process.observe(
             next(iter(_pairs(paths, index))), debug=True)[0]
@@ -409,14 +409,14 @@ def main(argv: list[str] | None = None) -> int:
         cv2.imwrite(str(out / "golem_live.png"), small)
         live_mod.end_session("snapshot taken")
     finally:
-        golem_addon.unregister()
+        unregister()
         common.set_user_dir(None)
     print(f"wrote {out / 'golem_panel.png'} and {out / 'golem_live.png'}")
     return 0
 
 
 def _pairs(paths, index):
-    from golem_addon.tracking.sources import open_stereo
+    from ..tracking.sources import open_stereo
 
     with open_stereo(paths["left"], paths["right"]) as src:
         yield from src.frames(index, index + 1)
