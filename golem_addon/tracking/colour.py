@@ -301,9 +301,19 @@ def _sample_reference(fg: np.ndarray, yuv: np.ndarray, s: _Samples, side) -> np.
                             "and learn the performer again (learn the background first, with "
                             "the scene empty).", side=side)
     main = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    sil = lab == main
-    x0, y0, bw, bh = (int(v) for v in stats[main, :4])
-    x1, y1 = x0 + bw - 1, y0 + bh - 1
+    # The body may fall apart into a few sizeable pieces (clothing matching the background
+    # in a band): keep those beside the largest one, drop specks.
+    mx, my, mw, mh, ma = (int(v) for v in stats[main])
+    pad = 0.5 * mh
+    st = stats[1:]
+    keep = np.flatnonzero((st[:, 4] >= 0.05 * ma) & (st[:, 0] + st[:, 2] > mx - pad)
+                          & (st[:, 0] < mx + mw + pad) & (st[:, 1] + st[:, 3] > my - pad)
+                          & (st[:, 1] < my + mh + pad)) + 1
+    sil = np.isin(lab, keep)
+    ks = stats[keep]
+    x0, y0 = int(ks[:, 0].min()), int(ks[:, 1].min())
+    x1, y1 = int((ks[:, 0] + ks[:, 2]).max()) - 1, int((ks[:, 1] + ks[:, 3]).max()) - 1
+    bw, bh = x1 - x0 + 1, y1 - y0 + 1
     if x0 == 0 or y0 == 0 or x1 == w_img - 1 or y1 == h_img - 1:
         raise LearningError("the performer is cut off by the image border in the reference "
                             "frames.", "step back or to the middle of the view so the whole "
@@ -352,11 +362,11 @@ def _sample_reference(fg: np.ndarray, yuv: np.ndarray, s: _Samples, side) -> np.
         m[band_rows] = comp
         hand_masks.append(m)
     # Shoes: the two lowest extremities, apart.
-    shoe_rows = rows(0.975, 1.0)
+    shoe_rows = rows(0.955, 1.0)
     low = sil[shoe_rows].astype(np.uint8)
     ns, ls, ss, _ = cv2.connectedComponentsWithStats(low, connectivity=8)
     feet = sorted(range(1, ns), key=lambda k: -ss[k, 4])[:2]
-    if len(feet) < 2 or ss[feet[1], 4] < 0.25 * ss[feet[0], 4]:
+    if len(feet) < 2 or ss[feet[1], 4] < 0.2 * ss[feet[0], 4]:
         raise LearningError("the two feet are not apart at the bottom of the silhouette.",
                             _FIX_POSE, side=side)
     feet.sort(key=lambda k: ss[k, 0])

@@ -59,22 +59,32 @@ class LabelConfig:
     """Costs and filter gains of the labelling (positions in units of the uncertainty)."""
 
     velocity_gain: float = 0.5  # beta of the alpha-beta filter
-    merged_gain: float = 0.6  # how much a resolved in-merge lobe corrects the prediction
-    merged_velocity_gain: float = 0.2
-    velocity_damping: float = 0.85  # per frame while a part is unseen (not in a merge)
+    merged_gain: float = 0.8  # how much a resolved in-merge lobe corrects the prediction
+    merged_velocity_gain: float = 0.4
+    velocity_damping: float = 0.95  # per frame while a part is unseen (not in a merge)
+    merged_damping: float = 0.5  # per frame while hidden in a merge (hands stop there)
+    feet_merged_damping: float = 0.95  # a foot hidden behind the other keeps walking
     max_predict_frames: int = 12  # then the part is lost
     sigma: float = 0.025  # base position uncertainty, x silhouette height
     min_sigma: float = 1.5  # px
     speed_sigma: float = 0.6  # extra uncertainty per px/frame of speed
+    merged_sigma: float = 0.5  # extra uncertainty (x base) per frame spent in a merge
+    head_merged_gain: float = 0.1  # the head moves little: its in-merge lobe counts less
+    front_weight: float = 4.0  # a part seen whole lately is the one in front of a full overlap
     gate: float = 3.0  # fast path: a region within this many sigmas of its part
-    miss_cost: float = 16.0  # a tracked part left without a region
+    miss_cost: float = 8.0  # a tracked part left without a region
     lost_miss_cost: float = 5.0  # a lost part left lost
     recover_cost: float = 3.0  # a lost part taking a region
     side_cost: float = 4.0  # ... on the wrong side of its twin (or of the body axis)
+    hand_side_cost: float = 2.0  # tracked hands taking regions in crossed order
+    hand_side_rate: float = 1.0  # ... plus this per frame both were hidden in a merge
+    hand_side_max: float = 10.0
     hot_spot_bonus: float = 1.5  # ... near one of the contour's hot spots
     head_top_cost: float = 8.0  # the head recovered far below the silhouette's top
-    extra_cost: float = 8.0  # a sizeable region explained by no part
+    extra_cost: float = 12.0  # a sizeable region explained by no part
     merge_cost: float = 3.0  # per extra part in one region
+    overlap_cost: float = 12.0  # a merge whose area says one part hides the other entirely
+    coast_merge_cost: float = 8.0  # a part unseen last frame joining a merge
     area_sigma: float = 0.5  # log area ratio at one unit of cost
     area_cap: float = 8.0
     area_rate: float = 0.15  # EMA rate of the typical area
@@ -136,6 +146,9 @@ class Labeller:
         self.vel = [[0.0, 0.0] for _ in range(N_PARTS)]
         self.alive = [False] * N_PARTS
         self.miss = [0] * N_PARTS
+        self.merged_frames = [0] * N_PARTS  # consecutive frames spent inside a merge
+        self.front = [1.0] * N_PARTS  # how visible the part was lately (share / expected)
+        self.extent = [None] * N_PARTS  # typical half width, half height of its region (px)
         self.area = [0.0] * N_PARTS
         self.facing = 1.0  # +1: the performer faces the cameras (own left on image right)
         self.last_index: int | None = None
@@ -157,8 +170,8 @@ class Labeller:
         pred = [[x + vx * dt, y + vy * dt] for (x, y), (vx, vy) in zip(self.pos, self.vel,
                                                                      strict=True)]
         base = max(cfg.min_sigma, cfg.sigma * h_sil)
-        sigma = [base * (1 + self.miss[p]) + cfg.speed_sigma * dt * math.hypot(*self.vel[p])
-                 for p in range(N_PARTS)]
+        sigma = [base * (1 + self.miss[p] + cfg.merged_sigma * self.merged_frames[p])
+                 + cfg.speed_sigma * dt * math.hypot(*self.vel[p]) for p in range(N_PARTS)]
         group_id = 0
         for code, parts in GROUPS:
             regions = seg.regions.get(code)
@@ -211,6 +224,12 @@ class Labeller:
                 return None
             assign.append(best)
             hosted.setdefault(best, []).append(p)
+        if (L_HAND in parts and self.merged_frames[L_HAND] and self.merged_frames[R_HAND]
+                and assign[parts.index(L_HAND)] >= 0 and assign[parts.index(R_HAND)] >= 0
+                and assign[parts.index(L_HAND)] != assign[parts.index(R_HAND)]):
+            dx = cents[assign[parts.index(L_HAND)]][0] - cents[assign[parts.index(R_HAND)]][0]
+            if dx * self.facing < 0:  # hands out of a merge in crossed order: weigh it
+                return None
         smallest = min(expected[p] for p in parts)
         for j, area in enumerate(areas):
             ps = hosted.get(j)
@@ -226,9 +245,9 @@ class Labeller:
                 if ((cx - px) ** 2 + (cy - py) ** 2 > gate2 * sigma[p] ** 2
                         or not 0.5 < ratio < 2.0):
                     return None
-            else:
-                ex = [expected[p] for p in ps]
-                if not 0.6 * max(ex) < area < 1.2 * sum(ex):
+            else:  # a merge that shows every part (a full overlap is for _enumerate)
+                ex = sorted(expected[p] for p in ps)
+                if not ex[-1] + 0.4 * ex[0] < area < 1.2 * sum(ex):
                     return None
         return assign
 
@@ -251,6 +270,9 @@ class Labeller:
         qy = np.minimum(np.maximum(p_hat[:, None, 1], bbox[None, :, 1]), bbox[None, :, 3])
         e2 = ((qx - p_hat[:, None, 0]) ** 2 + (qy - p_hat[:, None, 1]) ** 2) * inv
         miss = np.where(alive, cfg.miss_cost, cfg.lost_miss_cost)
+        # A part already unseen (hidden by something) does not slip into another's region
+        # without evidence: its prediction is vague, so it would fit any region.
+        e2 = e2 + cfg.coast_merge_cost * np.array([self.miss[p] > 0 for p in parts_l])[:, None]
         if not alive.all():
             prior = self._recovery_prior(parts_l, cent, bbox, pred, seg, hot_spots, h_sil)
             d2 = np.where(alive[:, None], d2, prior)
@@ -271,11 +293,29 @@ class Labeller:
         lrm = np.where(a > hi, np.log(a / np.maximum(hi, 1e-9)),
                        np.where(a < lo, np.log(np.maximum(lo, 1e-9) / a), 0.0))
         area1 = np.minimum(cfg.area_cap, (lr1 / cfg.area_sigma) ** 2)
+        # The smaller the merged region, the more its parts must overlap: a full overlap
+        # (one hidden behind the other) is a strong claim, a coasting part explains it too.
+        overlap = np.clip((total - a) / np.maximum(total - biggest, 1e-9), 0.0, 1.0)
+        overlap = np.clip((overlap - 0.7) / 0.3, 0.0, 1.0)  # only nearly full overlaps
         aream = (np.minimum(cfg.area_cap, (lrm / cfg.area_sigma) ** 2)
-                 + cfg.merge_cost * (count - 1))
+                 + cfg.merge_cost * (count - 1) + cfg.overlap_cost * overlap)
         extra = cfg.extra_cost * np.minimum(1.0, a_reg / (0.5 * exp_a.min()))
         area_cost = np.where(count == 0, extra[None, :], np.where(count == 1, area1, aream))
-        best = combos[int(np.argmin(pos_cost + area_cost.sum(1)))]
+        cost = pos_cost + area_cost.sum(1)
+        if L_HAND in parts_l and R_HAND in parts_l and cfg.hand_side_cost:
+            # Hands usually stay on their own side (the performer's left hand on the image's
+            # right while facing the cameras): a weak prior for ambiguous separations.
+            il, ir = parts_l.index(L_HAND), parts_l.index(R_HAND)
+            jl, jr = combos[:, il], combos[:, ir]
+            both = (jl < R) & (jr < R) & (jl != jr)
+            xs = np.append(cent[:, 0], 0.0)
+            crossed = both & ((xs[jl] - xs[jr]) * self.facing < 0)
+            # The longer the hands were lost in a merge, the less their tracks say, and the
+            # more this prior counts.
+            unseen = min(self.merged_frames[L_HAND], self.merged_frames[R_HAND])
+            weight = min(cfg.hand_side_max, cfg.hand_side_cost + cfg.hand_side_rate * unseen)
+            cost = cost + weight * crossed
+        best = combos[int(np.argmin(cost))]
         return [int(j) if j < R else -1 for j in best]
 
     def _recovery_prior(self, parts, cent, bbox, pred, seg, hot_spots, h_sil) -> np.ndarray:
@@ -337,6 +377,13 @@ class Labeller:
                 self.pos[p] = [cx, cy]
                 self.alive[p] = True
                 self.miss[p] = 0
+                self.merged_frames[p] = 0
+                self.front[p] = 1.0
+                bx0, by0, bx1, by1 = boxes[j]
+                hw, hh = 0.5 * (bx1 - bx0 + 1), 0.5 * (by1 - by0 + 1)
+                e = self.extent[p]
+                self.extent[p] = ((hw, hh) if e is None else
+                                  (e[0] + 0.2 * (hw - e[0]), e[1] + 0.2 * (hh - e[1])))
                 lr = math.log(max(area, 1e-6) / max(expected[p], 1e-6)) / cfg.area_sigma
                 res.set(p, cx, cy, area, boxes[j], TRACKED,
                         min(1.0, max(0.5, math.exp(-0.5 * lr * lr))), -1)
@@ -351,7 +398,7 @@ class Labeller:
     def _apply_merge(self, regions, rj, ps, box, pred, sigma, expected, dt, res,
                      group_id) -> None:
         cfg = self.config
-        est, share, resolved = self._split(regions, rj, ps, pred, sigma, expected)
+        est, share, resolved, lobes = self._split(regions, rj, ps, pred, sigma, expected)
         x0, y0, x1, y1 = box
         for k, p in enumerate(ps):
             ex, ey = est[k]
@@ -362,59 +409,99 @@ class Labeller:
             elif resolved[k]:  # its own lobe: a (weaker) measurement
                 px, py = pred[p]
                 ix, iy = ex - px, ey - py
-                self.pos[p] = [px + cfg.merged_gain * ix, py + cfg.merged_gain * iy]
+                gain = cfg.head_merged_gain if p == HEAD else cfg.merged_gain
+                self.pos[p] = [px + gain * ix, py + gain * iy]
                 v = self.vel[p]
-                gv = cfg.merged_velocity_gain / dt
-                self.vel[p] = [v[0] + gv * ix, v[1] + gv * iy]
-            else:  # hidden in the merge: keep moving as predicted, inside the region
-                px, py = pred[p]
+                gv = (0.0 if p == HEAD else cfg.merged_velocity_gain) / dt
+                damp = cfg.velocity_damping if p == HEAD else 1.0
+                self.vel[p] = [damp * v[0] + gv * ix, damp * v[1] + gv * iy]
+            else:  # hidden in the merge: keep moving, slowing down, inside the region
+                v = self.vel[p]
+                d = (cfg.merged_damping if p < L_FOOT else cfg.feet_merged_damping) ** dt
+                px, py = self.pos[p][0] + d * v[0] * dt, self.pos[p][1] + d * v[1] * dt
                 qx, qy = min(max(px, x0), x1), min(max(py, y0), y1)
-                v = self.vel[p]
-                self.vel[p] = [v[0] if qx == px else 0.0, v[1] if qy == py else 0.0]
+                self.vel[p] = [d * v[0] if qx == px else 0.0, d * v[1] if qy == py else 0.0]
                 self.pos[p] = [qx, qy]
             self.alive[p] = True
             self.miss[p] = 0
+            self.merged_frames[p] = 0 if resolved[k] else self.merged_frames[p] + 1
+            if lobes:  # how much of each part the region shows (not a guess of the front)
+                frac = min(1.2, share[k] / max(expected[p], 1.0))
+                self.front[p] += 0.5 * (frac - self.front[p])
             x, y = self.pos[p]
             r = math.sqrt(max(expected[p], 1.0) / math.pi)
             res.set(p, x, y, float(share[k]), (x - r, y - r, x + r, y + r), PREDICTED,
                     0.5 if resolved[k] else 0.3, group_id)
 
     def _split(self, regions: ClassRegions, rj: int, ps: list[int], pred, sigma, expected):
-        """Size-aware hard EM of a merged region's pixels into its parts' lobes.
+        """Locate the parts of a merged region: estimates, area shares, resolved, lobes.
 
-        Returns estimates (K, 2), area shares (K,) and whether each part has a lobe of its
-        own (``resolved``: farther than the larger radius from every other estimate, and
-        the region larger than the others' expected areas by 40% of its own). Twins (the
-        two hands, the two feet) are the same size, so which lobe is whose is decided by
-        the predictions (the assignment closest to them).
+        When the region is hardly larger than its largest part, one part hides the others
+        (a hand behind the other, a foot behind the other): the part in front is the one
+        whose prediction and size best explain the region (and that was visible lately);
+        it takes the region's centroid, the hidden ones are unresolved (they keep moving as
+        predicted).
+        Otherwise a size-aware hard EM splits the region's pixels into the parts' lobes,
+        started from the predictions; a lobe is resolved when it is farther than the larger
+        radius from every other and holds at least 40% of its part's expected area. Twins
+        (the two hands, the two feet) are the same size, so which lobe is whose is decided
+        by the predictions (the assignment closest to them).
         """
         cfg = self.config
+        area = regions.areas[rj]
+        c = regions.centroids[rj]
+        a = np.maximum([expected[p] for p in ps], 1.0)
+        order = np.argsort(-a)
+        if area < a[order[0]] + 0.4 * a[order[1:]].min():
+            mu = np.array([pred[p] if self.alive[p] else c for p in ps], float)
+
+            def unlikely(k: int) -> float:  # the region is part k alone
+                d2 = ((mu[k] - c) ** 2).sum() / sigma[ps[k]] ** 2
+                return (d2 + (math.log(area / a[k]) / cfg.area_sigma) ** 2
+                        - cfg.front_weight * self.front[ps[k]])
+
+            front = min(range(len(ps)), key=unlikely)
+            mu[front] = c
+            share = np.zeros(len(ps))
+            share[front] = area
+            resolved = [k == front for k in range(len(ps))]
+            return mu.tolist(), share, resolved, False
         pts = regions.pixels(rj)
         if len(pts) > cfg.em_max_points:
             pts = pts[:: int(math.ceil(len(pts) / cfg.em_max_points))]
+        unit = area / max(len(pts), 1)
         x0, y0, x1, y1 = regions.bboxes[rj]
-        c = regions.centroids[rj]
         p_hat = np.array([pred[p] if self.alive[p] else c for p in ps], float)
         mu = np.stack([np.clip(p_hat[:, 0], x0, x1), np.clip(p_hat[:, 1], y0, y1)], 1)
-        a = np.maximum([expected[p] for p in ps], 1.0)
+        # With the head in the merge, the pixels inside its expected footprint (its usual
+        # ellipse around its prediction) are the head's: a hand's lobe there says nothing.
+        head_k = ps.index(HEAD) if HEAD in ps else -1
+        free = np.ones(len(pts), bool)
+        if head_k >= 0 and self.extent[HEAD] is not None and self.alive[HEAD]:
+            ex, ey = self.extent[HEAD]
+            d = (pts - p_hat[head_k]) / (ex, ey)
+            free = (d * d).sum(1) > 1.0
         var = a / (4.0 * np.pi)
         bias = np.log(var) - np.log(a / a.sum())
         lab = np.zeros(len(pts), np.intp)
+        cost_bias = bias.copy()
+        if head_k >= 0 and not free.all():
+            cost_bias[head_k] = np.inf  # outside the footprint: the hands' pixels
         for _ in range(cfg.em_iterations):
             d2 = ((pts[:, None, :] - mu[None]) ** 2).sum(2)
-            lab = np.argmin(d2 / (2.0 * var) + bias, axis=1)
+            lab = np.argmin(d2 / (2.0 * var) + cost_bias, axis=1)
+            if head_k >= 0 and not free.all():
+                lab[~free] = head_k
             for k in range(len(ps)):
                 sel = lab == k
                 if sel.any():
                     mu[k] = pts[sel].mean(0)
-        unit = regions.areas[rj] / max(len(pts), 1)
         share = np.bincount(lab, minlength=len(ps)) * unit
         radius = np.sqrt(a / np.pi)
         sep = np.linalg.norm(mu[:, None] - mu[None], axis=2)
         np.fill_diagonal(sep, np.inf)
-        shows = regions.areas[rj] - (a.sum() - a) > 0.4 * a
         resolved = ((sep > np.maximum(radius[:, None], radius[None, :])).all(1)
-                    & shows).tolist()
+                    & (share >= 0.4 * a)).tolist()
         for p in (L_HAND, L_FOOT):
             if p in ps and TWIN[p] in ps:
                 i, j = ps.index(p), ps.index(TWIN[p])
@@ -427,7 +514,7 @@ class Labeller:
                     if swap < keep:
                         mu[[i, j]] = mu[[j, i]]
                         share[[i, j]] = share[[j, i]]
-        return mu.tolist(), share, resolved
+        return mu.tolist(), share, resolved, True
 
     def _coast(self, parts, dt, res) -> None:
         """Parts without a region: predicted for a while, then lost."""

@@ -282,12 +282,18 @@ class Segmenter:
         else:
             # Sizeable components beside the main one belong to the performer too (a hand
             # whose forearm matched the background); specks are noise (topological filter).
-            pad = 0.2 * bh
+            # Grown twice from the main one's box, so a piece beside a kept piece is kept.
             st = stats[1:]
-            keep = np.flatnonzero((areas >= max(2, 0.004 * amain))
-                                  & (st[:, 0] + st[:, 2] > x - pad) & (st[:, 0] < x + bw + pad)
-                                  & (st[:, 1] + st[:, 3] > y - pad)
-                                  & (st[:, 1] < y + bh + pad)) + 1
+            big = areas >= max(2, 0.004 * amain)
+            bx0, by0, bx1, by1 = x, y, x + bw, y + bh
+            for _ in range(2):
+                pad = 0.2 * (by1 - by0)
+                near = (big & (st[:, 0] + st[:, 2] > bx0 - pad) & (st[:, 0] < bx1 + pad)
+                        & (st[:, 1] + st[:, 3] > by0 - pad) & (st[:, 1] < by1 + pad))
+                ks = st[near]
+                bx0, by0 = int(ks[:, 0].min()), int(ks[:, 1].min())
+                bx1, by1 = int((ks[:, 0] + ks[:, 2]).max()), int((ks[:, 1] + ks[:, 3]).max())
+            keep = np.flatnonzero(near) + 1
             if len(keep) == 1:
                 sil = (lab == main).view(np.uint8)
                 box = (x, y, x + bw, y + bh)
