@@ -87,9 +87,9 @@ class PartFilter:
                full: np.ndarray | None = None) -> None:
         """Fuse position measurements z (5, 3) with std ``sigma`` (5,) m where ``mask``.
 
-        ``full`` marks the measurements that fix all three coordinates (a stereo pair); the
-        others (one view's ray) leave the velocity along the ray unobserved, so it is damped
-        as in a gap."""
+        ``full`` marks the measurements that fix all three coordinates (a stereo pair);
+        after ``decay_after`` seconds of only the others (one view's ray) the velocity is
+        damped as in a gap."""
         if not mask.any():
             return
         r2 = sigma * sigma

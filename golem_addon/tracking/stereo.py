@@ -339,7 +339,7 @@ class StereoSolver:
         """Per group: the labelling to adopt now (index into CANDIDATES) and whether it is
         a relabelling by the second recovery system (the 3D tracks must then follow)."""
         cfg = self.config
-        score, _, _, plaus = self.scores(X, res, head)
+        score, rs, _, plaus = self.scores(X, res, head)
         # Sequential evidence (CUSUM) for each alternative: one frame with an overwhelming
         # advantage, or a steady advantage over a few frames, adopts it.
         acc = np.maximum(0.0, self._evidence + (score[:, :1] - score) - cfg.evidence_drift)
@@ -357,19 +357,23 @@ class StereoSolver:
                 self._persist[gi] = [0, 0]
                 out[gi] = (int(best[gi]), False)
                 continue
-            # Second system: the current labelling is implausible, another one plausible with
-            # acceptable residuals, for persist_frames frames in a row.
+            # Second system: the current labelling is implausible, another one plausible, for
+            # persist_frames frames in a row. The 3D tracks are assumed to have followed the
+            # wrong labels, so continuity has no say: exchanging the labels in both views
+            # keeps the same points and is preferred; swapping one view (other points) needs
+            # residuals at least as good as the current pairs'.
             if plaus[gi, 0] <= cfg.implausible:
                 self._persist[gi] = [0, 0]
                 continue
             rr = res[_CAND_ROWS[gi]]  # (4, 2)
             good = (rr <= self._max_res).all(axis=1) & (plaus[gi] < cfg.plausible)
+            good[1:3] &= rs[gi, 1:3] <= rs[gi, 0] + 1.0
             good[0] = False
             if not good.any():
                 self._persist[gi] = [0, 0]
                 continue
-            cand = np.flatnonzero(good)
-            alt = int(cand[np.argmin(plaus[gi, cand] + score[gi, cand])])
+            alt = 3 if good[3] else int(1 + np.argmin(plaus[gi, 1:3] + rs[gi, 1:3]
+                                                      + np.where(good[1:3], 0.0, np.inf)))
             prev, count = self._persist[gi]
             count = count + 1 if prev == alt else 1
             if count >= cfg.persist_frames:

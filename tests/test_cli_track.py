@@ -1,0 +1,157 @@
+"""``golem calibrate`` and ``golem track`` on a short studio take, run through ``main``:
+real videos written and read back, the pipeline with the real 2D tracker, positions.csv
+checked against the studio's truth, and every bad-input refusal with its message."""
+
+import json
+
+import numpy as np
+import pytest
+
+from golem_addon.cli import main
+from golem_addon.cli.track import POSITIONS_HEADER, read_positions
+from golem_addon.studio import StudioConfig, render_take, write_take
+from golem_addon.tracking.calibration import load_calibration
+from golem_addon.tracking.types import PARTS, PartState
+
+
+@pytest.fixture(scope="module")
+def take(tmp_path_factory):
+    d = tmp_path_factory.mktemp("take")
+    tk = render_take("wave", 1.5, StudioConfig())
+    paths = write_take(tk, d)
+    return tk, paths, d
+
+
+@pytest.fixture(scope="module")
+def calib_file(take):
+    _, paths, d = take
+    out = d / "calib.json"
+    assert main(["calibrate", "points", str(paths["calib_points"]), "-o", str(out)]) == 0
+    return out
+
+
+def _track(take, calib_file, out, *extra):
+    _, paths, _ = take
+    return main(["track", str(paths["left"]), str(paths["right"]), "--calib", str(calib_file),
+                 "-o", str(out), *extra])
+
+
+def test_calibrate_points_writes_a_valid_file(take, calib_file, capsys):
+    calib = load_calibration(calib_file, sizes=((640, 480), (640, 480)))
+    assert calib.model == "projective" and max(calib.rms) < 1e-3
+    assert calib.method["source"] == "points" and calib.method["n_points"] == 18
+    _, paths, d = take
+    aff = d / "aff.json"
+    assert main(["calibrate", "points", str(paths["calib_points"]), "-o", str(aff),
+                 "--model", "affine"]) == 0
+    err = capsys.readouterr().err
+    assert "warning: left camera: reprojection RMS is" in err  # the affine model, globally
+    assert load_calibration(aff).model == "affine"
+
+
+def test_track_writes_positions_that_match_the_truth(take, calib_file, tmp_path, capsys):
+    tk, _, _ = take
+    assert _track(take, calib_file, tmp_path, "--background", "0:20", "--reference",
+                  "20:50") == 0
+    out = capsys.readouterr()
+    assert "tracked" in out.out and "pairs/s" in out.out
+    csv = tmp_path / "positions.csv"
+    assert csv.read_text().splitlines()[0] == ",".join(POSITIONS_HEADER)
+    frames, pos, states = read_positions(csv)
+    assert frames.tolist() == list(range(50, len(tk)))  # every frame after the reference
+    rows = csv.read_text().splitlines()[1:6]
+    assert [r.split(",")[1] for r in rows] == list(PARTS)
+    m0 = tk.ranges["motion"][0]
+    keep = frames >= m0
+    err = np.linalg.norm(pos[keep] - tk.truth.parts[frames[keep]], axis=-1)
+    # the floors of bench_stereo's end-to-end table on this take (about 0.5 cm), loosened
+    assert np.nanmedian(err) < 0.02
+    assert np.nanpercentile(err, 95) < 0.08
+    assert (states[keep] == PartState.LOST).mean() < 0.02
+    lost = states == PartState.LOST
+    assert np.isnan(pos[lost]).all() and np.isfinite(pos[~lost]).all()
+
+
+def test_track_finds_the_ranges_itself(take, calib_file, tmp_path, capsys):
+    assert _track(take, calib_file, tmp_path, "--stop", "70") == 0
+    msg = capsys.readouterr().out
+    assert "after background 0:20 and reference 2" in msg  # found where the take has them
+    frames, pos, _ = read_positions(tmp_path / "positions.csv")
+    ref_end = int(msg.split("reference ")[1].split(":")[1].split(";")[0].split(")")[0])
+    assert frames[0] == ref_end and 40 <= ref_end <= 55 and frames[-1] == 69
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--background", "10:5", "--reference", "20:50"], "frame range 10:5 is not valid"),
+    (["--background", "0:20", "--reference", "20:999"], "frame range 20:999 is not valid"),
+    (["--background", "0:30", "--reference", "20:50"], "ranges overlap"),
+    (["--background", "0-20", "--reference", "20:50"], "cannot read the frame range"),
+])
+def test_track_refuses_bad_ranges(take, calib_file, tmp_path, capsys, extra, message):
+    assert _track(take, calib_file, tmp_path, *extra) != 0
+    err = capsys.readouterr().err
+    assert err.startswith("golem track: error:") and message in err and "Fix:" in err
+
+
+def test_track_refuses_a_calibration_of_another_size(take, tmp_path, capsys):
+    _, paths, _ = take
+    d = json.loads(paths["calib_points"].read_text())
+    for p in d["points"]:
+        p["left"] = [v / 2 for v in p["left"]]
+        p["right"] = [v / 2 for v in p["right"]]
+    small = tmp_path / "points320.json"
+    small.write_text(json.dumps(d))
+    calib = tmp_path / "c320.json"
+    assert main(["calibrate", "points", str(small), "-o", str(calib), "--size", "320x240"]) == 0
+    assert _track(take, calib, tmp_path / "o") != 0
+    err = capsys.readouterr().err
+    assert ("left camera: the video is 640x480 but the calibration was made at 320x240" in
+            err)
+
+
+def test_track_refuses_unreadable_inputs(take, calib_file, tmp_path, capsys):
+    _, paths, _ = take
+    assert main(["track", str(tmp_path / "nope.avi"), str(paths["right"]), "--calib",
+                 str(calib_file), "-o", str(tmp_path)]) != 0
+    assert "error:" in capsys.readouterr().err
+    bad = tmp_path / "bad.json"
+    bad.write_text("{}")
+    assert _track(take, bad, tmp_path) != 0
+    assert "not a Golem calibration file" in capsys.readouterr().err
+    assert _track(take, tmp_path / "missing.json", tmp_path) != 0
+    assert "calibration file" in capsys.readouterr().err
+
+
+def test_calibrate_points_refusals(take, tmp_path, capsys):
+    _, paths, _ = take
+    d = json.loads(paths["calib_points"].read_text())
+    d["points"] = d["points"][:5]
+    few = tmp_path / "few.json"
+    few.write_text(json.dumps(d))
+    assert main(["calibrate", "points", str(few), "-o", str(tmp_path / "c.json"),
+                 "--size", "640x480"]) != 0
+    assert "projective model needs at least 6" in capsys.readouterr().err
+    lone = tmp_path / "lone" / "p.json"
+    lone.parent.mkdir()
+    lone.write_text(paths["calib_points"].read_text())
+    assert main(["calibrate", "points", str(lone), "-o", str(tmp_path / "c.json")]) != 0
+    assert "image size of the cameras is unknown" in capsys.readouterr().err
+
+
+def test_calibrate_board_from_studio_videos(tmp_path, capsys):
+    assert main(["studio", "board", "-o", str(tmp_path), "--views", "10"]) == 0
+    out = tmp_path / "calib.json"
+    assert main(["calibrate", "board", str(tmp_path / "left.avi"), str(tmp_path / "right.avi"),
+                 "--board", "9x6", "--square", "0.12", "-o", str(out)]) == 0
+    assert "board found in 10 left and 10 right views" in capsys.readouterr().out
+    calib = load_calibration(out)
+    cams = json.loads((tmp_path / "cameras.json").read_text())
+    for side, cam in zip(("left", "right"), calib.cameras, strict=True):
+        want = np.asarray(cams[side]["K"])
+        assert abs(cam.K[0, 0] / want[0, 0] - 1) < 0.03
+        c = -np.asarray(cams[side]["R"]).T @ np.asarray(cams[side]["t"])
+        assert np.linalg.norm(cam.centre - c) < 0.1
+    assert calib.method["floor_frame"] == 0 and calib.method["source"] == "board"
+    assert main(["calibrate", "board", str(tmp_path / "left.avi"), str(tmp_path / "right.avi"),
+                 "--square", "0.12", "--floor-frame", "99", "-o", str(out)]) != 0
+    assert "--floor-frame 99 is beyond the 10 frames" in capsys.readouterr().err

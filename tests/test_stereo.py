@@ -1,0 +1,237 @@
+"""Symbolic stereo on observations derived from exact studio truth, with the 2D tracker's
+errors injected on purpose (bench/stereo_views.py): triangulation by label, one-view and
+lost parts, merges, the stereo-level label check, the second recovery system, the filter."""
+
+import numpy as np
+import pytest
+
+from bench.stereo_views import ErrorModel, label_errors, make_trackers
+from golem_addon.body.skeleton import part_centres
+from golem_addon.studio import StudioConfig, studio_cameras
+from golem_addon.studio.calib import calibration_points
+from golem_addon.studio.mocap import resolve_motion
+from golem_addon.tracking.calibration import calibrate_points
+from golem_addon.tracking.filter3d import BodyModel, PartFilter
+from golem_addon.tracking.stereo import StereoSolver
+from golem_addon.tracking.types import FEET, HANDS, L_HAND, PartState, ViewObservation
+
+TRACKED, PREDICTED, LOST = PartState.TRACKED, PartState.PREDICTED, PartState.LOST
+
+
+@pytest.fixture(scope="module")
+def cams():
+    return studio_cameras(StudioConfig())
+
+
+@pytest.fixture(scope="module")
+def calib(cams):
+    X = calibration_points()
+    return calibrate_points(X, cams[0].project(X), cams[1].project(X),
+                            (cams[0].size, cams[1].size))
+
+
+_TRUTH = {}
+
+
+def truth(motion, seconds=4.0):
+    if motion not in _TRUTH:
+        pm = resolve_motion(motion, StudioConfig(), seconds)
+        _TRUTH[motion] = part_centres(pm.motion, pm.height), pm.height
+    return _TRUTH[motion]
+
+
+def run(calib, cams, motion, errors, *, feedback=True, solver=None, frames=None, edit=None):
+    """Solve a motion through synthetic trackers; returns (positions, states, results)."""
+    parts, height = truth(motion)
+    n = len(parts) if frames is None else frames
+    trk = make_trackers(cams, parts[:n], 30.0, errors)
+    solver = solver or StereoSolver(calib, height=height, own_labels=not feedback)
+    pos, st, results = np.full((n, 5, 3), np.nan), np.zeros((n, 5), np.int8), []
+    for i in range(n):
+        obs = [trk[0].track(i), trk[1].track(i)]
+        if edit is not None:
+            edit(i, obs)
+        r = solver.solve(*obs)
+        if feedback:
+            for side, a, b in r.swaps:
+                trk[side].swap_labels(a, b)
+        pos[i], st[i] = r.body.positions, r.body.states
+        results.append(r)
+    return pos, st, results, trk
+
+
+def test_clean_views_give_tracked_parts_within_noise(calib, cams):
+    pos, st, res, _ = run(calib, cams, "wave", ErrorModel(noise_px=0.5))
+    parts, _ = truth("wave")
+    assert (st == TRACKED).all()
+    err = np.linalg.norm(pos - parts, axis=-1)
+    assert np.median(err) < 0.01 and err.max() < 0.05
+    resid = np.array([r.body.residuals for r in res])
+    assert 0.1 < np.median(resid) < 1.0  # 0.5 px noise per coordinate
+    assert all(r.swaps == () and r.relabelled == () for r in res)
+    b = res[10].body
+    assert b.positions.shape == (5, 3) and b.states.dtype == np.int8 and b.index == 10
+    assert b.timestamp == pytest.approx(10 / 30.0)
+
+
+def test_raw_mode_reports_the_triangulation(calib, cams):
+    from golem_addon.tracking.stereo import StereoConfig
+
+    solver = StereoSolver(calib, StereoConfig(smooth=False))
+    pos, st, res, _ = run(calib, cams, "side_steps", ErrorModel(noise_px=0.0), solver=solver,
+                          frames=40)
+    parts, _ = truth("side_steps")
+    assert np.abs(pos - parts[:40]).max() < 1e-6  # exact pixels, exact cameras: exact 3D
+    assert np.allclose([r.raw for r in res], pos)
+
+
+def test_part_seen_in_one_view_is_predicted_not_triangulated(calib, cams):
+    """l_hand lost in the left view for 10 frames; its stale centroid there is garbage."""
+    def garbage(i, obs):
+        if 50 <= i < 60:
+            obs[0].centroids[L_HAND] = (5.0, 5.0)  # a stale, wrong centroid ...
+            obs[0].states[L_HAND] = LOST  # ... that the tracker itself marks lost
+    pos, st, res, _ = run(calib, cams, "wave", ErrorModel(noise_px=0.5), frames=80,
+                          edit=garbage)
+    parts, _ = truth("wave")
+    assert (st[50:60, L_HAND] == PREDICTED).all()
+    assert np.isnan([r.body.residuals[L_HAND] for r in res[50:60]]).all()
+    err = np.linalg.norm(pos[50:60, L_HAND] - parts[50:60, L_HAND], axis=-1)
+    assert err.max() < 0.06  # kept on the right view's ray, near its prediction
+    assert (st[61:, L_HAND] == TRACKED).all()
+    assert max(r.confidence[L_HAND] for r in res[50:60]) < min(r.confidence[L_HAND]
+                                                                 for r in res[30:50])
+
+
+def test_long_gap_makes_a_part_lost_then_it_comes_back(calib, cams):
+    drops = [(40, 0, L_HAND, 30), (40, 1, L_HAND, 30)]  # gone from both views for 1 s
+    pos, st, _, _ = run(calib, cams, "side_steps", ErrorModel(noise_px=0.5, drops=drops),
+                        frames=100)
+    parts, _ = truth("side_steps")
+    gap = st[40:70, L_HAND]
+    assert (gap[:10] == PREDICTED).all() and (gap[-10:] == LOST).all()
+    assert np.isnan(pos[60:70, L_HAND]).all()
+    assert (st[70:, L_HAND] == TRACKED).all()
+    assert np.linalg.norm(pos[75:, L_HAND] - parts[75:100, L_HAND], axis=-1).max() < 0.03
+
+
+def test_merged_regions_are_predicted_with_lower_confidence(calib, cams):
+    pos, st, res, _ = run(calib, cams, "hand_face", ErrorModel(noise_px=0.5, merge=True))
+    parts, _ = truth("hand_face")
+    conf = np.array([r.confidence for r in res])
+    pred = st == PREDICTED
+    assert pred.any() and (st != LOST).all()
+    assert conf[pred].max() <= 0.5 < conf[st == TRACKED].min()
+    assert np.median(np.linalg.norm(pos - parts, axis=-1)) < 0.015
+
+
+def _swap_events(motion, cams, side, group, at):
+    return ErrorModel(noise_px=0.5, swaps=[(at, side, group)])
+
+
+@pytest.mark.parametrize("side", [0, 1])
+def test_one_view_swap_of_the_hands_is_undone_at_once(calib, cams, side):
+    """Waving: the hands are at different heights, so the swapped pairs' residual is huge."""
+    pos, _, res, trk = run(calib, cams, "wave", _swap_events("wave", cams, side, "hands", 60))
+    parts, _ = truth("wave")
+    fixed = [i for i, r in enumerate(res) if r.swaps]
+    assert fixed == [60] and res[60].swaps == ((side, *HANDS),)
+    assert res[60].relabelled == ()
+    assert not label_errors(pos, parts).any()
+    assert (trk[side].perm == np.arange(5)).all()  # the tracker was told
+
+
+def test_one_view_swap_of_the_feet_is_undone(calib, cams):
+    pos, _, res, _ = run(calib, cams, "walk_depth", _swap_events("walk_depth", cams, 0,
+                                                                   "feet", 80))
+    parts, _ = truth("walk_depth")
+    assert any(r.swaps == ((0, *FEET),) for r in res[80:86])
+    assert label_errors(pos, parts).sum() <= 3
+
+
+@pytest.mark.parametrize("motion, group", [("side_steps", "feet"), ("wave", "hands")])
+def test_consistent_swap_in_both_views_is_undone(calib, cams, motion, group):
+    """Both trackers start with the pair exchanged: the 3D is self-consistent (residuals and,
+    once the tracks follow it, continuity cannot tell), but a left foot on the right, or
+    the hands hanging on the wrong sides, is implausible: the labels are exchanged in both
+    trackers, at once when the implausibility is gross, else by the second system."""
+    err = ErrorModel(noise_px=0.5, swaps=[(0, 0, group), (0, 1, group)])
+    pos, _, res, trk = run(calib, cams, motion, err, frames=60)
+    parts, _ = truth(motion)
+    bad = label_errors(pos, parts[:60])
+    fixed = [i for i, r in enumerate(res) if r.swaps]
+    pair = HANDS if group == "hands" else FEET
+    assert len(fixed) == 1 and fixed[0] <= 12
+    assert set(res[fixed[0]].swaps) == {(0, *pair), (1, *pair)}
+    assert not bad[fixed[0]:].any() and bad[:fixed[0]].all()
+    assert all((t.perm == np.arange(5)).all() for t in trk)
+
+
+def test_second_system_relabels_after_persisting_implausibility(calib, cams):
+    """Feet exchanged in both views from the start: only mildly implausible per frame (17 cm
+    the wrong way round), so it takes the second system's persistence to relabel."""
+    err = ErrorModel(noise_px=0.5, swaps=[(0, 0, "feet"), (0, 1, "feet")])
+    _, _, res, _ = run(calib, cams, "side_steps", err, frames=30)
+    relabel = [i for i, r in enumerate(res) if r.relabelled]
+    assert relabel == [4] and res[4].relabelled == ("feet",)  # persist_frames = 5
+
+
+def test_trackers_that_cannot_be_told_get_corrected_by_the_solver(calib, cams):
+    pos, _, res, trk = run(calib, cams, "wave", _swap_events("wave", cams, 1, "hands", 60),
+                           feedback=False)
+    parts, _ = truth("wave")
+    assert res[60].swaps == ((1, *HANDS),)
+    assert not label_errors(pos, parts).any()
+    assert not (trk[1].perm == np.arange(5)).all()  # the tracker itself stays wrong
+
+
+def test_affine_model_through_the_solver(cams):
+    """Calibrated over the performer's working volume, the paper's model stays within a few
+    centimetres for a performer standing in place (its error grows with the volume)."""
+    parts, height = truth("hands_cross")
+    lo, hi = np.nanmin(parts.reshape(-1, 3), 0) - 0.1, np.nanmax(parts.reshape(-1, 3), 0) + 0.1
+    g = np.stack(np.meshgrid(*[np.linspace(lo[k], hi[k], 3) for k in range(3)],
+                             indexing="ij"), -1).reshape(-1, 3)
+    affine = calibrate_points(g, cams[0].project(g), cams[1].project(g),
+                              (cams[0].size, cams[1].size), model="affine")
+    pos, st, _, _ = run(affine, cams, "hands_cross", ErrorModel(noise_px=0.5))
+    assert (st == TRACKED).mean() > 0.95  # residuals widened by the model's own RMS
+    assert np.median(np.linalg.norm(pos - parts, axis=-1)) < 0.06
+
+
+def test_filter_extrapolates_constant_velocity_and_expires():
+    f = PartFilter()
+    v = np.array([[1.0, 0.5, 0.0]] * 5)
+    for k in range(30):
+        f.predict(f.step_dt(k / 30))
+        f.update(v * k / 30, np.full(5, 0.001), np.ones(5, bool))
+    for k in range(30, 33):  # three frames with no measurement
+        f.predict(f.step_dt(k / 30))
+    assert np.abs(f.x - v * 32 / 30).max() < 0.002
+    assert not f.expire().any()
+    for k in range(33, 50):
+        f.predict(f.step_dt(k / 30))
+    assert f.expire().all() and np.isnan(f.x).all()
+
+
+def test_body_model_judges_reach_height_and_sides():
+    body = BodyModel(1.75)
+    head = np.array([0.0, 0.0, 1.64])
+    X = np.zeros((9, 3))
+    X[1:5] = [[0.2, 0, 0.8], [-0.2, 0, 0.8], [0.1, 0, 0.05], [-0.1, 0, 0.05]]  # standing
+    X[5:9] = X[[2, 1, 4, 3]]  # cross rows (same points, exchanged)
+    ok = body.cost_groups(head, X)
+    assert ok[0, 0] == 0 and ok[1, 0] == 0
+    assert ok[1, 3] > 4  # feet exchanged: a left foot on the right
+    X[1] = [1.5, 0, 1.4]  # a hand 1.5 m from the shoulders: beyond an arm's length
+    assert body.cost_groups(head, X)[0, 0] > 100
+    X[1] = [0.2, 0, 0.8]
+    X[3] = [0.1, 0, 1.2]  # a foot 15 cm above the hips (and their tolerance)
+    assert body.cost_groups(head, X)[1, 0] > 4  # the solver's "implausible" level
+
+
+def test_observation_with_nothing_found_loses_nothing_else(calib):
+    solver = StereoSolver(calib)
+    empty = ViewObservation(index=0, timestamp=0.0, size=(640, 480))
+    r = solver.solve(empty, empty)
+    assert (r.body.states == LOST).all() and np.isnan(r.body.positions).all()
