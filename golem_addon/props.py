@@ -170,11 +170,11 @@ class GolemSettings(bpy.types.PropertyGroup):
         name="Right", description="Right video of a recorded take", subtype="FILE_PATH")
     offline_background: StringProperty(
         name="Background Frames", description="Frames of the empty scene in the videos, "
-        "START:END (0-based, end exclusive); empty: use the learned background",
-        default="")
+        "START:END (0-based, end exclusive). Leave both ranges empty to use the learned "
+        "models (or, with none learned, to find the ranges automatically)", default="")
     offline_reference: StringProperty(
         name="Reference Frames", description="Frames of the reference pose in the videos, "
-        "START:END; empty: use the learned performer", default="")
+        "START:END (0-based, end exclusive); the take starts after them", default="")
     recording_status: StringProperty(
         name="Recording Status", description="What the last recording step did")
 

@@ -519,6 +519,15 @@ def test_process_videos_into_a_take(s, take, videos):
     s.offline_reference = "200:300"
     with pytest.raises(RuntimeError, match="not valid"):
         bpy.ops.golem.process_videos()
+    s.offline_background = ""
+    with pytest.raises(RuntimeError, match="only one of the two frame ranges"):
+        bpy.ops.golem.process_videos()
+    # No ranges: the models learned in the panel, every frame of the videos.
+    s.offline_reference = ""
+    s.take_name = "Offline, learned models"
+    assert bpy.ops.golem.process_videos() == {"FINISHED"}
+    action = bpy.data.actions[s.export_action]
+    assert action_frame_range(action, s.armature) == (1.0, float(take.n_frames))
 
 
 # --- rig, recover, export ------------------------------------------------------------------------

@@ -1,8 +1,9 @@
 """The per-frame pipeline the live worker runs, and the learned models it needs. Pure.
 
 frame pair -> ``Tracker2D`` per view (``ViewObservation``) -> ``StereoSolver``
-(``BodyPoints``) -> ``LiveBody`` (One-Euro smoothing + IK: ``Pose``); a few times per second
-also the tracker's overlay of both views for the preview.
+(``BodyPoints``) -> ``LiveBody`` (One-Euro smoothing + IK: ``Pose``): the straight line of
+``golem_addon.tracking.pipeline.Pipeline``, with ``LiveBody`` as its pose solver; a few
+times per second also the tracker's overlay of both views for the preview.
 
 ``StereoModels`` holds what the Background, Performer and Calibration steps learned (one
 background and one performer model per camera, the calibration, the performer's height)
@@ -62,41 +63,63 @@ def load_models(background: str, performer: str, calibration: str, height: float
     return StereoModels(backgrounds, performers, calib, float(height))
 
 
+class _Tracker:
+    """A ``Tracker2D`` whose ``debug`` layers (for the preview overlay) can be switched on
+    per frame; everything else (``swap_labels``, ``reset``, ``size``) is the tracker's."""
+
+    def __init__(self, tracker):
+        self.tracker = tracker
+        self.debug = False
+
+    def track(self, image, index: int = 0, timestamp: float = 0.0):
+        return self.tracker.track(image, index, timestamp, debug=self.debug)
+
+    def __getattr__(self, name):
+        return getattr(self.tracker, name)
+
+
 class FrameProcessor:
-    """``processor(pair, want_overlay) -> Processed``: one frame pair through the pipeline."""
+    """``processor(pair, want_overlay) -> Processed``: one frame pair through the pipeline
+    (``golem_addon.tracking.pipeline.Pipeline`` with ``LiveBody`` as its pose solver)."""
 
     def __init__(self, models: StereoModels, body: BodySettings | None = None):
-        from ..tracking.stereo import StereoSolver
-        from ..tracking.tracker2d import Tracker2D
+        from ..tracking.pipeline import Models, Pipeline, make_trackers
 
         self.models = models
-        self.trackers = [Tracker2D(bg, pf, side=side) for bg, pf, side in
-                         zip(models.backgrounds, models.performers, SIDES, strict=True)]
-        # The trackers cannot be told about a stereo-level relabelling: the solver keeps
-        # the label permutation itself.
-        self.stereo = StereoSolver(models.calibration, height=models.height, own_labels=True)
         self.body = LiveBody(body or BodySettings(height=models.height))
+        trackers = make_trackers(Models(models.backgrounds, models.performers))
+        self._switches = [_Tracker(t) for t in trackers]
+        self.pipeline = Pipeline(models.calibration, self._switches, height=models.height,
+                                 pose_solver=self.body)
+
+    @property
+    def trackers(self):
+        return [s.tracker for s in self._switches]
 
     def reset(self) -> None:
-        for t in self.trackers:
-            t.reset()
-        self.stereo.reset()
+        self.pipeline.reset()
         self.body.reset()
 
+    def process(self, pair: FramePair, debug: bool = False):
+        """The pipeline's ``FrameResult`` (views with debug layers when ``debug``)."""
+        for s in self._switches:
+            s.debug = debug
+        return self.pipeline.process(pair)
+
     def observe(self, pair: FramePair, debug: bool = False):
-        return [t.track(pair.view(k), pair.index, (pair.t_left, pair.t_right)[k], debug=debug)
-                for k, t in enumerate(self.trackers)]
+        """Only the 2D views of a pair (does not advance stereo or body state)."""
+        return [s.tracker.track(pair.view(k), pair.index, (pair.t_left, pair.t_right)[k],
+                                debug=debug) for k, s in enumerate(self._switches)]
 
     def points(self, pair: FramePair, debug: bool = False):
-        obs = self.observe(pair, debug)
-        return self.stereo.solve(*obs).body, obs
+        r = self.process(pair, debug)
+        return r.body, r.views
 
     def __call__(self, pair: FramePair, want_overlay: bool = False) -> Processed:
-        points, obs = self.points(pair, want_overlay)
-        pose = self.body(points)
+        r = self.process(pair, want_overlay)
         overlays = None
         if want_overlay:
             from ..tracking.overlay import draw_overlay
 
-            overlays = (draw_overlay(pair.left, obs[0]), draw_overlay(pair.right, obs[1]))
-        return Processed(points=points, pose=pose, overlays=overlays)
+            overlays = (draw_overlay(pair.left, r.views[0]), draw_overlay(pair.right, r.views[1]))
+        return Processed(points=r.body, pose=r.pose, overlays=overlays)

@@ -302,15 +302,16 @@ def offline_job(left: str, right: str, calibration_path: str, *, background: str
     """Track two video files into poses, with a progress per frame and cancel.
 
     The models come from frame ranges of the videos themselves (``background_range`` of the
-    empty scene, ``reference_range`` of the reference pose, as ``START:STOP``) or, where a
-    range is empty, from the learned ones (``background``/``performer`` stems and
-    ``height``). Frames after the reference range (all frames when no range is given) are
-    processed.
+    empty scene and ``reference_range`` of the reference pose, ``START:STOP``), or, when
+    both ranges are empty, from the learned ones (``background``/``performer`` stems and
+    ``height``); with neither, the two ranges are detected at the start of the videos
+    (``tracking.pipeline.detect_ranges``). The pipeline is run over the reference frames to
+    start the tracks, then over every frame after them (all frames with learned models).
     """
     def run(ctl: JobControl) -> OfflineResult:
         from ..body.height import measure_height
         from ..tracking.calibration import load_calibration
-        from ..tracking.colour import learn_performer
+        from ..tracking.pipeline import detect_ranges, learn_models
         from ..tracking.sources import open_stereo, parse_frame_range
         from .process import FrameProcessor, StereoModels, load_performers
         from .solve import BodySettings
@@ -318,38 +319,43 @@ def offline_job(left: str, right: str, calibration_path: str, *, background: str
         ctl.progress(0.0, "opening the videos ...")
         with open_stereo(left, right) as src:
             size, n = tuple(src.size), src.frame_count
-            calib = load_calibration(calibration_path, (size, size)) if calibration_path \
-                else None
-            if calib is None:
+            if not calibration_path:
                 raise CalibrationError("no calibration loaded.",
                                        "load or make one in the Calibration panel.")
-            if background_range:
-                a, b = parse_frame_range(background_range, n)
-                pairs = list(src.frames(a, b))
-                ctl.progress(0.02, "learning the background ...")
-                from ..tracking.background import BackgroundModel
-
-                bgs = tuple(BackgroundModel.learn([p.view(k) for p in pairs], side=side)
-                            for k, side in enumerate(SIDES))
+            calib = load_calibration(calibration_path, (size, size))
+            reference = None
+            if background_range or reference_range:
+                if not (background_range and reference_range):
+                    raise LearningError("only one of the two frame ranges is given.",
+                                        "give both the empty-scene and the reference-pose "
+                                        "frames, or neither (to use the learned models)")
+                background_rng = parse_frame_range(background_range, n)
+                reference = parse_frame_range(reference_range, n)
+            elif not (background and performer):
+                ctl.progress(0.01, "finding the empty-scene and reference frames ...")
+                background_rng, reference = detect_ranges(src)
+            if reference is not None:
+                ctl.progress(0.02, "learning the background and the performer ...")
+                models = learn_models(src, background_rng, reference)
+                bgs, pfs = models.backgrounds, models.performers
             else:
                 bgs = load_backgrounds(background, size)
-            first = 0
-            h = height
-            if reference_range:
-                a, first = parse_frame_range(reference_range, n)
-                pairs = list(src.frames(a, first))
-                ctl.progress(0.04, "learning the performer ...")
-                pfs = tuple(learn_performer([p.view(k) for p in pairs], bgs[k], side=side)
-                            for k, side in enumerate(SIDES))
-                probe = FrameProcessor(StereoModels(bgs, pfs, calib, 1.75))
-                h = measure_height([probe.points(p)[0] for p in pairs]).height
-            else:
                 pfs = load_performers(performer, size)
+            ctl.check()
+            warm = list(src.frames(*reference)) if reference is not None else []
+            h = height
+            if warm:
+                ctl.progress(0.04, "measuring the performer ...")
+                probe = FrameProcessor(StereoModels(bgs, pfs, calib, height or 1.75))
+                h = measure_height([probe.points(p)[0] for p in warm]).height
             if not h or h <= 0:
                 raise LearningError("the performer's height is unknown.",
                                     "give the reference frames, or learn the performer.")
-            settings = BodySettings(height=h, **(body or {}))
-            proc = FrameProcessor(StereoModels(bgs, pfs, calib, h), settings)
+            proc = FrameProcessor(StereoModels(bgs, pfs, calib, h),
+                                  BodySettings(height=h, **(body or {})))
+            for pair in warm:  # start the tracks in the reference pose
+                proc(pair, False)
+            first = reference[1] if reference is not None else 0
             poses, points = [], []
             total = max(1, n - first)
             for pair in src.frames(first, None):
