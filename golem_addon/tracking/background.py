@@ -1,7 +1,8 @@
 """The learned background and the foreground test of the paper's equations (1)-(2). Pure.
 
 ``BackgroundModel.learn(frames)`` keeps, per pixel, the mean and the spread (standard
-deviation) of N frames of the empty scene, in OpenCV's YUV (``cv2.COLOR_BGR2YUV``, U and V
+deviation, never below the mean over its 5x5 neighbourhood, since a spread from a few frames
+is itself noisy) of N frames of the empty scene, in OpenCV's YUV (``cv2.COLOR_BGR2YUV``, U and V
 offset by 128) and in the normalised chroma space ``(U/Y, V/Y)`` (U, V centred on 0) that
 the paper uses for dark image portions. Learning refuses, with a ``LearningError`` that
 names the problem and the fix, when there are too few frames, when something moved in
@@ -58,15 +59,17 @@ def chroma(yuv: np.ndarray) -> np.ndarray:
 class BackgroundLearningConfig:
     """How learning decides that its frames show a static, empty scene.
 
-    A pixel "changes" in a frame when its eq. (2) distance from the per-pixel median of all
-    frames exceeds ``change_level``. A frame with more than ``max_changed_fraction`` of its
-    pixels changed is rejected: if the changes cover more than ``moved_tile_fraction`` of
-    the image's 8x6 tiles the camera moved (or the light changed), otherwise something
-    moved in front of the camera.
+    A pixel "changes" in a frame when its eq. (2) distance from the first frame or from the
+    per-pixel median of all frames exceeds ``change_level``, or ``noise_factor`` times the
+    distance's 20% quantile when that is higher (noisy cameras). A frame with more than
+    ``max_changed_fraction`` of its pixels changed is rejected: if the changes cover more
+    than ``moved_tile_fraction`` of the image's 8x6 tiles the camera moved (or the light
+    changed), otherwise something moved in front of the camera.
     """
 
     min_frames: int = 4
     change_level: float = 40.0
+    noise_factor: float = 7.0  # ... or this many times the typical (20% quantile) one
     max_changed_fraction: float = 0.002
     moved_tile_fraction: float = 0.5
     check_step: int = 2  # the change check reads every check_step-th pixel and row
@@ -170,9 +173,12 @@ class BackgroundModel:
             c1 += ch
             c2 += ch * ch
         mean = s1 / n
-        sigma = np.sqrt(np.maximum(s2 / n - mean * mean, 0.0) * n / (n - 1))
+        var = np.maximum(s2 / n - mean * mean, 0.0) * n / (n - 1)
         cmean = c1 / n
-        csigma = np.sqrt(np.maximum(c2 / n - cmean * cmean, 0.0) * n / (n - 1))
+        cvar = np.maximum(c2 / n - cmean * cmean, 0.0) * n / (n - 1)
+        # A spread from a few frames is itself noisy: never below its neighbourhood's (5x5).
+        sigma = np.sqrt(np.maximum(var, cv2.blur(var.astype(np.float32), (5, 5))))
+        csigma = np.sqrt(np.maximum(cvar, cv2.blur(cvar.astype(np.float32), (5, 5))))
         return cls(np.clip(np.rint(mean), 0, 255).astype(np.uint8), sigma, cmean, csigma, n,
                    side=side)
 
@@ -315,10 +321,14 @@ def _check_static(frames: list[np.ndarray], config: BackgroundLearningConfig, si
     """Reject frames where something moved (the scene was not empty) or the camera moved."""
     st = max(1, int(config.check_step))
     yuv = np.stack([to_yuv(np.ascontiguousarray(f[::st, ::st])) for f in frames]).astype(np.int16)
-    med = np.median(yuv, axis=0)
-    d = np.abs(yuv - med)
+    # Against the first frame and against the median: a camera that moved half-way shows in
+    # the first, an object passing by in both.
+    d = np.maximum(np.abs(yuv - yuv[0]), np.abs(yuv - np.median(yuv, axis=0)).astype(np.int16))
     m = np.maximum(d[..., 0], 4 * np.maximum(d[..., 1], d[..., 2]))
-    changed = m > config.change_level  # (n, h, w)
+    # A noisy camera is not a moving scene: the level follows the typical difference.
+    # (Its low quantile: robust even when most pixels changed, as when the camera moved.)
+    level = max(config.change_level, config.noise_factor * float(np.quantile(m, 0.2)))
+    changed = m > level  # (n, h, w)
     frac = changed.mean(axis=(1, 2))
     bad = np.flatnonzero(frac > config.max_changed_fraction)
     if bad.size == 0:

@@ -318,7 +318,7 @@ def _sample_reference(fg: np.ndarray, yuv: np.ndarray, s: _Samples, side) -> np.
         raise LearningError("the performer is cut off by the image border in the reference "
                             "frames.", "step back or to the middle of the view so the whole "
                             "body is visible, and learn the performer again.", side=side)
-    if bh < 1.6 * bw or bh < 24:
+    if bh < 1.2 * bw or bh < 24:
         raise LearningError(f"the silhouette ({bw}x{bh} px) is not an upright person in the "
                             "reference pose.", _FIX_POSE, side=side)
     rows = lambda a, b: slice(y0 + int(round(a * bh)), y0 + int(round(b * bh)) + 1)  # noqa: E731
@@ -366,25 +366,36 @@ def _sample_reference(fg: np.ndarray, yuv: np.ndarray, s: _Samples, side) -> np.
     low = sil[shoe_rows].astype(np.uint8)
     ns, ls, ss, _ = cv2.connectedComponentsWithStats(low, connectivity=8)
     feet = sorted(range(1, ns), key=lambda k: -ss[k, 4])[:2]
-    if len(feet) < 2 or ss[feet[1], 4] < 0.2 * ss[feet[0], 4]:
-        raise LearningError("the two feet are not apart at the bottom of the silhouette.",
-                            _FIX_POSE, side=side)
-    feet.sort(key=lambda k: ss[k, 0])
+    if not feet:
+        raise LearningError("no feet at the bottom of the silhouette.", _FIX_POSE, side=side)
     shoe_masks = []
-    for k in feet:
-        m = np.zeros_like(sil)
-        m[shoe_rows] = ls == k
-        shoe_masks.append(m)
+    if len(feet) == 2 and ss[feet[1], 4] >= 0.2 * ss[feet[0], 4]:
+        feet.sort(key=lambda k: ss[k, 0])
+        for k in feet:
+            m = np.zeros_like(sil)
+            m[shoe_rows] = ls == k
+            shoe_masks.append(m)
+    else:
+        # Seen from an angle the two shoes overlap: sample the two halves of the blob.
+        comp = ls == feet[0]
+        cut = int(np.median(np.nonzero(comp)[1]))
+        for half in (slice(0, cut), slice(cut, None)):
+            m = np.zeros_like(sil)
+            part = np.zeros_like(comp)
+            part[:, half] = comp[:, half]
+            m[shoe_rows] = part
+            shoe_masks.append(m)
     # Context: the chest's centre (shirt) and the thighs (pants).
     er = cv2.erode(sil.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
     shirt = np.zeros_like(sil)
     half = max(1, int(round(0.05 * bh)))
     ax = int(round(axis))
     shirt[rows(0.22, 0.36), max(0, ax - half):ax + half + 1] = True
-    shirt &= er
     pants = np.zeros_like(sil)
     pants[rows(0.66, 0.85), int(cx0):int(cx1) + 1] = True
-    pants &= er
+    # Inside the silhouette, away from its border (unless that leaves nothing: tiny views).
+    shirt = shirt & er if (shirt & er).sum() >= 12 else shirt & sil
+    pants = pants & er if (pants & er).sum() >= 12 else pants & sil
     if shirt.sum() < 4 or pants.sum() < 4:
         raise LearningError("the silhouette has no chest or legs where the reference pose "
                             "puts them.", _FIX_POSE, side=side)
