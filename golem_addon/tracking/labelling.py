@@ -77,7 +77,8 @@ class LabelConfig:
     recover_cost: float = 3.0  # a lost part taking a region
     side_cost: float = 4.0  # ... on the wrong side of its twin (or of the body axis)
     hand_side_cost: float = 2.0  # tracked hands taking regions in crossed order
-    hand_side_rate: float = 1.0  # ... plus this per frame both were hidden in a merge
+    hand_side_rate: float = 1.0  # ... plus this per frame both were in a merge, after
+    hand_side_delay: int = 6  # ... this many frames (a quick crossing keeps its tracks)
     hand_side_max: float = 10.0
     hot_spot_bonus: float = 1.5  # ... near one of the contour's hot spots
     head_top_cost: float = 8.0  # the head recovered far below the silhouette's top
@@ -89,6 +90,10 @@ class LabelConfig:
     area_cap: float = 8.0
     area_rate: float = 0.15  # EMA rate of the typical area
     max_regions_extra: int = 2  # regions considered per class: parts + this many
+    # A part shows a lobe of its own in a merge when the region is larger than the others
+    # by this fraction of its area (a foot hidden behind the other shows slivers: stricter).
+    hands_show: float = 0.4
+    feet_show: float = 0.6
     em_iterations: int = 4
     em_max_points: int = 600
 
@@ -146,7 +151,8 @@ class Labeller:
         self.vel = [[0.0, 0.0] for _ in range(N_PARTS)]
         self.alive = [False] * N_PARTS
         self.miss = [0] * N_PARTS
-        self.merged_frames = [0] * N_PARTS  # consecutive frames spent inside a merge
+        self.merged_frames = [0] * N_PARTS  # consecutive unresolved frames inside a merge
+        self.merge_age = [0] * N_PARTS  # consecutive frames inside a merge
         self.front = [1.0] * N_PARTS  # how visible the part was lately (share / expected)
         self.extent = [None] * N_PARTS  # typical half width, half height of its region (px)
         self.area = [0.0] * N_PARTS
@@ -224,7 +230,7 @@ class Labeller:
                 return None
             assign.append(best)
             hosted.setdefault(best, []).append(p)
-        if (L_HAND in parts and self.merged_frames[L_HAND] and self.merged_frames[R_HAND]
+        if (L_HAND in parts and self.merge_age[L_HAND] and self.merge_age[R_HAND]
                 and assign[parts.index(L_HAND)] >= 0 and assign[parts.index(R_HAND)] >= 0
                 and assign[parts.index(L_HAND)] != assign[parts.index(R_HAND)]):
             dx = cents[assign[parts.index(L_HAND)]][0] - cents[assign[parts.index(R_HAND)]][0]
@@ -247,7 +253,7 @@ class Labeller:
                     return None
             else:  # a merge that shows every part (a full overlap is for _enumerate)
                 ex = sorted(expected[p] for p in ps)
-                if not ex[-1] + 0.4 * ex[0] < area < 1.2 * sum(ex):
+                if not ex[-1] + 0.4 * ex[0] < area < 1.5 * sum(ex):
                     return None
         return assign
 
@@ -312,7 +318,8 @@ class Labeller:
             crossed = both & ((xs[jl] - xs[jr]) * self.facing < 0)
             # The longer the hands were lost in a merge, the less their tracks say, and the
             # more this prior counts.
-            unseen = min(self.merged_frames[L_HAND], self.merged_frames[R_HAND])
+            unseen = max(0, min(self.merge_age[L_HAND], self.merge_age[R_HAND])
+                         - cfg.hand_side_delay)
             weight = min(cfg.hand_side_max, cfg.hand_side_cost + cfg.hand_side_rate * unseen)
             cost = cost + weight * crossed
         best = combos[int(np.argmin(cost))]
@@ -378,6 +385,7 @@ class Labeller:
                 self.alive[p] = True
                 self.miss[p] = 0
                 self.merged_frames[p] = 0
+                self.merge_age[p] = 0
                 self.front[p] = 1.0
                 bx0, by0, bx1, by1 = boxes[j]
                 hw, hh = 0.5 * (bx1 - bx0 + 1), 0.5 * (by1 - by0 + 1)
@@ -417,7 +425,12 @@ class Labeller:
                 self.vel[p] = [damp * v[0] + gv * ix, damp * v[1] + gv * iy]
             else:  # hidden in the merge: keep moving, slowing down, inside the region
                 v = self.vel[p]
-                d = (cfg.merged_damping if p < L_FOOT else cfg.feet_merged_damping) ** dt
+                if p >= L_FOOT:
+                    d = cfg.feet_merged_damping ** dt
+                elif HEAD in ps and p != HEAD:
+                    d = 0.0  # a hand lost in front of the face: hold where it went in
+                else:
+                    d = cfg.merged_damping ** dt
                 px, py = self.pos[p][0] + d * v[0] * dt, self.pos[p][1] + d * v[1] * dt
                 qx, qy = min(max(px, x0), x1), min(max(py, y0), y1)
                 self.vel[p] = [d * v[0] if qx == px else 0.0, d * v[1] if qy == py else 0.0]
@@ -425,6 +438,7 @@ class Labeller:
             self.alive[p] = True
             self.miss[p] = 0
             self.merged_frames[p] = 0 if resolved[k] else self.merged_frames[p] + 1
+            self.merge_age[p] += 1
             if lobes:  # how much of each part the region shows (not a guess of the front)
                 frac = min(1.2, share[k] / max(expected[p], 1.0))
                 self.front[p] += 0.5 * (frac - self.front[p])
@@ -452,7 +466,8 @@ class Labeller:
         c = regions.centroids[rj]
         a = np.maximum([expected[p] for p in ps], 1.0)
         order = np.argsort(-a)
-        if area < a[order[0]] + 0.4 * a[order[1:]].min():
+        show = cfg.feet_show if ps[0] >= L_FOOT else cfg.hands_show
+        if area < a[order[0]] + show * a[order[1:]].min():
             mu = np.array([pred[p] if self.alive[p] else c for p in ps], float)
 
             def unlikely(k: int) -> float:  # the region is part k alone
@@ -501,20 +516,40 @@ class Labeller:
         sep = np.linalg.norm(mu[:, None] - mu[None], axis=2)
         np.fill_diagonal(sep, np.inf)
         resolved = ((sep > np.maximum(radius[:, None], radius[None, :])).all(1)
-                    & (share >= 0.4 * a)).tolist()
+                    & (share >= show * a)).tolist()
         for p in (L_HAND, L_FOOT):
             if p in ps and TWIN[p] in ps:
                 i, j = ps.index(p), ps.index(TWIN[p])
-                if resolved[i] and resolved[j]:
-                    si, sj = sigma[p] ** 2, sigma[TWIN[p]] ** 2
-                    keep = (((mu[i] - p_hat[i]) ** 2).sum() / si
-                            + ((mu[j] - p_hat[j]) ** 2).sum() / sj)
-                    swap = (((mu[j] - p_hat[i]) ** 2).sum() / si
-                            + ((mu[i] - p_hat[j]) ** 2).sum() / sj)
-                    if swap < keep:
-                        mu[[i, j]] = mu[[j, i]]
-                        share[[i, j]] = share[[j, i]]
+                if resolved[i] or resolved[j]:
+                    self._order_twins(p, i, j, mu, share, resolved, p_hat, sigma)
         return mu.tolist(), share, resolved, True
+
+    def _order_twins(self, p, i, j, mu, share, resolved, p_hat, sigma) -> None:
+        """Which twin owns which lobe (in place): closest to the predictions, and for the
+        hands their own-side prior once both have been hidden a while. A lobe that is not
+        resolved stands for its prediction."""
+        cfg = self.config
+        si, sj = sigma[p] ** 2, sigma[TWIN[p]] ** 2
+
+        def cost(a: int, b: int) -> float:  # twin p takes lobe a, its twin lobe b
+            c = 0.0
+            if resolved[a]:
+                c += ((mu[a] - p_hat[i]) ** 2).sum() / si
+            if resolved[b]:
+                c += ((mu[b] - p_hat[j]) ** 2).sum() / sj
+            if p == L_HAND:  # the own-side prior, as strong as the tracks are stale
+                xa = mu[a, 0] if resolved[a] else p_hat[i, 0]
+                xb = mu[b, 0] if resolved[b] else p_hat[j, 0]
+                c += stale * ((xa - xb) * self.facing < 0)
+            return c
+
+        stale = min(cfg.hand_side_max, cfg.hand_side_rate * max(0, min(
+            self.merge_age[L_HAND], self.merge_age[R_HAND]) - cfg.hand_side_delay))
+
+        if cost(j, i) < cost(i, j):
+            mu[[i, j]] = mu[[j, i]]
+            share[[i, j]] = share[[j, i]]
+            resolved[i], resolved[j] = resolved[j], resolved[i]
 
     def _coast(self, parts, dt, res) -> None:
         """Parts without a region: predicted for a while, then lost."""
