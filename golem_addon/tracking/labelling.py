@@ -476,6 +476,9 @@ class Labeller:
                         - cfg.front_weight * self.front[ps[k]])
 
             front = min(range(len(ps)), key=unlikely)
+            if ps[0] >= L_FOOT and abs(mu[0, 1] - mu[1, 1]) > 1.0:
+                # Feet stand on the floor: the one nearer the camera is lower in the image.
+                front = int(np.argmax(mu[:, 1]))
             mu[front] = c
             share = np.zeros(len(ps))
             share[front] = area
@@ -488,6 +491,15 @@ class Labeller:
         x0, y0, x1, y1 = regions.bboxes[rj]
         p_hat = np.array([pred[p] if self.alive[p] else c for p in ps], float)
         mu = np.stack([np.clip(p_hat[:, 0], x0, x1), np.clip(p_hat[:, 1], y0, y1)], 1)
+        if len(ps) == 2 and ps[0] >= L_FOOT and len(pts) >= 4:
+            # The feet: find the region's two lobes by themselves (started at the two ends of
+            # its long axis), then give them their owners from the predictions: a swinging
+            # foot is far from its prediction, its lobe is not.
+            m = pts.mean(0)
+            cov = np.cov((pts - m).T)
+            w, v = np.linalg.eigh(cov)
+            e = v[:, 1] * math.sqrt(max(w[1], 1e-6))
+            mu = np.stack([m - e, m + e])
         # With the head in the merge, the pixels inside its expected footprint (its usual
         # ellipse around its prediction) are the head's: a hand's lobe there says nothing.
         head_k = ps.index(HEAD) if HEAD in ps else -1
@@ -512,11 +524,23 @@ class Labeller:
                 if sel.any():
                     mu[k] = pts[sel].mean(0)
         share = np.bincount(lab, minlength=len(ps)) * unit
-        radius = np.sqrt(a / np.pi)
-        sep = np.linalg.norm(mu[:, None] - mu[None], axis=2)
+        # Lobes farther apart than the parts' own half-size along the line between them
+        # (their usual box when known: a foot is long; else the radius of their area).
+        half = np.array([self.extent[p] if self.extent[p] is not None else
+                         (math.sqrt(a[k] / math.pi),) * 2 for k, p in enumerate(ps)])
+        diff = mu[:, None] - mu[None]
+        sep = np.linalg.norm(diff, axis=2)
         np.fill_diagonal(sep, np.inf)
-        resolved = ((sep > np.maximum(radius[:, None], radius[None, :])).all(1)
-                    & (share >= show * a)).tolist()
+        u = np.abs(diff) / np.where(np.isfinite(sep), np.maximum(sep, 1e-9), 1.0)[..., None]
+        reach = (u * half[:, None, :]).sum(2)  # part i's half-size towards part j
+        need = 0.9 * np.maximum(reach, reach.T)
+        resolved = ((sep > need).all(1) & (share >= show * a)).tolist()
+        if ps[0] >= L_FOOT and a.sum() - area > 0.3 * a.min():
+            # Feet overlapping a lot: the upper one (farther from the camera) is behind, what
+            # shows of it is a sliver; it keeps its prediction.
+            up = int(np.argmin(p_hat[:, 1]))
+            if abs(p_hat[0, 1] - p_hat[1, 1]) > 1.0:
+                resolved[up] = False
         for p in (L_HAND, L_FOOT):
             if p in ps and TWIN[p] in ps:
                 i, j = ps.index(p), ps.index(TWIN[p])
