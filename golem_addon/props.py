@@ -106,9 +106,9 @@ class GolemSettings(bpy.types.PropertyGroup):
         name="Square", description="Side of one chessboard square", default=0.06,
         min=0.005, max=1.0, unit="LENGTH", precision=3)
     board_views: IntProperty(
-        name="Views", description="Chessboard views to capture before solving (the last "
-        "one should show the board lying on the floor: it defines the world)",
-        default=12, min=4, max=60)
+        name="Views", description="Chessboard views to use: the first shows the board lying "
+        "flat on the floor (it defines the world), then move it through the capture volume",
+        default=12, min=6, max=60)
     calibration_model: StringProperty(
         name="Model", description="Model of the loaded calibration")
     calibration_rms: FloatVectorProperty(

@@ -228,6 +228,34 @@ def test_calibrate_from_points_then_load(s, take, written, videos, tmp_path):
     assert any(x[0] == "label" and x[1].startswith("Poor") for x in log)
 
 
+def test_capture_chessboard_from_board_videos(s, tmp_path):
+    from golem_addon.studio import StudioConfig
+    from golem_addon.studio.calib import write_board_views
+    from golem_addon.tracking.calibration import load_calibration
+
+    config = StudioConfig(keep_labels=False)
+    paths = write_board_views(config, tmp_path / "board", n_views=10)
+    saved = (s.left_video, s.right_video, s.calibration_path)
+    use_videos(s, [paths["left"], paths["right"]])
+    s.board_columns, s.board_rows, s.board_square, s.board_views = 9, 6, 0.12, 8
+    try:
+        assert bpy.ops.golem.capture_board() == {"FINISHED"}
+        assert s.calibration_model == "projective" and max(s.calibration_rms) < 1.0
+        calib = load_calibration(s.calibration_path)
+        assert calib.method["views"] == 8 and calib.method["floor_view"] == 0
+        # The rig is recovered (loosely: 8 views): the cameras stand about 4 m apart.
+        centres = [c.centre for c in calib.cameras]
+        assert abs(np.linalg.norm(centres[0] - centres[1]) - config.baseline) < 0.12
+        few = write_board_views(config, tmp_path / "few", n_views=3)
+        use_videos(s, [few["left"], few["right"]])  # too few views to solve
+        with pytest.raises(RuntimeError, match="found in 3 of 3 views; calibration needs"):
+            bpy.ops.golem.capture_board()
+    finally:
+        s.left_video, s.right_video, s.calibration_path = saved
+        if saved[2]:  # back to the calibration of the studio take the next tests use
+            bpy.ops.golem.load_calibration(filepath=saved[2])
+
+
 def test_bad_calibration_inputs_are_reported(s, tmp_path):
     bad = tmp_path / "bad.json"
     bad.write_text("{}")

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import CalibrationError, LearningError, SourceError
 from ..tracking.types import SIDES, FramePair
 from .jobs import JobControl
@@ -162,62 +164,64 @@ def points_calibration(points_path: str | Path, model: str, folder: Path,
 
 
 def board_job(open_source: SourceOpener, board: tuple[int, int], square: float,
-              n_views: int, folder: Path, *, interval: float = 1.0,
-              floor_wait: float = 5.0, give_up: float = 60.0, clock=time.monotonic):
-    """Capture chessboard views live, then solve; the last view is the board on the floor.
+              n_views: int, folder: Path, *, interval: float = 1.0, give_up: float = 60.0,
+              clock=time.monotonic):
+    """Capture chessboard views with both cameras, then solve (``calibrate_board``).
 
-    A view is kept when both cameras see the whole board and at least ``interval`` seconds
-    passed since the last kept view (move the board between views). Before the last view
-    the job waits ``floor_wait`` seconds for the board to be laid flat on the floor (it
-    defines the world frame). Gives up when no view was kept for ``give_up`` seconds.
+    The first view is the board lying flat on the floor: it defines the world frame (as
+    ``golem calibrate board``'s default floor frame). Live cameras: a view is kept when
+    both cameras see the whole board and at least ``interval`` seconds of capture time
+    passed since the last one (move the board between views), until ``n_views``; the job
+    gives up when no view was kept for ``give_up`` seconds. Video files: every frame
+    showing the board to both cameras is a view, at most ``n_views`` of them spread over
+    the video (always the first).
     """
     def run(ctl: JobControl) -> CalibrationResult:
         from ..tracking.calibration import calibrate_board, detect_board
 
-        left, right = [], []
+        views: list[tuple[np.ndarray, np.ndarray]] = []
         with open_source() as src:
             sizes = (tuple(src.size), tuple(src.size))
-            last_kept = clock()
-            last_view = -1e9
-            waited = floor_wait <= 0
-            while len(left) < n_views:
-                if len(left) == n_views - 1 and not waited:
-                    ctl.progress(len(left) / n_views,
-                                 f"lay the board flat on the floor ({floor_wait:.0f} s)")
-                    ctl.sleep(floor_wait)
-                    waited = True
-                    last_kept = clock()
+            live = bool(getattr(src, "live", True))
+            total = getattr(src, "frame_count", None) or 0
+            last_t, last_kept, read = -1e18, clock(), 0
+            ctl.progress(0.0, "lay the board flat on the floor: the first view defines "
+                         "the world" if live else "finding the board ...")
+            while not live or len(views) < n_views:
                 pair = src.read()
                 if pair is None:
-                    raise CalibrationError(
-                        f"the video ended after {len(left)} of {n_views} board views.",
-                        "film the board in more poses, or ask for fewer views")
-                now = clock()
-                if now - last_view < interval:
+                    break  # the end of the videos
+                read += 1
+                if live and pair.timestamp - last_t < interval:
                     ctl.check()
                     continue
                 cl = detect_board(pair.left, board)
                 cr = detect_board(pair.right, board) if cl is not None else None
                 if cl is not None and cr is not None:
-                    left.append(cl)
-                    right.append(cr)
-                    last_view = last_kept = now
-                    ctl.progress(len(left) / (n_views + 1),
-                                 f"view {len(left)} of {n_views}: move the board")
-                elif now - last_kept > give_up:
+                    views.append((cl, cr))
+                    last_t, last_kept = pair.timestamp, clock()
+                    if live:
+                        ctl.progress(0.9 * len(views) / n_views,
+                                     f"view {len(views)} of {n_views}: move the board")
+                elif live and clock() - last_kept > give_up:
                     raise CalibrationError(
                         f"no {board[0]}x{board[1]} chessboard seen by both cameras for "
                         f"{give_up:.0f} s.", "show the whole board to both cameras, sharp "
                         "and well lit, and check the inner-corner counts")
-                else:
-                    ctl.check()
-        ctl.progress(n_views / (n_views + 1), "solving ...")
-        calib = calibrate_board(left, right, board, square, sizes=sizes,
-                                floor_view=len(left) - 1, source={"live": True})
+                if not live:
+                    ctl.progress(0.9 * read / max(total, read),
+                                 f"frame {read}: board seen in {len(views)}")
+        if len(views) > n_views:  # video files: spread, keeping the floor view
+            keep = np.unique(np.round(np.linspace(0, len(views) - 1, n_views)).astype(int))
+            views = [views[i] for i in keep]
+        ctl.progress(0.92, "solving ...")
+        left = [v[0] for v in views]
+        right = [v[1] for v in views]
+        calib = calibrate_board(left, right, board, square, sizes=sizes, floor_view=0,
+                                source={"capture": "live" if live else "video files"})
         path = calib.save(Path(folder) / f"calibration-{stamp()}.json")
         return _calibration_result(calib, path)
     return run
-
 
 
 # --- Performer ---------------------------------------------------------------------------------

@@ -82,8 +82,8 @@ class GOLEM_OT_calibrate_points(bpy.types.Operator):
 
 
 class GOLEM_OT_capture_board(JobOperator, bpy.types.Operator):
-    """Capture chessboard views with both cameras (move the board between views; lay it
-    flat on the floor for the last one, which defines the world), then solve"""
+    """Capture chessboard views with both cameras, then solve: first the board lying flat
+    on the floor (it defines the world), then moved through the capture volume"""
 
     bl_idname = "golem.capture_board"
     bl_label = "Capture Chessboard"

@@ -156,6 +156,7 @@ class GOLEM_PT_calibration(_GolemPanel, bpy.types.Panel):
         row.prop(s, "board_rows")
         col.prop(s, "board_square")
         col.prop(s, "board_views")
+        col.label(text="First view: the board flat on the floor")
         if not _job(col, "board"):
             col.operator("golem.capture_board", icon="MESH_GRID")
         _status(layout, s.calibration_status,
