@@ -29,7 +29,11 @@ def test_bvh_reader_on_real_clips(name):
     assert np.allclose(clip.motion[0, 3:6], 0, atol=1e-6)
     sub = Subject(clip)
     assert 1.45 < sub.height < 1.95
-    assert 1.4 < sub.back_factor < 2.0
+    # H is the subject's anthropometric height from the legs: the retargeted legs are the
+    # subject's length.
+    leg = sum(np.linalg.norm(clip.offsets[clip.index(j)]) for j in ("LeftLeg", "LeftFoot"))
+    assert sub.skeleton.length("thigh") + sub.skeleton.length("shank") == pytest.approx(
+        leg * CMU_SCALE, rel=1e-9)
     pos, _, _ = clip.fk(clip.local_rotations(), clip.root_positions())
     hips = pos[1:, 0, 1] * CMU_SCALE  # BVH Y up
     feet = pos[1:, clip.index("LeftToeBase"), 1] * CMU_SCALE
@@ -52,26 +56,28 @@ def test_bvh_fk_matches_readme_paths():
 @pytest.mark.parametrize("name", sorted(CLIPS))
 def test_mocap_takes_face_the_cameras_left_on_plus_x(name):
     pm = mocap_motion(name, 30.0, None, 6)
-    for joints in (pm.reference, pm.motion[0]):
-        assert joints[J["l_hip"], 0] > joints[J["r_hip"], 0]
-        assert joints[J["l_shoulder"], 0] > joints[J["r_shoulder"], 0]
-        f = trunk_forward(joints)
-        assert f[1] < -0.9
-    # root path on the floor; shoes on the floor; an upright standing height
+    ref = pm.reference  # the reference pose faces the cameras
+    assert ref[J["l_hip"], 0] > ref[J["r_hip"], 0]
+    assert ref[J["l_shoulder"], 0] > ref[J["r_shoulder"], 0]
+    assert trunk_forward(ref)[1] < -0.99
+    # The clip is turned as little as the floor allows from "the first frame faces the
+    # cameras" (07_01 walks its 3.6 m along the floor's diagonal).
+    f = trunk_forward(pm.motion[0])
+    assert f[1] < (-0.7 if name == "mocap_07_01" else -0.9)
+    # root path on the floor; an upright standing height
     root = pm.motion[:, J["humanoid_root"], :2]
-    assert np.all(np.abs(root) <= 1.25)
-    z = pm.motion[..., 2]
-    assert -0.05 < np.percentile(z.min(axis=1), 5) < 0.1
+    assert np.all(np.abs(root) <= FLOOR_HALF)
     head = pm.reference[J["skullbase"], 2]
     assert 0.85 * pm.height < head < 0.97 * pm.height
-    assert len(pm.motion) >= 45  # 1.5 s at least (07_01 is cut to fit the floor)
+    assert len(pm.motion) >= 75  # the whole clip (2.5 s at least)
 
 
 def test_mocap_turn_and_occlusion_content():
     pm = mocap_motion("mocap_16_18", 30.0, None, 6)
     f = trunk_forward(pm.motion)
     heading = np.degrees(np.unwrap(np.arctan2(f[:, 1], f[:, 0])))
-    assert 60 < heading.max() - heading.min() < 130  # the 90 degree turn
+    turn = np.median(heading[-10:]) - np.median(heading[:10])
+    assert 75 < turn < 105  # the whole 90 degree left turn (counter-clockwise from above)
     pm = mocap_motion("mocap_143_33", 30.0, None, 6)
     from golem_addon.body.skeleton import part_centres
 

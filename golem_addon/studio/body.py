@@ -75,14 +75,15 @@ class Primitives:
                           self.cap_r[i])
 
     def bounds(self) -> np.ndarray:
-        """(E + C, 8, 3) corners of each primitive's bounding box (world), ellipsoids first."""
+        """(..., E + C, 8, 3) corners of each primitive's bounding box (world), ellipsoids
+        first (one frame, or a batch of frames)."""
         s = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], float)
-        ell = (self.ell_centre[:, None, :]
-               + np.einsum("nk,ek,ekd->end", s, self.ell_semi, self.ell_axes))
-        lo = np.minimum(self.cap_a, self.cap_b) - self.cap_r[:, None]
-        hi = np.maximum(self.cap_a, self.cap_b) + self.cap_r[:, None]
-        cap = np.where(s[None] > 0, hi[:, None, :], lo[:, None, :])
-        return np.concatenate([ell, cap], axis=0)
+        ell = (self.ell_centre[..., None, :]
+               + np.einsum("nk,...ek,...ekd->...end", s, self.ell_semi, self.ell_axes))
+        lo = np.minimum(self.cap_a, self.cap_b) - self.cap_r[..., None]
+        hi = np.maximum(self.cap_a, self.cap_b) + self.cap_r[..., None]
+        cap = np.where(s > 0, hi[..., None, :], lo[..., None, :])
+        return np.concatenate([ell, cap], axis=-3)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

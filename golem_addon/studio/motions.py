@@ -194,6 +194,16 @@ class Rig:
         return root, local, joints
 
 
+def standing_pose(skel: Skeleton) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The reference pose on ``skel`` (see the module docstring), at the origin facing -Y:
+    root translation (3,), local rotations (18, 4), joints (18, 3). Every take, procedural
+    or mocap, starts from it."""
+    track = Track(Rig(skel), 30.0)
+    track.stand(1.0 / 30.0)
+    root, local, joints = track.finish()
+    return root[0], local[0], joints[0]
+
+
 # --- timelines ------------------------------------------------------------------------------
 @dataclass
 class State:

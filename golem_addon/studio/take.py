@@ -21,9 +21,14 @@ background frames):
   unoccluded`` (threshold 0.8 by default), i.e. more than 20 % of the part is hidden
   by another primitive in that view.
 * ``in_view`` (N, 2, 5) bool: some of the part's primitive is inside that image.
-* ``root_translation`` (N, 3), ``rotations`` (N, 18, 4): the exact ``types.Pose`` of
-  procedural takes (NaN for background frames and for mocap takes).
+* ``root_translation`` (N, 3), ``rotations`` (N, 18, 4): the exact ``types.Pose`` of every
+  performer frame (NaN for background frames): forward kinematics of them on
+  ``skeleton_for_height(height)`` gives ``joints``, for procedural and mocap takes alike.
 * ``height``: the performer's height, m.
+
+``motion_truth(motion, seconds, config)`` gives everything above that needs no pixels
+(joints, parts, pose, height, ranges, fps), laid out over the same N frames, without
+rendering.
 """
 
 from __future__ import annotations
@@ -231,6 +236,69 @@ def _view_truth(lab: np.ndarray, unocc: np.ndarray, threshold: float):
     return vis, cen, un, occ, un > 0
 
 
+@dataclass
+class MotionTruth:
+    """A take's truth that needs no rendering (``motion_truth``): arrays over its N frames,
+    NaN in the background frames, as in ``Truth``."""
+
+    motion: str
+    joints: np.ndarray  # (N, 18, 3)
+    parts: np.ndarray  # (N, 5, 3)
+    root_translation: np.ndarray  # (N, 3)
+    rotations: np.ndarray  # (N, 18, 4)
+    height: float
+    ranges: dict[str, tuple[int, int]]
+    fps: float
+    source: str = ""
+
+    def __len__(self) -> int:
+        return len(self.joints)
+
+    @property
+    def timestamps(self) -> np.ndarray:
+        """Seconds of each frame (index / fps, as ``Take.timestamp``)."""
+        return np.arange(len(self.joints)) / self.fps
+
+    def performer(self) -> MotionTruth:
+        """The same truth from the first reference frame on (no empty background frames)."""
+        a = self.ranges["reference"][0]
+        return MotionTruth(
+            motion=self.motion, joints=self.joints[a:], parts=self.parts[a:],
+            root_translation=self.root_translation[a:], rotations=self.rotations[a:],
+            height=self.height, ranges={k: (max(lo - a, 0), max(hi - a, 0))
+                                        for k, (lo, hi) in self.ranges.items()},
+            fps=self.fps, source=self.source)
+
+
+def motion_truth(motion: str, seconds: float | None = None,
+                 config: StudioConfig | None = None) -> MotionTruth:
+    """The truth of ``render_take(motion, seconds, config)`` that does not need pixels:
+    joints, parts, root translation and rotations, height, ranges and fps (no rendering)."""
+    from .mocap import resolve_motion
+
+    config = config or StudioConfig()
+    pm = resolve_motion(motion, config, seconds)
+    nb, nr = int(config.background_frames), int(config.reference_frames)
+    nt = len(pm.transition)
+    poses = np.concatenate([np.repeat(pm.reference[None], nr, 0), pm.transition, pm.motion])
+    N = nb + len(poses)
+    joints = np.full((N, N_JOINTS, 3), np.nan)
+    joints[nb:] = poses
+    parts = np.full((N, N_PARTS, 3), np.nan)
+    parts[nb:] = part_centres(poses, pm.height)
+    root = np.full((N, 3), np.nan)
+    rotations = np.full((N, N_JOINTS, 4), np.nan)
+    if pm.root_translation is not None:  # reference frame repeated, then the rest
+        root[nb:] = np.concatenate([np.repeat(pm.root_translation[:1], nr, 0),
+                                    pm.root_translation[1:]])
+        rotations[nb:] = np.concatenate([np.repeat(pm.rotations[:1], nr, 0), pm.rotations[1:]])
+    ranges = {"background": (0, nb), "reference": (nb, nb + nr),
+              "transition": (nb + nr, nb + nr + nt), "motion": (nb + nr + nt, N)}
+    return MotionTruth(motion=motion, joints=joints, parts=parts, root_translation=root,
+                       rotations=rotations, height=float(pm.height), ranges=ranges,
+                       fps=float(config.fps), source=pm.source)
+
+
 class TakeRenderer:
     """Renders a take frame by frame (for long takes that should not sit in memory).
 
@@ -241,35 +309,25 @@ class TakeRenderer:
 
     def __init__(self, motion: str, seconds: float | None = None,
                  config: StudioConfig | None = None):
-        from .mocap import resolve_motion
-
         self.motion = motion
         self.config = config = config or StudioConfig()
-        pm = resolve_motion(motion, config, seconds)
-        self.source = pm.source
-        self.height = pm.height
-        nb, nr = int(config.background_frames), int(config.reference_frames)
-        nt = len(pm.transition)
-        poses = np.concatenate([np.repeat(pm.reference[None], nr, 0), pm.transition,
-                                pm.motion])
-        self.n_background = nb
-        N = self.n_frames = nb + len(poses)
-        self.ranges = {"background": (0, nb), "reference": (nb, nb + nr),
-                       "transition": (nb + nr, nb + nr + nt), "motion": (nb + nr + nt, N)}
-        self.fps = float(config.fps)
-        truth = self.truth = Truth.empty(N, pm.height)
+        mt = motion_truth(motion, seconds, config)
+        self.source = mt.source
+        self.height = mt.height
+        self.n_background = nb = mt.ranges["background"][1]
+        self.n_frames = N = len(mt)
+        self.ranges = mt.ranges
+        self.fps = mt.fps
+        truth = self.truth = Truth.empty(N, mt.height)
         self.cameras = cams = studio_cameras(config)
-        truth.joints[nb:] = poses
-        truth.parts[nb:] = part_centres(poses, pm.height)
+        truth.joints[:] = mt.joints
+        truth.parts[:] = mt.parts
+        truth.root_translation[:] = mt.root_translation
+        truth.rotations[:] = mt.rotations
         for s, cam in enumerate(cams):
             truth.parts_px[:, s] = cam.project(truth.parts)
             truth.joints_px[:, s] = cam.project(truth.joints)
-        if pm.root_translation is not None:  # reference frame repeated, then the rest
-            truth.root_translation[nb:] = np.concatenate(
-                [np.repeat(pm.root_translation[:1], nr, 0), pm.root_translation[1:]])
-            truth.rotations[nb:] = np.concatenate(
-                [np.repeat(pm.rotations[:1], nr, 0), pm.rotations[1:]])
-        self.prims = performer_primitives(poses, pm.height)
+        self.prims = performer_primitives(mt.joints[nb:], mt.height)
 
     def __len__(self) -> int:
         return self.n_frames
