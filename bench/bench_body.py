@@ -28,16 +28,9 @@ import numpy as np
 from bench.table import Table
 from golem_addon.body.height import measure_height
 from golem_addon.body.ik import BodySolver, SolverConfig, heading_of_joints
-from golem_addon.body.skeleton import (
-    JOINT_INDEX,
-    JOINTS,
-    Skeleton,
-    part_centres,
-    skeleton_for_height,
-)
+from golem_addon.body.skeleton import JOINT_INDEX, JOINTS, Skeleton, skeleton_for_height
 from golem_addon.body.smoothing import OneEuroParams, PointSmoother, smooth_positions
-from golem_addon.studio.config import StudioConfig
-from golem_addon.studio.mocap import resolve_motion
+from golem_addon.studio import MotionTruth, StudioConfig, motion_truth
 from golem_addon.tracking.types import BodyPoints
 
 J = JOINT_INDEX
@@ -46,39 +39,18 @@ MOTIONS = ("walk_depth", "side_steps", "wave", "hands_cross", "hand_face", "turn
 QUICK = ("walk_depth", "wave", "turn", "mocap_16_18", "mocap_115_06")
 SMOOTHING_SETTINGS = ((0.5, 1.0), (0.5, 4.0), (1.0, 1.0), (1.0, 2.0), (1.0, 4.0), (1.5, 4.0),
                       (2.0, 4.0), (1.0, 8.0))
-# Joints whose mocap truth is not an H-Anim joint centre (see the notes of table 1).
-NOT_HANIM_IN_MOCAP = ("humanoid_root", "vl5")
 FLEXION = {"knee": ("hip", "knee", "talocrural"), "elbow": ("shoulder", "elbow", "radiocarpal")}
-ACCURACY_COLUMNS = ["take", "frames", "H true m", "H meas m", "MPJPE cm", "MPJPE* cm",
-                    "p95 cm", "knee deg", "elbow deg", "heading med", "heading p90",
-                    "reach miss cm"]
+ACCURACY_COLUMNS = ["take", "frames", "H true m", "H meas m", "MPJPE cm", "p95 cm",
+                    "knee deg", "elbow deg", "heading med", "heading p90", "reach miss cm"]
 
 
-@dataclass
-class StudioTruth:
-    """A studio motion's truth without rendering: reference frames, transition, motion."""
-
-    name: str
-    joints: np.ndarray  # (T, 18, 3)
-    parts: np.ndarray  # (T, 5, 3)
-    height: float
-    fps: float
-    reference: slice
-
-    @property
-    def timestamps(self) -> np.ndarray:
-        return np.arange(len(self.joints)) / self.fps
+def studio_truth(name: str, config: StudioConfig | None = None) -> MotionTruth:
+    """The truth of a studio take of ``name`` from its reference pose on (no rendering)."""
+    return motion_truth(name, config=config).performer()
 
 
-def studio_truth(name: str, config: StudioConfig | None = None) -> StudioTruth:
-    """Joints and part centres exactly as ``studio.take.render_take`` lays them out (less
-    the empty background frames), computed without rendering."""
-    config = config or StudioConfig()
-    pm = resolve_motion(name, config, None)
-    nr = int(config.reference_frames)
-    joints = np.concatenate([np.repeat(pm.reference[None], nr, 0), pm.transition, pm.motion])
-    return StudioTruth(name=name, joints=joints, parts=part_centres(joints, pm.height),
-                       height=float(pm.height), fps=float(config.fps), reference=slice(0, nr))
+def _reference(mt: MotionTruth) -> slice:
+    return slice(*mt.ranges["reference"])
 
 
 @dataclass
@@ -141,14 +113,13 @@ def evaluate(points: Sequence[BodyPoints] | np.ndarray, truth_joints: np.ndarray
 
 
 def accuracy_row(name: str, ev: Evaluation) -> list:
-    """One row of ``ACCURACY_COLUMNS``. MPJPE* leaves out humanoid_root and vl5."""
+    """One row of ``ACCURACY_COLUMNS``."""
     cm = 100.0 * ev.error
-    star = np.delete(cm, [J[j] for j in NOT_HANIM_IN_MOCAP], axis=1)
     knee = np.median(np.concatenate([ev.flexion_error["l_knee"], ev.flexion_error["r_knee"]]))
     elbow = np.median(np.concatenate([ev.flexion_error["l_elbow"],
                                       ev.flexion_error["r_elbow"]]))
     h_true = "-" if ev.height_true is None else round(ev.height_true, 3)
-    return [name, ev.frames, h_true, round(ev.height, 3), float(cm.mean()), float(star.mean()),
+    return [name, ev.frames, h_true, round(ev.height, 3), float(cm.mean()),
             float(np.percentile(cm, 95)), float(knee), float(elbow),
             float(np.median(ev.heading_error)), float(np.percentile(ev.heading_error, 90)),
             float(100.0 * ev.residuals.max())]
@@ -180,21 +151,22 @@ def _rms_acceleration(x: np.ndarray, fps: float) -> float:
     return float(np.sqrt(np.mean(np.sum(acc * acc, axis=-1))))
 
 
-def smoothing_rows(st: StudioTruth, sigma: float, settings, seed: int = 0) -> list[list]:
+def smoothing_rows(st: MotionTruth, sigma: float, settings, seed: int = 0) -> list[list]:
     rng = np.random.default_rng(seed)
     noisy = st.parts + rng.normal(0.0, sigma, st.parts.shape)
     ts = st.timestamps
-    keep = slice(st.reference.stop, None)
+    reference = _reference(st)
+    keep = slice(reference.stop, None)
     # Still: parts whose truth moves less than 2 cm/s (standing feet, resting hands).
     speed = np.linalg.norm(np.gradient(st.parts, axis=0), axis=-1) * st.fps
     still = speed[keep] < 0.02
 
     def row(label, x):
-        ev = evaluate(x, st.joints, reference=st.reference, timestamps=ts,
+        ev = evaluate(x, st.joints, reference=reference, timestamps=ts,
                       height=st.height, height_true=st.height)
         d = np.linalg.norm(x[keep] - st.parts[keep], axis=-1)
         moving = d[~still] if (~still).any() else d
-        return [st.name, label, float(100 * np.sqrt(np.mean(d[still] ** 2))),
+        return [st.motion, label, float(100 * np.sqrt(np.mean(d[still] ** 2))),
                 float(100 * np.sqrt(np.mean(moving ** 2))),
                 _rms_acceleration(x[keep], st.fps), _lag_ms(st.parts[keep], x[keep], st.fps),
                 float(100 * ev.error.mean())]
@@ -221,7 +193,7 @@ def _best(fn, reps: int) -> tuple[float, float]:
     return min(wall), min(cpu)
 
 
-def speed_rows(st: StudioTruth, reps: int) -> list[list]:
+def speed_rows(st: MotionTruth, reps: int) -> list[list]:
     pts = [BodyPoints(index=i, timestamp=float(t), positions=p.copy())
            for i, (p, t) in enumerate(zip(st.parts, st.timestamps, strict=True))]
     n = len(pts)
@@ -266,40 +238,30 @@ def run(quick: bool) -> list[Table]:
                       ["joint", *names])
     evals = {}
     for n, st in truths.items():
-        ev = evaluate(st.parts, st.joints, reference=st.reference, timestamps=st.timestamps,
+        ev = evaluate(st.parts, st.joints, reference=_reference(st), timestamps=st.timestamps,
                       height_true=st.height)
         evals[n] = ev
         acc.add(*accuracy_row(n, ev))
     for j, name in enumerate(JOINTS):
         per_joint.add(name, *(float(100 * evals[n].error[:, j].mean()) for n in names))
     acc.notes += [
+        "Input: the truth part centres of studio.motion_truth (the take without rendering). "
         "Height measured on the reference frames from head and feet (height.py); errors on "
         "the transition and motion frames. knee/elbow: median |flexion error| of both sides.",
         "heading: yaw of hips + shoulders, solved vs truth. reach miss: largest unreached "
         "distance of a hand or foot (limb clamped).",
-        "MPJPE* leaves out humanoid_root and vl5: in mocap takes their truth is CMU Hips "
-        "(~10 cm above the hip joints) and CMU Spine, not H-Anim's centres (the root sits "
-        "below the hips in H-Anim).",
-        "Mocap takes keep the subject's own proportions (studio/mocap.py), so they measure "
-        "the anthropometric model as much as the IK.",
+        "Mocap takes: real CMU motion retargeted onto the standard anthropometric performer "
+        "at the subject's height (studio/mocap.py), so every joint is an H-Anim joint of the "
+        "IK's own skeleton; what is left is the error of the heuristics.",
+        "Targets (issue 5): MPJPE <= 4 cm, knee and elbow <= 8 deg on walking, waving and "
+        "mocap takes; heading median <= 10 deg on turn and mocap_16_18.",
     ]
-    own = Table("Mocap takes: the same IK on the subject's own skeleton (diagnostic)",
-                ACCURACY_COLUMNS)
-    for n, st in truths.items():
-        if n.startswith("mocap_"):
-            ref = st.joints[0] - st.joints[0, 0] * [1.0, 1.0, 0.0]
-            yaw = -float(heading_of_joints(ref))  # turn the reference to face -Y exactly
-            c, s_ = np.cos(yaw), np.sin(yaw)
-            rest = ref @ np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]]).T
-            sk = Skeleton(height=st.height, rest=rest, sites={})
-            own.add(*accuracy_row(n, evaluate(st.parts, st.joints, reference=st.reference,
-                                              timestamps=st.timestamps, skeleton=sk,
-                                              height_true=st.height)))
-    own.notes += ["The rest pose is the take's own reference pose (its truth joints, turned to "
-                  "face -Y), so "
-                  "segment lengths and trunk shape are the subject's: what is left is the "
-                  "error of the heuristics (root, lean, heading, poles), not of the body "
-                  "model."]
+    own = Table("Per joint and take: median |flexion error|, deg (perfect end effectors)",
+                ["take", "l_knee", "r_knee", "l_elbow", "r_elbow"])
+    for n in names:
+        fe = evals[n].flexion_error
+        own.add(n, *(float(np.median(fe[k])) for k in ("l_knee", "r_knee", "l_elbow",
+                                                        "r_elbow")))
     smooth = Table("One-Euro smoothing on truth + Gaussian noise (per part, 3D)",
                    ["take", "input", "still err cm", "moving err cm", "RMS accel m/s2",
                     "lag ms", "IK MPJPE cm"])

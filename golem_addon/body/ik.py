@@ -16,38 +16,50 @@ the H-Anim LOA1 skeleton (``skeleton.py``), following the ``Pose`` convention in
    the head's travel (people walk forwards or backwards, so travel along the fore-aft axis
    says where that axis is; side steps, across it, are ignored); and the previous heading
    (continuity). The feet count by their agreement with the current heading and less when
-   far apart or walking, the hands only when both hang low and apart. A robust (Cauchy)
+   far apart or walking, the hands only when both are well below the head, at about one
+   height (a raised or swinging hand says little) and apart. A robust (Cauchy)
    circular mean of these cues, started from the candidate that the others agree with
    most, is the measurement, so hands and travel turning together overrule a stale
    heading. It is then smoothed One-Euro style: steady when standing, quick when turning.
-3. **External DOFs** (whole-body translation and rotation, paper fig. 7). The humanoid
-   root is placed at the trunk's rest distance from the head centre (so crouching lowers
-   it), horizontally under the head less a share (``1 - root_under_head``) of the head's
-   *low-passed* offset from its rest place over the feet (``_sway_step``): a slow lean,
-   like bending to pick a box up, keeps the pelvis back over the feet (the paper's rule:
-   the body's centroid stays above the feet), while the stride's back-and-forth of the
-   feet under a steady trunk is filtered out. The trunk (head-chest-abdomen, one rigid
-   segment) is turned by the heading, then leaned by the smallest rotation taking its rest
-   root-to-head direction to the measured one: the paper's "head gives the trunk's lean".
-   Hips, shoulders and skullbase follow.
+3. **External DOFs** (whole-body translation and rotation, paper fig. 7), and the trunk.
+   The humanoid root is placed horizontally over the feet (the paper's rule: the body's
+   centroid stays above the feet), i.e. under the head less the head's offset from its rest
+   place over the feet (``_sway_step``); standing, that offset is taken as it is, so a lean
+   (bending to pick a box up) is carried by the spine while the pelvis stays over the feet;
+   while the feet step it is low-passed, as a stride swings the feet's centroid back and
+   forth under a steady trunk (``root_under_head`` moves the root towards under the head).
+   Its height is shared (``legs_share``) between two estimates: the legs', the height at
+   which the lower of the two legs reaches its ankle at its rest bend (or straight) from a
+   level pelvis, and the head's, the trunk at its rest length below the head; so a head
+   that drops is explained half by the knees (crouching lowers the root) and half by the
+   spine (bending keeps it up), and a standing performer's knees keep their rest bend.
+   The trunk is then two bones, root -> vl5 -> head centre (the head rigid on the chest,
+   ``skeleton.part_centres``), solved with the same analytic two-bone method as the limbs:
+   the spine bends at vl5 in the plane of a backward pole (vl5 lies behind the root-head
+   line), within its reach (straight .. ``spine_flexion_limit``), so the head is reached
+   exactly and the lean is split between the pelvis (humanoid_root) and the chest (vl5),
+   as the heading turns both. Hips follow the pelvis; skullbase and shoulders the chest.
 4. **Limbs**: each arm and leg with the analytic two-bone method (``two_bone``): law of
    cosines, the target clamped into reach (the residual is reported), the bend plane from a
-   pole: knees forward along the heading, elbows back, down and
-   outward, in the trunk's frame; a fallback pole (knees: up, elbows: outward) takes over
-   smoothly when the pole is nearly along the limb. The middle joint always bends towards
-   its pole, so knees and elbows never hyperextend. The end effectors are part centres, not
-   joints: the hand centre lies on the forearm's line, so the arm is solved to the hand
-   centre with the forearm lengthened by the hand offset and the wrist placed back on it;
-   the foot centre is turned into the ankle with the foot's orientation (next rule).
-5. **Rules** for the remaining H-Anim joints: the feet keep their soles flat and point
-   along the heading (a foot is seen as a point, its orientation is not observable);
-   the toes (metatarsophalangeal) and the wrists follow their foot and forearm; the head
-   (skullbase) keeps the trunk's orientation; sacroiliac and vl5 carry no extra rotation
-   (the rigid head-chest-abdomen segment of the paper's model).
+   pole: knees forward along the heading, elbows back, down and outward, in the chest's
+   frame; a fallback pole (knees: up, elbows: outward) takes over smoothly when the pole is
+   nearly along the limb. The middle joint always bends towards its pole, so knees and
+   elbows never hyperextend. The end effectors are part centres, not joints: the hand
+   centre lies on the forearm's line, so the arm is solved to the hand centre with the
+   forearm lengthened by the hand offset and the wrist placed back on it; the foot centre
+   is turned into the ankle with the foot's orientation (next rule).
+5. **Rules** for the remaining H-Anim joints: the feet point along the heading, soles flat
+   (a foot is seen as a point, its orientation is not observable) unless a foot is raised
+   above the other: then it pitches, on its ball when it is behind the root (toe-off), on
+   its heel when in front (heel strike), by the angle that explains its lift (at most
+   ``max_foot_pitch``); the toes (metatarsophalangeal) and the wrists follow their foot and
+   forearm; the head (skullbase) keeps the chest's orientation; sacroiliac carries no extra
+   rotation (the hips turn with the pelvis).
 
-Degrees of freedom: 6 external, 3 at each hip and shoulder (two swing angles plus the
-twist the pole fixes), 1 at each knee and elbow (a hinge about the limb's rest bend axis):
-22, more than the paper's 17.
+Degrees of freedom: 6 external, 1 at vl5 (the spine's bend, a hinge about its rest bend
+axis), 3 at each hip and shoulder (two swing angles plus the twist the pole fixes), 1 at
+each knee and elbow (a hinge about the limb's rest bend axis), 1 pitch at each ankle:
+25, more than the paper's 17.
 """
 
 from __future__ import annotations
@@ -77,19 +89,38 @@ LIMBS = (("l_shoulder", "l_elbow", "l_radiocarpal"), ("r_shoulder", "r_elbow", "
          ("l_hip", "l_knee", "l_talocrural"), ("r_hip", "r_knee", "r_talocrural"))
 LIMB_NAMES = ("l_arm", "r_arm", "l_leg", "r_leg")
 ARMS, LEGS = (0, 1), (2, 3)
-# The rigid trunk: joints carried by the root's rotation.
-TRUNK = list(J[n] for n in ("sacroiliac", "l_hip", "r_hip", "vl5", "skullbase",
-                             "l_shoulder", "r_shoulder"))
+# The trunk: the pelvis (carried by the root's rotation) and the chest (by vl5's).
+PELVIS = tuple(J[n] for n in ("sacroiliac", "l_hip", "r_hip"))
+CHEST = tuple(J[n] for n in ("skullbase", "l_shoulder", "r_shoulder"))
 FOOT_JOINTS = ((J["l_talocrural"], J["l_metatarsophalangeal_2"]),
                (J["r_talocrural"], J["r_metatarsophalangeal_2"]))
+# Columns of BodySolver.yaw_vectors (rest vectors turned by the heading alone).
+(V_ROOT, V_HEAD, V_ANKLE, V_TOE, V_KNEE_POLE, V_HIP, V_FOOT_AXIS, V_BACK) = (
+    0, 1, 2, 4, 6, 8, 10, 12)
 
 
 @dataclass(frozen=True)
 class SolverConfig:
     """Tunable heuristics of the solver (defaults chosen with ``bench/bench_body.py``)."""
 
-    root_under_head: float = 0.5  # 0: root above the feet centroid (paper), 1: under the head
-    sway_time_constant: float = 0.4  # s: the head's offset from over the feet is low-passed
+    # The root, horizontally: over the feet (0, the paper's rule) or under the head (1).
+    root_under_head: float = 0.0
+    # While the feet step, the head's offset from over the feet is low-passed (the stride
+    # swings the feet's centroid under a steady trunk); standing, it is taken as it is.
+    sway_time_constant: float = 0.4  # s, while stepping
+    stepping_speed: float = 0.3  # m/s: the feet step from this low-passed speed, fully at 2x
+    foot_speed_time_constant: float = 0.3  # s, low-pass of the faster foot's speed
+    # The root's height: this share from the legs at their rest bend, the rest from the head
+    # at the trunk's rest length (crouching and bending share the head's drop).
+    legs_share: float = 0.5
+    spine_flexion_limit: float = math.radians(80.0)  # vl5 bends forward at most this much
+    # A foot raised above the other pivots on its ball when behind the body (toe-off), on
+    # its heel when in front (heel strike): distances from the shoe's centre, x foot length.
+    toe_pivot: float = 0.25
+    heel_pivot: float = 0.5
+    foot_lift_dead_zone: float = 0.01  # m of lift that does not pitch a foot
+    foot_pitch_full: float = 0.1  # m fore-aft from the root for the full pitch
+    max_foot_pitch: float = math.radians(35.0)  # so that ankle -> toe stays off vertical
     heading_cutoff: float = 1.5  # Hz, One-Euro min cut-off of the heading, standing
     walking_cutoff: float = 0.6  # Hz, the same while walking (arm swing)
     heading_beta: float = 2.0  # Hz per rad/s: the cut-off opens while turning
@@ -99,6 +130,10 @@ class SolverConfig:
     hand_heading_weight: float = 1.0  # weight of the unit l_hand - r_hand vector
     agreement_power: float = 2.0  # the feet count by cos(disagreement with heading) ** this
     min_hand_spread: float = 0.15  # m: hands closer than this say nothing about heading
+    # The hands' layout counts from this depth of the higher hand below the head centre (x H),
+    # fully from the second; and less as their heights differ, not at all this far (x H).
+    hands_below_head: tuple[float, float] = (0.12, 0.25)
+    hands_level: float = 0.05
     travel_heading_weight: float = 2.0  # weight of the travel direction (walking forwards)
     heading_prior_weight: float = 0.5  # weight of the previous heading among the cues
     walking_foot_discount: float = 0.7  # the feet's weight drops by this share when walking
@@ -107,7 +142,7 @@ class SolverConfig:
     # travel counts when it is within 60 (fully 45) degrees of the heading's fore-aft axis
     travel_gate_cos: tuple[float, float] = (0.5, 0.7071)
     velocity_time_constant: float = 0.3  # s, low-pass of the head's horizontal velocity
-    elbow_pole: tuple[float, float, float] = (0.6, 1.0, 0.4)  # back, down, outward (trunk)
+    elbow_pole: tuple[float, float, float] = (0.6, 1.0, 0.4)  # back, down, outward (chest)
     knee_pole: tuple[float, float] = (1.0, 0.0)  # forward, outward (heading frame)
     pole_fallback_below: float = 0.3  # |pole across the limb| below which the fallback blends
     frame_rate: float = 30.0  # Hz, assumed when timestamps do not advance
@@ -145,6 +180,16 @@ def _yaw_matrices(theta: np.ndarray) -> np.ndarray:
 def _frames(a: np.ndarray, n: np.ndarray) -> np.ndarray:
     """Rotation matrices (..., 3, 3) with columns a, n, a x n (a, n unit and orthogonal)."""
     return np.stack([a, n, _cross(a, n)], axis=-1)
+
+
+def _axis_rotations(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) by ``angle`` (...,) about unit ``axis`` (..., 3)."""
+    c, s = np.cos(angle)[..., None, None], np.sin(angle)[..., None, None]
+    x, y, z = axis[..., 0], axis[..., 1], axis[..., 2]
+    zero = np.zeros_like(x)
+    k = np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1),
+                  np.stack([-y, x, zero], -1)], -2)
+    return c * np.eye(3) + s * k + (1.0 - c) * axis[..., :, None] * axis[..., None, :]
 
 
 def _alpha(cutoff: float, dt: float) -> float:
@@ -259,6 +304,8 @@ class _Heading:
     meas: float  # last raw heading measurement
     rate: float = 0.0  # low-passed rate of the measurement, rad/s
     sway: tuple[float, float] | None = None  # low-passed head offset from over the feet, m
+    feet: tuple[float, float, float, float] | None = None  # last feet positions (l x, y, r)
+    foot_speed: float = 0.0  # low-passed speed of the faster foot, m/s
 
 
 @dataclass
@@ -297,9 +344,26 @@ class BodySolver:
         self.r0 = rest[J["humanoid_root"]].copy()
         self.feet0 = centres[list(FEET)].mean(axis=0)
         self._sway_rest = tuple(float(x) for x in (centres[HEAD] - self.feet0)[:2])
-        self.head_from_root = centres[HEAD] - self.r0  # rigid in the trunk
+        self.head_from_root = centres[HEAD] - self.r0
         self.trunk_length = float(np.linalg.norm(self.head_from_root))
-        self.trunk_offsets_t = (rest[list(TRUNK)] - self.r0).T.copy()  # (3, 7)
+        # The trunk as two bones, root -> vl5 -> head centre (the head rigid on the chest).
+        vl5 = rest[J["vl5"]]
+        a0, b0 = vl5 - self.r0, centres[HEAD] - vl5
+        self.pelvis_length, self.chest_length = float(np.linalg.norm(a0)), float(
+            np.linalg.norm(b0))
+        a0, b0 = a0 / self.pelvis_length, b0 / self.chest_length
+        n0 = _unit(np.cross(a0, b0))  # the spine's rest bend axis (+X: vl5 lies behind)
+        self.spine_axis = n0
+        self.spine_flex0 = float(np.arctan2(np.linalg.norm(np.cross(a0, b0)), np.dot(a0, b0)))
+        self.pelvis_rest_t = _frames(a0, n0).T.copy()
+        self.chest_rest_t = _frames(b0, n0).T.copy()
+        lp, lc = self.pelvis_length, self.chest_length
+        self.trunk_reach = 0.999 * (lp + lc)  # root-head distance, spine straight
+        gamma = np.pi - self.spine_flex0 - c.spine_flexion_limit  # interior angle at vl5
+        self.trunk_fold = float(np.sqrt(max(lp * lp + lc * lc - 2 * lp * lc * np.cos(gamma),
+                                            (lc - lp) ** 2 + 1e-6)))  # spine fully bent
+        self.pelvis_offsets_t = (rest[list(PELVIS)] - self.r0).T.copy()  # (3, 3)
+        self.chest_offsets_t = (rest[list(CHEST)] - vl5).T.copy()  # (3, 3)
         idx = np.array([[J[a], J[b], J[e]] for a, b, e in LIMBS])
         self.limb_idx = idx
         upper = rest[idx[:, 1]] - rest[idx[:, 0]]
@@ -309,32 +373,36 @@ class BodySolver:
         hand = HAND_CENTRE_FROM_WRIST * RATIOS["hand"] * H
         self.reach2 = self.l2 + np.array([hand, hand, 0.0, 0.0])  # arms reach the hand centre
         self.wrist_share = (self.l2 / self.reach2)[:, None]
+        # The legs' hip-ankle distance at the rest bend, and straight.
+        self.leg_rest = np.linalg.norm(rest[idx[2:, 2]] - rest[idx[2:, 0]], axis=1)
+        self.leg_max = 0.999 * (self.l1[2:] + self.l2[2:])
         a0, b0 = upper / self.l1[:, None], lower / self.l2[:, None]
         n0 = _unit(np.cross(a0, b0))  # the rest bend axis: knees +X, elbows -X
         self.hinge_axis = n0
         self.flex0 = np.arctan2(np.linalg.norm(np.cross(a0, b0), axis=1), np.sum(a0 * b0, 1))
         self.upper_rest_t = np.swapaxes(_frames(a0, n0), -1, -2)  # (4, 3, 3) F(a0, n0)^T
         self.shank_rest = _frames(b0[2:], n0[2:])  # (2, 3, 3) F(b0, n0) of the shanks
-        # Vectors turned by the heading alone (columns): root from the feet centroid, head
-        # from the root, ankles from the foot centres, toes from the ankles, knee poles.
+        # Vectors turned by the heading alone (columns, V_* order): root from the feet
+        # centroid, head from the root, ankles from the foot centres, toes from the ankles,
+        # knee poles, hips from the root, the feet's pitch axes, backwards (the spine's pole).
         fwd, kout = c.knee_pole
         knee = _unit(np.array([[kout, -fwd, 0.0], [-kout, -fwd, 0.0]]))
         ankles = [rest[a] - centres[f] for (a, _), f in zip(FOOT_JOINTS, FEET, strict=True)]
         toes = [rest[m] - rest[a] for a, m in FOOT_JOINTS]
+        hips = [rest[J[h]] - self.r0 for h in ("l_hip", "r_hip")]
+        pitch_axes = [_unit(np.cross(UP, t)) for t in toes]  # toes down about these
         self.yaw_vectors = np.stack([self.r0 - self.feet0, self.head_from_root, *ankles, *toes,
-                                     *knee], axis=1)  # (3, 8)
-        # Elbow poles and fallbacks (columns) in the trunk's frame (forward -Y, left +X).
+                                     *knee, *hips, *pitch_axes, [0.0, 1.0, 0.0]], axis=1)
+        # Elbow poles and fallbacks (columns) in the chest's frame (forward -Y, left +X).
         back, down, out = c.elbow_pole
         elbow = _unit(np.array([[out, back, -down], [-out, back, -down]]))
         self.trunk_vectors = np.concatenate([elbow, [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]]]).T
-        self.knee_fallback = np.broadcast_to(UP, (2, 3))
         self.upper_idx = idx[:, 0]
         self.middle_idx = idx[:, 1]
         self.end_idx = idx[:, 2]
         self.ankle_idx = idx[2:, 2]
         self.mtp_idx = np.array([m for _, m in FOOT_JOINTS])
-        self.shoulder_hip = np.array([TRUNK.index(J[n]) for n in
-                                      ("l_shoulder", "r_shoulder", "l_hip", "r_hip")])
+        self.foot_length = RATIOS["foot"] * H
 
         def vecs(a):
             return tuple(tuple(float(x) for x in v) for v in np.asarray(a))
@@ -343,16 +411,20 @@ class BodySolver:
             return tuple(tuple(float(x) for x in m.ravel()) for m in np.asarray(a))
 
         self._frame_constants = FrameConstants(
-            root_under_head=float(c.root_under_head), trunk_length=self.trunk_length,
-            pole_fallback_below=float(c.pole_fallback_below),
-            yaw_vectors=vecs(self.yaw_vectors.T), trunk_offsets=vecs(self.trunk_offsets_t.T),
-            trunk_vectors=vecs(self.trunk_vectors.T),
-            shoulder_hip=tuple(int(i) for i in self.shoulder_hip),
+            config=c, trunk_length=self.trunk_length, pelvis_length=self.pelvis_length,
+            chest_length=self.chest_length, trunk_reach=self.trunk_reach,
+            trunk_fold=self.trunk_fold, spine_axis=tuple(map(float, self.spine_axis)),
+            spine_flex0=self.spine_flex0, pelvis_rest_t=mats([self.pelvis_rest_t])[0],
+            chest_rest_t=mats([self.chest_rest_t])[0], foot_length=self.foot_length,
+            leg_rest=tuple(map(float, self.leg_rest)), leg_max=tuple(map(float, self.leg_max)),
+            yaw_vectors=vecs(self.yaw_vectors.T),
+            pelvis_offsets=vecs(self.pelvis_offsets_t.T),
+            chest_offsets=vecs(self.chest_offsets_t.T), trunk_vectors=vecs(self.trunk_vectors.T),
             l1=tuple(map(float, self.l1)), reach2=tuple(map(float, self.reach2)),
             l2=tuple(map(float, self.l2)), wrist_share=tuple(map(float, self.wrist_share[:, 0])),
             flex0=tuple(map(float, self.flex0)), hinge_axis=vecs(self.hinge_axis),
             upper_rest_t=mats(self.upper_rest_t), shank_rest=mats(self.shank_rest),
-            trunk_idx=tuple(TRUNK), upper_idx=tuple(map(int, self.upper_idx)),
+            pelvis_idx=PELVIS, chest_idx=CHEST, upper_idx=tuple(map(int, self.upper_idx)),
             middle_idx=tuple(map(int, self.middle_idx)), end_idx=tuple(map(int, self.end_idx)),
             ankle_idx=tuple(map(int, self.ankle_idx)), mtp_idx=tuple(map(int, self.mtp_idx)))
 
@@ -550,8 +622,12 @@ class BodySolver:
         nf, ng = math.hypot(fx, fy), math.hypot(gx, gy)
         H = self.skeleton.height
         cues: list[tuple[float, float, float]] = []  # (x, y, weight) of unit left vectors
-        low = min(float(hz - p[L_HAND, 2]), float(hz - p[R_HAND, 2])) / H
-        hand_w = c.hand_heading_weight * min(max((low - 0.25) / 0.15, 0.0), 1.0)
+        lz, rz = float(p[L_HAND, 2]), float(p[R_HAND, 2])
+        low = (hz - max(lz, rz)) / H  # the higher hand's depth below the head
+        lo, full = c.hands_below_head
+        hand_w = c.hand_heading_weight * min(max((low - lo) / (full - lo), 0.0), 1.0)
+        if c.hands_level < 1.0:  # both hands at about one height (none raised alone)
+            hand_w *= max(1.0 - abs(lz - rz) / (c.hands_level * H), 0.0)
         if hand_w > 0.0 and ng > c.min_hand_spread:
             cues.append((gx / ng, gy / ng, hand_w))
         vx = vy = walking = 0.0
@@ -619,110 +695,144 @@ class BodySolver:
 
     def _sway_step(self, state: _Heading, previous: _Heading | None, p: np.ndarray,
                    dt: float) -> _Heading:
-        """Low-pass the head's horizontal offset from its rest place over the feet.
+        """The head's horizontal offset from its rest place over the feet, for the root.
 
-        The root is placed from it (``_solve_arrays``): a stride swings the feet's centroid
-        back and forth under a steady trunk, which the low-pass removes, while a slow lean
-        (bending to pick something up) passes.
+        The root is placed from it (``_solve_arrays``). Standing, it is taken as it is: the
+        pelvis stays over the feet while the trunk leans (the paper's rule). While the feet
+        step (the faster foot's low-passed speed above ``stepping_speed``) it is low-passed
+        (``sway_time_constant``): a stride swings the feet's centroid back and forth under a
+        steady trunk.
         """
-        c, s = math.cos(state.theta), math.sin(state.theta)
+        c = self.config
+        ct, st = math.cos(state.theta), math.sin(state.theta)
         v = self._sway_rest  # rest head minus rest feet centroid, horizontal
-        dx = float(p[HEAD, 0] - 0.5 * (p[L_FOOT, 0] + p[R_FOOT, 0])) - (c * v[0] - s * v[1])
-        dy = float(p[HEAD, 1] - 0.5 * (p[L_FOOT, 1] + p[R_FOOT, 1])) - (s * v[0] + c * v[1])
-        if previous is None or previous.sway is None:  # no history: start from this frame
-            state.sway = (dx, dy)
-        else:
-            a = dt / (self.config.sway_time_constant + dt)
-            sx, sy = previous.sway
-            state.sway = (sx + a * (dx - sx), sy + a * (dy - sy))
+        lx, ly = float(p[L_FOOT, 0]), float(p[L_FOOT, 1])
+        rx, ry = float(p[R_FOOT, 0]), float(p[R_FOOT, 1])
+        dx = float(p[HEAD, 0]) - 0.5 * (lx + rx) - (ct * v[0] - st * v[1])
+        dy = float(p[HEAD, 1]) - 0.5 * (ly + ry) - (st * v[0] + ct * v[1])
+        state.feet = (lx, ly, rx, ry)
+        if previous is None or previous.sway is None or previous.feet is None:
+            state.sway = (dx, dy)  # no history: start from this frame
+            state.foot_speed = 0.0
+            return state
+        f = previous.feet
+        speed = max(math.hypot(lx - f[0], ly - f[1]), math.hypot(rx - f[2], ry - f[3])) / dt
+        fs = previous.foot_speed
+        fs += dt / (c.foot_speed_time_constant + dt) * (speed - fs)
+        state.foot_speed = fs
+        stepping = min(max((fs - c.stepping_speed) / c.stepping_speed, 0.0), 1.0)
+        a = dt / (c.sway_time_constant * stepping + dt)
+        sx, sy = previous.sway
+        state.sway = (sx + a * (dx - sx), sy + a * (dy - sy))
         return state
 
     # -- the per-frame geometry, vectorised over frames -------------------------------------
     def _solve_arrays(self, p: np.ndarray, theta: np.ndarray, sway: np.ndarray):
         """Root (T, 3), rotations (T, 18, 4), joints (T, 18, 3), residuals (T, 4).
 
-        ``theta`` (T,) the headings, ``sway`` (T, 2) the low-passed head offsets.
+        ``theta`` (T,) the headings, ``sway`` (T, 2) the head's offsets from over the feet
+        (``_sway_step``). ``ik_frame.solve_frame`` is the same for one frame.
         """
         c = self.config
         n = len(p)
         rz = _yaw_matrices(theta)  # (T, 3, 3): the heading
-        yv = np.swapaxes(rz @ self.yaw_vectors, 1, 2)  # (T, 8, 3)
+        yv = np.swapaxes(rz @ self.yaw_vectors, 1, 2)  # (T, 13, 3)
         head = p[:, HEAD]
-        # 1. root: under the head, less the share (1 - root_under_head) of the head's steady
-        #    offset from over the feet, at the trunk's length from the head.
-        root = head - yv[:, 1]
+        # 1. The root, horizontally: over the feet (a share root_under_head of the head's
+        #    offset from there moves it under the head), at most 0.95 trunk lengths from
+        #    under the head.
+        root = head - yv[:, V_HEAD]
         root[:, :2] -= (1.0 - c.root_under_head) * sway
         off = head[:, :2] - root[:, :2]
         rho2 = off[:, 0] ** 2 + off[:, 1] ** 2
         lim2 = (0.95 * self.trunk_length) ** 2
-        if np.any(rho2 > lim2):  # the head beyond the trunk's length: pull the root under
+        if np.any(rho2 > lim2):
             k = np.sqrt(np.minimum(lim2 / np.maximum(rho2, 1e-12), 1.0))[:, None]
             root[:, :2] = head[:, :2] - k * off
             rho2 = np.minimum(rho2, lim2)
-        root[:, 2] = head[:, 2] - np.sqrt(self.trunk_length ** 2 - rho2)
-        # 2. trunk: the heading, then the lean taking the rest root->head onto the measured.
-        a = yv[:, 1] / self.trunk_length
-        b = (head - root) / self.trunk_length
-        k = _cross(a, b)
-        cos = _dot(a, b)
-        lean = k[:, :, None] * (k[:, None, :] / (1.0 + cos)[:, None, None])
-        lean[:, 0, 0] += cos
-        lean[:, 1, 1] += cos
-        lean[:, 2, 2] += cos
-        lean[:, 0, 1] -= k[:, 2]
-        lean[:, 1, 0] += k[:, 2]
-        lean[:, 0, 2] += k[:, 1]
-        lean[:, 2, 0] -= k[:, 1]
-        lean[:, 1, 2] -= k[:, 0]
-        lean[:, 2, 1] += k[:, 0]
-        r_trunk = lean @ rz
-        trunk = root[:, None] + np.swapaxes(r_trunk @ self.trunk_offsets_t, 1, 2)  # (T, 7, 3)
-        tv = np.swapaxes(r_trunk @ self.trunk_vectors, 1, 2)  # (T, 4, 3) elbow poles
-        # q_root = q_lean * q_yaw, the lean as the half-way quaternion (1 + a.b, a x b).
-        ql = np.concatenate([(1.0 + cos)[:, None], k], axis=1)
-        ql /= np.sqrt(_dot(ql, ql))[:, None]
-        ch, sh = np.cos(0.5 * theta), np.sin(0.5 * theta)
-        q_root = np.stack([ql[:, 0] * ch - ql[:, 3] * sh, ql[:, 1] * ch + ql[:, 2] * sh,
-                           ql[:, 2] * ch - ql[:, 1] * sh, ql[:, 3] * ch + ql[:, 0] * sh], -1)
-        # 3. feet flat along the heading: the ankles from the foot centres.
-        ankles = p[:, 3:5] + yv[:, 2:4]
-        # 4. the four limbs at once: arms to the hand centres, legs to the ankles.
-        upper = trunk[:, self.shoulder_hip]
+        # 2. The feet: soles along the heading, flat unless the foot is raised above the
+        #    other (then it pitches on its ball behind the body, on its heel in front).
+        fwd = np.stack([np.sin(theta), -np.cos(theta)], axis=-1)
+        lift = np.maximum(p[:, 3:5, 2] - p[:, [4, 3], 2] - c.foot_lift_dead_zone, 0.0)
+        along = np.einsum("tfi,ti->tf", p[:, 3:5, :2] - root[:, None, :2], fwd)
+        pivot = np.where(along < 0.0, c.toe_pivot, -c.heel_pivot) * self.foot_length
+        smax = math.sin(c.max_foot_pitch)
+        beta = np.arcsin(np.clip(lift / pivot, -smax, smax)) * np.minimum(
+            np.abs(along) / c.foot_pitch_full, 1.0)
+        pitch = _axis_rotations(yv[:, V_FOOT_AXIS:V_FOOT_AXIS + 2], beta)  # (T, 2, 3, 3)
+        to_ankle = np.einsum("tfij,tfj->tfi", pitch, yv[:, V_ANKLE:V_ANKLE + 2])
+        to_toe = np.einsum("tfij,tfj->tfi", pitch, yv[:, V_TOE:V_TOE + 2])
+        ankles = p[:, 3:5] + to_ankle
+        # 3. The root's height: a share from the legs (the lower of the heights at which each
+        #    leg, at its rest bend or else straight, reaches its ankle from a level pelvis),
+        #    the rest from the head with the trunk at its rest length; then within the
+        #    spine's reach (straight .. bent to its limit).
+        z_head = head[:, 2] - np.sqrt(self.trunk_length ** 2 - rho2)
+        hips = root[:, None, :2] + yv[:, V_HIP:V_HIP + 2, :2]
+        d2 = np.sum((hips - ankles[..., :2]) ** 2, axis=-1)
+        up = np.where(d2 < self.leg_rest ** 2, np.sqrt(np.maximum(self.leg_rest ** 2 - d2, 0.0)),
+                      np.sqrt(np.maximum(self.leg_max ** 2 - d2, 0.0)))
+        z_leg = np.where(d2 < self.leg_max ** 2,
+                         ankles[..., 2] + up - yv[:, V_HIP:V_HIP + 2, 2], np.inf).min(axis=1)
+        z_leg = np.where(np.isfinite(z_leg), z_leg, z_head)
+        z = z_head + c.legs_share * (z_leg - z_head)
+        z = np.maximum(z, head[:, 2] - np.sqrt(self.trunk_reach ** 2 - rho2))
+        fold2 = self.trunk_fold ** 2
+        z = np.where(rho2 < fold2, np.minimum(z, head[:, 2] - np.sqrt(
+            np.maximum(fold2 - rho2, 0.0))), z)
+        root[:, 2] = z
+        # 4. The trunk: two bones root -> vl5 -> head centre, the spine bending backwards
+        #    (vl5 behind the root-head line, as at rest); pelvis and chest follow.
+        tt = _two_bone(root, head, np.full(n, self.pelvis_length), np.full(n, self.chest_length),
+                       yv[:, V_BACK], np.broadcast_to(UP, (n, 3)), c.pole_fallback_below, 1e-6)
+        vl5 = tt.middle
+        w_pelvis = _frames((vl5 - root) / self.pelvis_length, tt.axis) @ self.pelvis_rest_t
+        w_chest = _frames((tt.end - vl5) / self.chest_length, tt.axis) @ self.chest_rest_t
+        pelvis = root[:, None] + np.swapaxes(w_pelvis @ self.pelvis_offsets_t, 1, 2)
+        chest = vl5[:, None] + np.swapaxes(w_chest @ self.chest_offsets_t, 1, 2)
+        tv = np.swapaxes(w_chest @ self.trunk_vectors, 1, 2)  # (T, 4, 3) elbow poles
+        # 5. The four limbs at once: arms to the hand centres, legs to the ankles.
+        upper = np.concatenate([chest[:, 1:], pelvis[:, 1:]], axis=1)
         target = np.concatenate([p[:, 1:3], ankles], axis=1)
-        pole = np.concatenate([tv[:, :2], yv[:, 6:8]], axis=1)
-        fallback = np.concatenate([tv[:, 2:], np.broadcast_to(self.knee_fallback, (n, 2, 3))],
-                                  axis=1)
+        pole = np.concatenate([tv[:, :2], yv[:, V_KNEE_POLE:V_KNEE_POLE + 2]], axis=1)
+        fallback = np.concatenate([tv[:, 2:], np.broadcast_to(UP, (n, 2, 3))], axis=1)
         tb = _two_bone(upper, target, np.broadcast_to(self.l1, (n, 4)),
                        np.broadcast_to(self.reach2, (n, 4)), pole, fallback,
                        c.pole_fallback_below, 1e-6)
         mid = tb.middle
         ends = mid + (tb.end - mid) * self.wrist_share  # wrists short of the hand centres
-        # 5. rotations. Upper limbs: frames (bone, bend axis) in the trunk's rest frame.
-        dirs = np.concatenate([(mid - upper) / self.l1[:, None], tb.axis], axis=1)  # (T, 8, 3)
-        loc = np.swapaxes(np.swapaxes(r_trunk, 1, 2) @ np.swapaxes(dirs, 1, 2), 1, 2)
-        m_upper = _frames(loc[:, :4], loc[:, 4:]) @ self.upper_rest_t  # (T, 4, 3, 3)
-        # Ankles: the foot (heading) in the shank's frame.
+        # 6. Rotations. Shoulders and hips: frames (bone, bend axis) in the chest's and the
+        #    pelvis's frames; ankles: the foot in the shank's frame; hinges for the rest.
+        parent = np.stack([w_chest, w_chest, w_pelvis, w_pelvis], axis=1)  # (T, 4, 3, 3)
+        bone = (mid - upper) / self.l1[:, None]
+        loc_bone = np.einsum("tkji,tkj->tki", parent, bone)
+        loc_axis = np.einsum("tkji,tkj->tki", parent, tb.axis)
+        m_upper = _frames(loc_bone, loc_axis) @ self.upper_rest_t  # (T, 4, 3, 3)
         shank = (tb.end[:, 2:] - mid[:, 2:]) / self.l2[2:, None]
-        sv = np.concatenate([shank, tb.axis[:, 2:]], axis=1)  # (T, 4, 3)
-        sv = np.swapaxes(np.swapaxes(rz, 1, 2) @ np.swapaxes(sv, 1, 2), 1, 2)
-        m_ankle = self.shank_rest @ np.swapaxes(_frames(sv[:, :2], sv[:, 2:]), -1, -2)
-        q = kin.from_matrix(np.concatenate([m_upper, m_ankle], axis=1))  # (T, 6, 4)
-        # Knees and elbows: hinges about their rest bend axes.
+        foot = pitch @ rz[:, None]  # (T, 2, 3, 3) world rotations of the feet
+        m_ankle = self.shank_rest @ np.swapaxes(_frames(shank, tb.axis[:, 2:]), -1, -2) @ foot
+        q = kin.from_matrix(np.concatenate([w_pelvis[:, None], m_upper, m_ankle], axis=1))
         half = 0.5 * (tb.flexion - self.flex0)
         hinge = np.concatenate([np.cos(half)[..., None],
                                 np.sin(half)[..., None] * self.hinge_axis], axis=-1)
+        half = 0.5 * (tt.flexion - self.spine_flex0)
+        spine = np.concatenate([np.cos(half)[:, None], np.sin(half)[:, None] * self.spine_axis],
+                               axis=-1)
         rotations = np.empty((n, N_JOINTS, 4))
         rotations[:] = kin.IDENTITY
-        rotations[:, 0] = q_root
-        rotations[:, self.upper_idx] = q[:, :4]
+        rotations[:, 0] = q[:, 0]
+        rotations[:, J["vl5"]] = spine
+        rotations[:, self.upper_idx] = q[:, 1:5]
         rotations[:, self.middle_idx] = hinge
-        rotations[:, self.ankle_idx] = q[:, 4:]
+        rotations[:, self.ankle_idx] = q[:, 5:]
         joints = np.empty((n, N_JOINTS, 3))
         joints[:, 0] = root
-        joints[:, TRUNK] = trunk
+        joints[:, list(PELVIS)] = pelvis
+        joints[:, J["vl5"]] = vl5
+        joints[:, list(CHEST)] = chest
         joints[:, self.middle_idx] = mid
         joints[:, self.end_idx] = ends
-        joints[:, self.mtp_idx] = ends[:, 2:] + yv[:, 4:6]
+        joints[:, self.mtp_idx] = ends[:, 2:] + to_toe
         return root, rotations, joints, tb.residual
 
 

@@ -16,7 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .skeleton import N_JOINTS
+from .skeleton import JOINT_INDEX, N_JOINTS
+
+VL5 = JOINT_INDEX["vl5"]
 
 
 def _add(a, b):
@@ -132,17 +134,37 @@ def two_bone(root, target, l1, l2, pole, fallback, fallback_below, margin=1e-6):
             math.pi - math.acos(cos_t))
 
 
+def _rot_axis(k, b):
+    """Row-major rotation matrix by angle b about unit axis k (Rodrigues)."""
+    c, s = math.cos(b), math.sin(b)
+    t = 1.0 - c
+    x, y, z = k
+    return (c + t * x * x, t * x * y - s * z, t * x * z + s * y,
+            t * x * y + s * z, c + t * y * y, t * y * z - s * x,
+            t * x * z - s * y, t * y * z + s * x, c + t * z * z)
+
+
 @dataclass(frozen=True)
 class FrameConstants:
     """The solver's rest-pose constants as tuples (built by ``BodySolver``)."""
 
-    root_under_head: float
+    config: object  # SolverConfig
     trunk_length: float
-    pole_fallback_below: float
-    yaw_vectors: tuple  # 8 vectors (see BodySolver._prepare)
-    trunk_offsets: tuple  # 7 vectors, TRUNK order
+    pelvis_length: float
+    chest_length: float
+    trunk_reach: float
+    trunk_fold: float
+    spine_axis: tuple
+    spine_flex0: float
+    pelvis_rest_t: tuple  # matrix
+    chest_rest_t: tuple  # matrix
+    foot_length: float
+    leg_rest: tuple
+    leg_max: tuple
+    yaw_vectors: tuple  # 13 vectors (BodySolver.yaw_vectors, V_* order)
+    pelvis_offsets: tuple  # 3 vectors, PELVIS order
+    chest_offsets: tuple  # 3 vectors, CHEST order
     trunk_vectors: tuple  # 4 vectors: elbow poles l, r, elbow fallbacks l, r
-    shoulder_hip: tuple  # 4 indices into the trunk joints
     l1: tuple
     reach2: tuple
     l2: tuple
@@ -151,7 +173,8 @@ class FrameConstants:
     hinge_axis: tuple  # 4 vectors
     upper_rest_t: tuple  # 4 matrices
     shank_rest: tuple  # 2 matrices
-    trunk_idx: tuple
+    pelvis_idx: tuple
+    chest_idx: tuple
     upper_idx: tuple
     middle_idx: tuple
     end_idx: tuple
@@ -161,12 +184,13 @@ class FrameConstants:
 
 def solve_frame(k: FrameConstants, p: np.ndarray, theta: float, sway: tuple[float, float]):
     """One frame: root (3,), rotations (18, 4), joints (18, 3), residuals (4,) arrays."""
+    cfg = k.config
     head, lh, rh, lf, rf = (tuple(v) for v in p.tolist())
     c, s = math.cos(theta), math.sin(theta)
     yv = [(c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]) for v in k.yaw_vectors]
     rz = (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
-    # 1. root
-    w = 1.0 - k.root_under_head
+    # 1. root, horizontally
+    w = 1.0 - cfg.root_under_head
     rx = head[0] - yv[1][0] - w * sway[0]
     ry = head[1] - yv[1][1] - w * sway[1]
     ox, oy = head[0] - rx, head[1] - ry
@@ -176,54 +200,86 @@ def solve_frame(k: FrameConstants, p: np.ndarray, theta: float, sway: tuple[floa
         f = math.sqrt(min(lim2 / max(rho2, 1e-12), 1.0))
         rx, ry = head[0] - f * ox, head[1] - f * oy
         rho2 = lim2
-    root = (rx, ry, head[2] - math.sqrt(k.trunk_length ** 2 - rho2))
-    # 2. trunk
-    L = k.trunk_length
-    a = _scale(yv[1], 1.0 / L)
-    b = _scale(_sub(head, root), 1.0 / L)
-    kx, ky, kz = _cross(a, b)
-    cos = _dot(a, b)
-    f = 1.0 / (1.0 + cos)
-    lean = (kx * kx * f + cos, kx * ky * f - kz, kx * kz * f + ky,
-            ky * kx * f + kz, ky * ky * f + cos, ky * kz * f - kx,
-            kz * kx * f - ky, kz * ky * f + kx, kz * kz * f + cos)
-    rt = _mm(lean, rz)
-    trunk = [_add(root, _mv(rt, v)) for v in k.trunk_offsets]
-    tv = [_mv(rt, v) for v in k.trunk_vectors]
-    qw, qx, qy, qz = 1.0 + cos, kx, ky, kz
-    qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    qw, qx, qy, qz = qw / qn, qx / qn, qy / qn, qz / qn
-    ch, sh = math.cos(0.5 * theta), math.sin(0.5 * theta)
-    q_root = (qw * ch - qz * sh, qx * ch + qy * sh, qy * ch - qx * sh, qz * ch + qw * sh)
-    # 3. feet, 4. limbs
-    ankles = (_add(lf, yv[2]), _add(rf, yv[3]))
+    # 2. feet
+    feet = (lf, rf)
+    smax = math.sin(cfg.max_foot_pitch)
+    pitch, ankles, toes = [], [], []
+    for i in range(2):
+        foot = feet[i]
+        lift = max(foot[2] - feet[1 - i][2] - cfg.foot_lift_dead_zone, 0.0)
+        along = (foot[0] - rx) * s - (foot[1] - ry) * c
+        pivot = (cfg.toe_pivot if along < 0.0 else -cfg.heel_pivot) * k.foot_length
+        b = math.asin(min(max(lift / pivot, -smax), smax)) * min(abs(along) / cfg.foot_pitch_full,
+                                                                 1.0)
+        m = _rot_axis(yv[10 + i], b)
+        pitch.append(m)
+        ankles.append(_add(foot, _mv(m, yv[2 + i])))
+        toes.append(_mv(m, yv[4 + i]))
+    # 3. root height
+    z_head = head[2] - math.sqrt(k.trunk_length ** 2 - rho2)
+    z_leg = math.inf
+    for i in range(2):
+        a = ankles[i]
+        hv = yv[8 + i]
+        dx, dy = rx + hv[0] - a[0], ry + hv[1] - a[1]
+        d2 = dx * dx + dy * dy
+        lr, lm = k.leg_rest[i], k.leg_max[i]
+        if d2 < lm * lm:
+            up = math.sqrt(lr * lr - d2) if d2 < lr * lr else math.sqrt(lm * lm - d2)
+            z_leg = min(z_leg, a[2] + up - hv[2])
+    if z_leg == math.inf:
+        z_leg = z_head
+    z = z_head + cfg.legs_share * (z_leg - z_head)
+    z = max(z, head[2] - math.sqrt(k.trunk_reach ** 2 - rho2))
+    fold2 = k.trunk_fold ** 2
+    if rho2 < fold2:
+        z = min(z, head[2] - math.sqrt(fold2 - rho2))
+    root = (rx, ry, z)
+    # 4. trunk
+    vl5, hend, _, tax, tflex = two_bone(root, head, k.pelvis_length, k.chest_length, yv[12],
+                                        (0.0, 0.0, 1.0), cfg.pole_fallback_below)
+    wp = _mm(_frame(_scale(_sub(vl5, root), 1.0 / k.pelvis_length), tax), k.pelvis_rest_t)
+    wc = _mm(_frame(_scale(_sub(hend, vl5), 1.0 / k.chest_length), tax), k.chest_rest_t)
+    pelvis = [_add(root, _mv(wp, v)) for v in k.pelvis_offsets]
+    chest = [_add(vl5, _mv(wc, v)) for v in k.chest_offsets]
+    tv = [_mv(wc, v) for v in k.trunk_vectors]
+    # 5. limbs
+    uppers = (chest[1], chest[2], pelvis[1], pelvis[2])
+    parents = (wc, wc, wp, wp)
     targets = (lh, rh, ankles[0], ankles[1])
     poles = (tv[0], tv[1], yv[6], yv[7])
     fallbacks = (tv[2], tv[3], (0.0, 0.0, 1.0), (0.0, 0.0, 1.0))
     mids, ends, res, quats, hinges = [], [], [], [], []
     for i in range(4):
-        upper = trunk[k.shoulder_hip[i]]
+        upper = uppers[i]
         mid, end, r, axis, flex = two_bone(upper, targets[i], k.l1[i], k.reach2[i], poles[i],
-                                           fallbacks[i], k.pole_fallback_below)
+                                           fallbacks[i], cfg.pole_fallback_below)
         mids.append(mid)
         ends.append(_add(mid, _scale(_sub(end, mid), k.wrist_share[i])))
         res.append(r)
         bone = _scale(_sub(mid, upper), 1.0 / k.l1[i])
-        m = _mm(_frame(_mtv(rt, bone), _mtv(rt, axis)), k.upper_rest_t[i])
-        quats.append(_quat(m))
+        pm = parents[i]
+        quats.append(_quat(_mm(_frame(_mtv(pm, bone), _mtv(pm, axis)), k.upper_rest_t[i])))
         half = 0.5 * (flex - k.flex0[i])
         sn = math.sin(half)
         n0 = k.hinge_axis[i]
         hinges.append((math.cos(half), sn * n0[0], sn * n0[1], sn * n0[2]))
         if i >= 2:
             shank = _scale(_sub(end, mid), 1.0 / k.l2[i])
-            m = _mm(k.shank_rest[i - 2], _frame_t(_mtv(rz, shank), _mtv(rz, axis)))
+            m = _mm(_mm(k.shank_rest[i - 2], _frame_t(shank, axis)), _mm(pitch[i - 2], rz))
             quats.append(_quat(m))
     rotations = [(1.0, 0.0, 0.0, 0.0)] * N_JOINTS
     joints = [None] * N_JOINTS
-    rotations[0] = q_root
+    rotations[0] = _quat(wp)
+    half = 0.5 * (tflex - k.spine_flex0)
+    sn = math.sin(half)
+    n0 = k.spine_axis
+    rotations[VL5] = (math.cos(half), sn * n0[0], sn * n0[1], sn * n0[2])
     joints[0] = root
-    for j, v in zip(k.trunk_idx, trunk, strict=True):
+    joints[VL5] = vl5
+    for j, v in zip(k.pelvis_idx, pelvis, strict=True):
+        joints[j] = v
+    for j, v in zip(k.chest_idx, chest, strict=True):
         joints[j] = v
     for i in range(4):
         rotations[k.upper_idx[i]] = quats[i if i < 2 else 2 * i - 2]
@@ -232,5 +288,5 @@ def solve_frame(k: FrameConstants, p: np.ndarray, theta: float, sway: tuple[floa
         joints[k.end_idx[i]] = ends[i]
     for i in range(2):
         rotations[k.ankle_idx[i]] = quats[3 + 2 * i]
-        joints[k.mtp_idx[i]] = _add(ends[2 + i], yv[4 + i])
+        joints[k.mtp_idx[i]] = _add(ends[2 + i], toes[i])
     return (np.array(root), np.array(rotations), np.array(joints), np.array(res))

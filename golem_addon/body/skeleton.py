@@ -313,18 +313,47 @@ def trunk_forward(joints: np.ndarray) -> np.ndarray:
     return fwd / np.linalg.norm(fwd, axis=-1, keepdims=True)
 
 
+def _chest_axes(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unit left, neck (vl5 -> skullbase) and left x neck axes (..., 3) of the chest."""
+    J = JOINT_INDEX
+    neck = joints[..., J["skullbase"], :] - joints[..., J["vl5"], :]
+    neck = neck / np.linalg.norm(neck, axis=-1, keepdims=True)
+    left = joints[..., J["l_shoulder"], :] - joints[..., J["r_shoulder"], :]
+    left = left - np.sum(left * neck, axis=-1, keepdims=True) * neck
+    left = left / np.linalg.norm(left, axis=-1, keepdims=True)
+    return left, neck, np.cross(left, neck)
+
+
+def _rest_head_forward() -> np.ndarray:
+    """``trunk_forward`` of the rest pose in its chest axes (``_chest_axes``)."""
+    rest = skeleton_for_height(DEFAULT_HEIGHT).rest  # the trunk scales uniformly with H
+    axes = _chest_axes(rest)
+    f = trunk_forward(rest)
+    return np.array([float(np.dot(f, a)) for a in axes])
+
+
+def head_forward(joints: np.ndarray) -> np.ndarray:
+    """Unit forward direction of the head (..., 3): the rest pose's ``trunk_forward``, carried
+    by the chest (shoulders and neck), so that it does not depend on the pelvis."""
+    c = _HEAD_FORWARD
+    left, neck, third = _chest_axes(joints)
+    f = c[0] * left + c[1] * neck + c[2] * third
+    return f / np.linalg.norm(f, axis=-1, keepdims=True)
+
+
 def part_centres(joints: np.ndarray, height: float) -> np.ndarray:
     """Centres of head, l_hand, r_hand, l_foot, r_foot (..., 5, 3) from joints (..., 18, 3).
 
-    Order as ``golem_addon.tracking.types.PARTS``.
+    Order as ``golem_addon.tracking.types.PARTS``. The head centre is rigid on the chest
+    (along the neck and ``head_forward`` from skullbase), each hand centre on its forearm's
+    line, each foot centre rigid on its foot (``foot_ends``).
     """
     J = JOINT_INDEX
     joints = np.asarray(joints, dtype=np.float64)
-    neck = joints[..., J["skullbase"], :] - joints[..., J["vl5"], :]
-    neck /= np.linalg.norm(neck, axis=-1, keepdims=True)
+    _, neck, _ = _chest_axes(joints)
     head = (joints[..., J["skullbase"], :]
             + neck * HEAD_CENTRE_ABOVE_SKULLBASE * height
-            + trunk_forward(joints) * HEAD_CENTRE_FORWARD * height)
+            + head_forward(joints) * HEAD_CENTRE_FORWARD * height)
     out = [head]
     for side in ("l_", "r_"):
         wrist, elbow = joints[..., J[side + "radiocarpal"], :], joints[..., J[side + "elbow"], :]
@@ -338,3 +367,6 @@ def part_centres(joints: np.ndarray, height: float) -> np.ndarray:
                              joints[..., J[side + "metatarsophalangeal_2"], :])
         out.append(0.5 * (heel + toe) - down * FOOT_CENTRE_ABOVE_SOLE * height)
     return np.stack(out, axis=-2)
+
+
+_HEAD_FORWARD = _rest_head_forward()
