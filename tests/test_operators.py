@@ -371,6 +371,9 @@ def test_live_tick_moves_the_armature_as_the_pipeline_says(s, take, videos):
     img = bpy.data.images[common.PREVIEW_IMAGE]  # the overlay of both views, side by side
     assert tuple(img.size) == (2 * s.preview_width + 4, s.preview_width * SIZE[1] // SIZE[0])
     assert st.latency_ms > 0 and live().status_lines()[0].startswith("Golem")
+    lines = live().readout(2.0)  # the viewport readout (drawn with blf in the UI)
+    assert [t for t, *_ in lines][::-1] == live().status_lines()
+    assert lines[0][2:] == (40.0, 120.0) and lines[1][3] > lines[0][3]
 
 
 def test_record_while_live_bakes_every_frame(s, take, videos):

@@ -37,6 +37,8 @@ from .common import PREVIEW_IMAGE, armature_of, fail, settings, tag_redraw, user
 
 TIMER_INTERVAL = 1.0 / 100.0  # s: the tick's period (latency adds at most this)
 REDRAW_INTERVAL = 0.2  # s: panel and readout refresh
+STOP_WAIT = 1.0  # s: how long Stop waits for the worker; a camera stuck in a driver call
+# is left to its daemon thread (it closes the source itself) rather than freezing Blender
 
 
 @dataclass
@@ -226,7 +228,7 @@ def end_session(reason: str, *, bake: bool = True) -> tuple[LiveSession | None, 
     session.ended = True
     session.end_reason = reason
     w = session.worker
-    joined = w.stop()
+    joined = w.stop(timeout=STOP_WAIT)
     action = None
     if w.recording is not None:
         try:
@@ -267,25 +269,33 @@ def status_lines() -> list[str]:
     return lines
 
 
+def readout(ui_scale: float = 1.0) -> list[tuple[str, tuple, float, float]]:
+    """The viewport readout as (text, RGBA colour, x, y) lines, bottom-left of the view."""
+    out = []
+    y = 60 * ui_scale
+    for i, line in enumerate(reversed(status_lines())):
+        colour = (1.0, 0.45, 0.35, 1.0) if (i == 0 and STATUS.error) else (1.0, 1.0, 1.0, 0.9)
+        out.append((line[:120], colour, 20 * ui_scale, y))
+        y += 18 * ui_scale
+    return out
+
+
 def _draw_status() -> None:
-    import blf
+    import blf  # draws with the GPU: only ever called by the 3D View (never headless)
 
     font = 0
     ui = bpy.context.preferences.system.ui_scale
     blf.size(font, 13 * ui)
-    y = 60 * ui
-    for i, line in enumerate(reversed(status_lines())):
-        colour = (1.0, 0.45, 0.35, 1.0) if (i == 0 and STATUS.error) else (1.0, 1.0, 1.0, 0.9)
+    for text, colour, x, y in readout(ui):
         blf.color(font, *colour)
-        blf.position(font, 20 * ui, y, 0)
-        blf.draw(font, line[:120])
-        y += 18 * ui
+        blf.position(font, x, y, 0)
+        blf.draw(font, text)
 
 
 def _add_draw_handler() -> None:
     global _draw_handle
     if bpy.app.background or _draw_handle is not None:
-        return  # no viewport to draw in headless Blender
+        return  # no viewport (and no GPU for blf) in headless Blender
     _draw_handle = bpy.types.SpaceView3D.draw_handler_add(_draw_status, (), "WINDOW",
                                                           "POST_PIXEL")
 
