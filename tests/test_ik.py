@@ -16,8 +16,7 @@ from golem_addon.body.ik import (
 )
 from golem_addon.body.skeleton import JOINT_INDEX, N_JOINTS, part_centres, skeleton_for_height
 from golem_addon.errors import LearningError
-from golem_addon.studio.config import StudioConfig
-from golem_addon.studio.mocap import resolve_motion
+from golem_addon.studio import StudioConfig, motion_truth
 from golem_addon.tracking.types import BodyPoints, PartState
 
 J = JOINT_INDEX
@@ -30,10 +29,8 @@ def _angle_diff(a, b):
 
 def _studio_truth(name: str):
     """Joints (T, 18, 3), height and fps of a studio motion: reference frames then motion."""
-    cfg = StudioConfig()
-    pm = resolve_motion(name, cfg, None)
-    joints = np.concatenate([np.repeat(pm.reference[None], 10, 0), pm.transition, pm.motion])
-    return joints, pm.height, cfg.fps
+    mt = motion_truth(name, config=StudioConfig(background_frames=0, reference_frames=10))
+    return mt.joints, mt.height, mt.fps
 
 
 def _points(parts: np.ndarray, fps: float) -> list[BodyPoints]:
@@ -189,30 +186,106 @@ def test_heading_follows_a_rotated_body():
     assert np.degrees(_angle_diff(sol.heading[-1], turning[-1])) < 8.0
 
 
-@pytest.mark.parametrize("motion", ["walk_depth", "wave", "turn", "mocap_143_33"])
+def _median_flexion_error(solved, truth, limbs):
+    """Median |flexion error| (degrees) over the frames of both sides' limbs together."""
+    return np.degrees(np.median(np.concatenate(
+        [np.abs(_flexion(solved, a, b, c) - _flexion(truth, a, b, c)) for a, b, c in limbs])))
+
+
+KNEES = (("l_hip", "l_knee", "l_talocrural"), ("r_hip", "r_knee", "r_talocrural"))
+ELBOWS = (("l_shoulder", "l_elbow", "l_radiocarpal"), ("r_shoulder", "r_elbow", "r_radiocarpal"))
+
+
+@pytest.mark.parametrize("motion", ["walk_depth", "wave", "turn", "mocap_143_33",
+                                    "mocap_16_18", "mocap_115_06"])
 def test_studio_motions_meet_loose_error_floors(motion):
     joints, H, fps = _studio_truth(motion)
     parts = part_centres(joints, H)
     height = measure_height(parts[:10]).height
-    assert height == pytest.approx(H, abs=0.02 if motion.startswith("mocap") else 0.002)
+    assert height == pytest.approx(H, abs=0.002)
     solver = BodySolver(skeleton_for_height(height))
     sol = solver.solve_take(positions=parts, timestamps=np.arange(len(parts)) / fps)
     err = np.linalg.norm(sol.joints - joints, axis=-1)
     heading = np.degrees(_angle_diff(heading_of_joints(sol.joints), heading_of_joints(joints)))
-    if motion.startswith("mocap"):  # the real subject's proportions, not the model's
-        assert err.mean() < 0.10 and np.median(heading) < 10.0
+    if motion.startswith("mocap"):  # real motion (retargeted onto the IK's own skeleton)
+        assert err.mean() < 0.035 and np.median(heading) < 10.0
+        assert _median_flexion_error(sol.joints, joints, KNEES) < 10.0
+        assert _median_flexion_error(sol.joints, joints, ELBOWS) < 10.0
     else:
         assert err.mean() < 0.025 and err.max() < 0.15 and np.median(heading) < 5.0
-        for a, b, c in (("l_hip", "l_knee", "l_talocrural"),
-                        ("r_shoulder", "r_elbow", "r_radiocarpal")):
-            flex = _flexion(sol.joints, a, b, c) - _flexion(joints, a, b, c)
-            assert np.degrees(np.median(np.abs(flex))) < 5.0
+        assert _median_flexion_error(sol.joints, joints, KNEES[:1]) < 5.0
+        assert _median_flexion_error(sol.joints, joints, ELBOWS[1:]) < 5.0
     # The live path (one frame at a time) gives the same poses as the take solve.
     solver.reset()
     live = [solver.solve(p) for p in _points(parts, fps)]
     np.testing.assert_allclose(np.array([p.joints for p in live]), sol.joints, atol=1e-9)
     np.testing.assert_allclose(np.array([p.rotations for p in live]), sol.rotations,
                                atol=1e-9)
+
+
+def test_a_standing_lean_bends_the_spine_over_feet_that_stay():
+    """Bending forward from the hips' top (vl5) with the legs at rest: the pelvis stays over
+    the feet, the spine takes a forward bend, the head is reached exactly."""
+    skel = skeleton_for_height(1.75)
+    n = 21
+    bend = np.radians(np.linspace(0.0, 40.0, n))
+    rot = kin.identity(n, N_JOINTS)
+    rot[:, J["vl5"]] = kin.from_axis_angle([1.0, 0.0, 0.0], bend)  # about +X: forwards
+    joints = kin.forward_kinematics(skel, np.broadcast_to(skel.rest[0], (n, 3)), rot)
+    assert joints[-1, J["skullbase"], 1] < joints[0, J["skullbase"], 1] - 0.3  # forwards
+    parts = part_centres(joints, skel.height)
+    sol = BodySolver(skel).solve_take(positions=parts)
+    np.testing.assert_allclose(sol.joints[:, 0, :2], joints[:, 0, :2], atol=1e-6)
+    np.testing.assert_allclose(part_centres(sol.joints, skel.height)[:, 0], parts[:, 0],
+                               atol=1e-9)
+    spine = kin.rotate(sol.rotations[:, J["vl5"]], [0.0, 0.0, 1.0])
+    solved = np.degrees(np.arctan2(-spine[:, 1], spine[:, 2]))  # forward bend of vl5
+    assert np.all(np.diff(solved) > 0)  # bends further as the truth does
+    # The head's drop is shared between the spine and the knees (legs_share): half of the
+    # bend is the spine's; all of it with the legs alone deciding the root's height.
+    assert 0.4 * 40 < solved[-1] < 0.8 * 40
+    sol = BodySolver(skel, SolverConfig(legs_share=1.0)).solve_take(positions=parts)
+    arms = [J[s + j] for s in ("l_", "r_") for j in ("elbow", "radiocarpal")]
+    np.testing.assert_allclose(np.delete(sol.joints, arms, axis=1),
+                               np.delete(joints, arms, axis=1), atol=1e-4)
+    # (the elbows bend in their pole's plane, as in the rest pose)
+    assert np.linalg.norm(sol.joints[:, arms] - joints[:, arms], axis=-1).max() < 0.015
+
+
+def test_the_root_height_heuristics_on_real_motion():
+    """Crouching to pick a box up (115_06) and standing (143_33): the root height from the
+    legs and the head together keeps the crouch and the standing knees; from the head alone
+    (a rigid trunk, legs_share=0) it drops far too low."""
+    for motion, knee in (("mocap_115_06", 8.0), ("mocap_143_33", 8.0)):
+        joints, H, fps = _studio_truth(motion)
+        parts = part_centres(joints, H)
+        ts = np.arange(len(parts)) / fps
+        both = BodySolver(skeleton_for_height(H)).solve_take(positions=parts, timestamps=ts)
+        head = BodySolver(skeleton_for_height(H), SolverConfig(legs_share=0.0)).solve_take(
+            positions=parts, timestamps=ts)
+        z = np.abs(both.joints[:, 0, 2] - joints[:, 0, 2])
+        z_head = np.abs(head.joints[:, 0, 2] - joints[:, 0, 2])
+        assert z.max() < 0.06 and z.max() < 0.5 * z_head.max(), motion
+        assert _median_flexion_error(both.joints, joints, KNEES) < knee
+        assert _median_flexion_error(head.joints, joints, KNEES) > knee
+
+
+def test_raised_feet_pitch_on_ball_and_heel_in_a_real_walk():
+    joints, H, fps = _studio_truth("mocap_16_18")
+    parts = part_centres(joints, H)
+    ts = np.arange(len(parts)) / fps
+    ankles = [J["l_talocrural"], J["r_talocrural"]]
+    err = {}
+    for pitch in (SolverConfig().max_foot_pitch, 0.0):
+        sol = BodySolver(skeleton_for_height(H), SolverConfig(max_foot_pitch=pitch)).solve_take(
+            positions=parts, timestamps=ts)
+        err[pitch] = np.linalg.norm(sol.joints[:, ankles] - joints[:, ankles], axis=-1)
+        # the feet still reach their centres exactly (the pitch is the foot's own)
+        reached = sol.residuals[:, 2:] < 1e-9
+        solved = part_centres(sol.joints, H)[:, 3:]
+        assert np.abs(solved - parts[:, 3:])[reached].max() < 1e-9
+    pitched, flat = err[SolverConfig().max_foot_pitch], err[0.0]
+    assert pitched.mean() < 0.8 * flat.mean() and np.percentile(pitched, 95) < 0.06
 
 
 # --- lost parts -------------------------------------------------------------------------------

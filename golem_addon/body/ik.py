@@ -457,8 +457,9 @@ class BodySolver:
             dt = t - hist.timestamp
             if not dt > 0:
                 dt = 1.0 / self.config.frame_rate
-        heading = self._sway_step(self._heading_step(heading, filled, dt), heading, filled, dt)
-        root, rotations, joints, residuals = solve_frame(self._frame_constants, filled,
+        q = filled.tolist()
+        heading = self._sway_step(self._heading_step(heading, q, dt), heading, q, dt)
+        root, rotations, joints, residuals = solve_frame(self._frame_constants, q,
                                                          heading.theta, heading.sway)
         pose = Pose(index=int(points.index), timestamp=t, root_translation=root,
                     rotations=rotations, joints=joints)
@@ -496,9 +497,8 @@ class BodySolver:
         theta = np.empty(n)
         sway = np.empty((n, 2))
         heading = None
-        for i in range(n):
-            heading = self._sway_step(self._heading_step(heading, filled[i], dts[i]), heading,
-                                      filled[i], dts[i])
+        for i, (q, dt) in enumerate(zip(filled.tolist(), dts.tolist(), strict=True)):
+            heading = self._sway_step(self._heading_step(heading, q, dt), heading, q, dt)
             theta[i] = heading.theta
             sway[i] = heading.sway
         root, rot, joints, res = self._solve_arrays(filled, theta, sway)
@@ -595,8 +595,9 @@ class BodySolver:
         return p
 
     # -- heading ------------------------------------------------------------------------------
-    def _heading_step(self, state: _Heading | None, p: np.ndarray, dt: float) -> _Heading:
-        """The heading for one frame from the parts' layout, the travel and the history.
+    def _heading_step(self, state: _Heading | None, p: list, dt: float) -> _Heading:
+        """The heading for one frame from the parts' layout (``p``: the five filled parts
+        as lists of floats), the travel and the history.
 
         Cues, each a unit "left" direction on the floor with a weight:
 
@@ -616,13 +617,13 @@ class BodySolver:
         longer when walking (arm swing).
         """
         c = self.config
-        hx, hy, hz = float(p[HEAD, 0]), float(p[HEAD, 1]), float(p[HEAD, 2])
-        fx, fy = float(p[L_FOOT, 0] - p[R_FOOT, 0]), float(p[L_FOOT, 1] - p[R_FOOT, 1])
-        gx, gy = float(p[L_HAND, 0] - p[R_HAND, 0]), float(p[L_HAND, 1] - p[R_HAND, 1])
+        hx, hy, hz = p[HEAD]
+        (lhx, lhy, lz), (rhx, rhy, rz) = p[L_HAND], p[R_HAND]
+        fx, fy = p[L_FOOT][0] - p[R_FOOT][0], p[L_FOOT][1] - p[R_FOOT][1]
+        gx, gy = lhx - rhx, lhy - rhy
         nf, ng = math.hypot(fx, fy), math.hypot(gx, gy)
         H = self.skeleton.height
         cues: list[tuple[float, float, float]] = []  # (x, y, weight) of unit left vectors
-        lz, rz = float(p[L_HAND, 2]), float(p[R_HAND, 2])
         low = (hz - max(lz, rz)) / H  # the higher hand's depth below the head
         lo, full = c.hands_below_head
         hand_w = c.hand_heading_weight * min(max((low - lo) / (full - lo), 0.0), 1.0)
@@ -693,7 +694,7 @@ class BodySolver:
         theta = float(_wrap(state.theta + _alpha(cutoff, dt) * _wrap(meas - state.theta)))
         return _Heading(theta=theta, velocity=(vx, vy), head=(hx, hy), meas=meas, rate=rate)
 
-    def _sway_step(self, state: _Heading, previous: _Heading | None, p: np.ndarray,
+    def _sway_step(self, state: _Heading, previous: _Heading | None, p: list,
                    dt: float) -> _Heading:
         """The head's horizontal offset from its rest place over the feet, for the root.
 
@@ -706,10 +707,10 @@ class BodySolver:
         c = self.config
         ct, st = math.cos(state.theta), math.sin(state.theta)
         v = self._sway_rest  # rest head minus rest feet centroid, horizontal
-        lx, ly = float(p[L_FOOT, 0]), float(p[L_FOOT, 1])
-        rx, ry = float(p[R_FOOT, 0]), float(p[R_FOOT, 1])
-        dx = float(p[HEAD, 0]) - 0.5 * (lx + rx) - (ct * v[0] - st * v[1])
-        dy = float(p[HEAD, 1]) - 0.5 * (ly + ry) - (st * v[0] + ct * v[1])
+        lx, ly, _ = p[L_FOOT]
+        rx, ry, _ = p[R_FOOT]
+        dx = p[HEAD][0] - 0.5 * (lx + rx) - (ct * v[0] - st * v[1])
+        dy = p[HEAD][1] - 0.5 * (ly + ry) - (st * v[0] + ct * v[1])
         state.feet = (lx, ly, rx, ry)
         if previous is None or previous.sway is None or previous.feet is None:
             state.sway = (dx, dy)  # no history: start from this frame

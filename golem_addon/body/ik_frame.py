@@ -182,12 +182,13 @@ class FrameConstants:
     mtp_idx: tuple
 
 
-def solve_frame(k: FrameConstants, p: np.ndarray, theta: float, sway: tuple[float, float]):
-    """One frame: root (3,), rotations (18, 4), joints (18, 3), residuals (4,) arrays."""
+def solve_frame(k: FrameConstants, p: list, theta: float, sway: tuple[float, float]):
+    """One frame of the five parts ``p`` (lists of floats): root (3,), rotations (18, 4),
+    joints (18, 3), residuals (4,) arrays."""
     cfg = k.config
-    head, lh, rh, lf, rf = (tuple(v) for v in p.tolist())
+    head, lh, rh, lf, rf = p
     c, s = math.cos(theta), math.sin(theta)
-    yv = [(c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]) for v in k.yaw_vectors]
+    yv = [(c * x - s * y, s * x + c * y, z) for x, y, z in k.yaw_vectors]
     rz = (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
     # 1. root, horizontally
     w = 1.0 - cfg.root_under_head
@@ -289,4 +290,12 @@ def solve_frame(k: FrameConstants, p: np.ndarray, theta: float, sway: tuple[floa
     for i in range(2):
         rotations[k.ankle_idx[i]] = quats[3 + 2 * i]
         joints[k.mtp_idx[i]] = _add(ends[2 + i], toes[i])
-    return (np.array(root), np.array(rotations), np.array(joints), np.array(res))
+    flat = list(root)  # one array for all outputs (one conversion instead of four)
+    for q in rotations:
+        flat.extend(q)
+    for v in joints:
+        flat.extend(v)
+    flat.extend(res)
+    a = np.array(flat)
+    n4, n3 = 3 + 4 * N_JOINTS, 3 + 7 * N_JOINTS
+    return a[:3], a[3:n4].reshape(N_JOINTS, 4), a[n4:n3].reshape(N_JOINTS, 3), a[n3:]
