@@ -29,9 +29,13 @@ a pelvis centre ~10 cm above the hip joints; none of that reaches the truth).
   - humanoid_root, sacroiliac: ``R[Hips]`` (the pelvis);
   - hips, knees: ``R[LeftUpLeg] C(thigh)``, ``R[LeftLeg] C(shank)``; the thigh along
     LeftUpLeg -> LeftLeg, the shank along LeftLeg -> LeftFoot;
-  - talocrural, metatarsophalangeal: ``R[LeftFoot]``, ``R[LeftToeBase]``: the feet keep
-    the rest foot shape (sole flat at rest, the rest pitch of ``skeleton._foot_axes``) and
-    turn as the clip's feet turn from their zero pose (flat, forward);
+  - talocrural (and metatarsophalangeal, the toes following the foot): the sole points
+    along the clip's LeftFoot -> LeftToeBase, turned by the rest foot's angle from the
+    zero-pose foot (the H-Anim foot points 10 degrees inward where CMU's points 5 outward)
+    and pitched by that segment's pitch less its median pitch over the frames where the
+    foot is planted (toe still and at its lowest: the skeleton file's zero pose is not a
+    flat foot, the subject's planted foot is), no roll; ankle -> MTP keeps the rest pitch
+    of ``skeleton._foot_axes``, so a planted foot's sole is flat;
   - vl5: the back's chord (Hips -> Spine1, the base of the neck) turned from its zero-pose
     direction to the clip's, about the chest's left axis ``R[Spine1] x``: the LOA1 spine has
     one joint, so it takes the whole back's bend where the chord puts the shoulders;
@@ -44,16 +48,21 @@ a pelvis centre ~10 cm above the hip joints; none of that reaches the truth).
   frame, and ``Truth.rotations``/``root_translation`` hold the exact pose, as for
   procedural takes). The root is placed so that the H-Anim hip midpoint follows the clip's
   (LeftUpLeg + RightUpLeg) / 2, then lifted or lowered frame by frame so that the lowest
-  point of the two shoes is on the floor (z = 0): no floating or sinking feet. (A real
-  flight phase would be lost; these clips have none.)
+  point of the two shoes is on the floor (z = 0): no foot sinks and the lower one never
+  floats (a real flight phase would be lost; these clips have none). The clips' own planted
+  feet differ in height by up to 1.5 cm (and their floor drifts by up to 6 cm over 07_01's
+  walk), so the other planted foot may hover up to ~2 cm: the retarget does no foot-plant
+  clean-up, which would bend the clip's knees.
 * Placement on the floor (the same for any fps and ``seconds``): the clip is turned about
   the vertical and shifted; the turn is the one closest to "the first frame faces the
   cameras" (-Y) for which the whole clip's feet stay on the 3 x 3 m floor and the
   performer (every primitive's bounding box) stays inside both default images with a
   margin; if no turn keeps the feet on the floor, the one with the least overstep that
-  stays in view. Nothing is cut: 07_01 walks its whole 3.6 m along a diagonal, 16_18
-  keeps its full 90 degree left turn. A ``seconds`` longer than the clip plays it back
-  and forth; a shorter one plays its start.
+  stays in view. Nothing is cut: 07_01 walks its whole 3.6 m along the floor's diagonal
+  (its first frame 40 degrees from facing the cameras, its feet up to 8 cm beyond two
+  corners, the performer still in both images), 16_18 keeps its whole 90 degree left turn
+  (its first frame 5 degrees from facing the cameras, on the floor). A ``seconds`` longer
+  than the clip plays it back and forth; a shorter one plays its start.
 * Reference pose: the studio's standing pose (``motions.standing_pose``: the procedural
   takes' reference, arms 25 degrees from the body, feet under the hips) facing the cameras
   (-Y) at the first frame's root position; it is blended into the first frame over the
