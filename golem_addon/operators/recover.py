@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import bpy
-from bpy.props import EnumProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, StringProperty
 
-from ..errors import GolemError, TakeError
-from ..live.journal import list_journals, mark_recovered, read_journal
-from ..live.solve import BodySettings, solve_points
+from ..errors import TakeError
+from ..live.journal import Journal, list_journals, mark_recovered, read_journal
+from ..live.solve import BodySettings, LiveBody
 from ..live.timeline import take_frames
-from .common import abspath, armature_of, fail, settings, user_dir
+from .common import abspath, armature_of, settings, user_dir
+from .jobop import JobOperator
 
 _items_cache: list[tuple[str, str, str]] = []  # Blender needs the enum strings kept alive
 
@@ -27,67 +29,100 @@ def _journal_items(_self, _context):
     return _items_cache
 
 
-def recover_take(context, path: Path):
-    """Bake the journal at ``path`` into an action; (action, journal)."""
-    from ..blender.bake import bake_poses
-    from ..blender.rig import load_rig
-
-    journal = read_journal(path)
-    if not journal.points:
-        raise TakeError(f"the journal {path.name} holds no frames (the recording stopped "
-                        "before the first frame reached the disk).", "Nothing to recover.")
-    body = BodySettings.from_header(journal.header)
-    poses = solve_points(journal.points, body)
-    fps = journal.fps or context.scene.render.fps / context.scene.render.fps_base
-    frames = take_frames(poses, [p.timestamp for p in journal.points], fps)
-    s = settings(context)
-    ob = bpy.data.objects.get(journal.header.get("armature") or "")
-    if ob is None or ob.type != "ARMATURE":
-        ob = armature_of(context)
-    if ob is None:
-        ob = load_rig(context.scene, height=body.height)
-        s.armature = ob
-    action = bake_poses(ob, frames, journal.take, fps)
-    mark_recovered(path, len(journal.points))
-    return action, journal
+@dataclass
+class Recovered:
+    journal: Journal
+    body: BodySettings
+    frames: list  # one Pose per frame of the take's timeline
+    fps: float
 
 
-class GOLEM_OT_recover_take(bpy.types.Operator):
+def recover_job(path: Path, default_fps: float):
+    """Read the journal and solve its tracks again (as the live session did), in a job."""
+    def run(ctl) -> Recovered:
+        ctl.progress(0.0, f"reading {path.name} ...")
+        journal = read_journal(path)
+        if not journal.points:
+            raise TakeError(f"the journal {path.name} holds no frames (the recording stopped "
+                            "before the first frame reached the disk).", "Nothing to recover.")
+        body = BodySettings.from_header(journal.header)
+        solve = LiveBody(body)
+        poses = []
+        n = len(journal.points)
+        for k, p in enumerate(journal.points):
+            poses.append(solve(p))
+            if k % 200 == 0:
+                ctl.progress(0.05 + 0.9 * k / n, f"solving frame {k + 1} of {n}")
+        fps = journal.fps or default_fps
+        frames = take_frames(poses, [p.timestamp for p in journal.points], fps)
+        return Recovered(journal=journal, body=body, frames=frames, fps=fps)
+    return run
+
+
+class GOLEM_OT_recover_take(JobOperator, bpy.types.Operator):
     """Rebuild a take whose recording was interrupted (a crash, a file load) from its
     journal: the tracks on disk are solved again and baked into an action"""
 
     bl_idname = "golem.recover_take"
     bl_label = "Recover Take"
     bl_options = {"REGISTER", "UNDO"}
+    step = "recover"
+    status_prop = "recording_status"
 
     journal: EnumProperty(name="Journal", description="Interrupted recording to recover",
                           items=_journal_items)
     filepath: StringProperty(name="Journal File", description="A journal file to recover "
                              "instead (a .golemtake file)", subtype="FILE_PATH")
+    from_dialog: BoolProperty(name="From Dialog", description="Internal: confirmed in the "
+                              "journal dialog", options={"HIDDEN", "SKIP_SAVE"})
 
     def invoke(self, context, event):
         if self.filepath:
-            return self.execute(context)
+            return JobOperator.invoke(self, context, event)
+        self.from_dialog = True
         return context.window_manager.invoke_props_dialog(self, width=420)
 
     def draw(self, context):
         self.layout.prop(self, "journal")
 
+    def _path(self) -> Path:
+        if self.filepath:
+            return Path(abspath(self.filepath))
+        if self.journal in ("", "NONE"):
+            raise TakeError("there is no interrupted recording to recover.",
+                            "Nothing was lost: every take was baked.")
+        return Path(self.journal)
+
     def execute(self, context):
+        if self.from_dialog and not self.filepath and context.window is not None:
+            # Confirmed in the dialog: solve in the background with progress and cancel.
+            try:
+                path = self._path()
+            except TakeError as err:
+                settings(context).recording_status = str(err)
+                self.report({"ERROR"}, str(err))
+                return {"CANCELLED"}
+            return bpy.ops.golem.recover_take("INVOKE_DEFAULT", filepath=str(path))
+        return JobOperator.execute(self, context)
+
+    def make_job(self, context):
+        scene = context.scene
+        return recover_job(self._path(), scene.render.fps / scene.render.fps_base)
+
+    def finish(self, context, result: Recovered):
+        from ..blender.bake import bake_poses
+        from ..blender.rig import load_rig
+
         s = settings(context)
-        try:
-            if self.filepath:
-                path = Path(abspath(self.filepath))
-            else:
-                choice = self.journal
-                if choice in ("", "NONE"):
-                    raise TakeError("there is no interrupted recording to recover.",
-                                    "Nothing was lost: every take was baked.")
-                path = Path(choice)
-            action, journal = recover_take(context, path)
-        except GolemError as err:
-            s.recording_status = str(err)
-            return fail(self, err)
+        journal = result.journal
+        ob = bpy.data.objects.get(journal.header.get("armature") or "")
+        if ob is None or ob.type != "ARMATURE":
+            ob = armature_of(context)
+        if ob is None:
+            ob = load_rig(context.scene, height=result.body.height)
+            s.armature = ob
+        action = bake_poses(ob, result.frames, journal.take, result.fps)
+        mark_recovered(journal.path, len(journal.points))
         damaged = ""
         if journal.torn or journal.skipped:
             damaged = f"; dropped {int(journal.torn) + journal.skipped} damaged line(s)"
