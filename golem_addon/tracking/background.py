@@ -30,7 +30,7 @@ camera resolution.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -356,7 +356,3 @@ def _frame_list(idx: np.ndarray) -> str:
     more = f" and {idx.size - 6} more" if idx.size > 6 else ""
     return f"frame{'s' if idx.size > 1 else ''} {shown}{more}"
 
-
-def config_dict(config) -> dict:
-    """A dataclass config as a plain dict (for file headers and reports)."""
-    return asdict(config)

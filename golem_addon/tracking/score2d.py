@@ -20,10 +20,11 @@ Definitions (used by ``bench/bench_tracker2d.py`` and the tests):
   the labelling rate also requires the state TRACKED.
 * An **occlusion event** of a pair is a maximal run of contact frames (runs separated by a
   single frame are joined). The hands (or head and hand) **separate** at the first frame
-  ``s`` after the run. The event is **recovered within 3 frames** when both parts are
-  labelled right on every frame from ``s + 3`` to ``s + 7`` (five frames; fewer when the take
-  ends or the pair touches again; a part hidden by something else on a frame is skipped).
-  Events with no such frame to check are not scored.
+  ``s`` after the run. The event is **recovered within 3 frames** when each part is
+  labelled right on its first five frames from ``s + 3`` on in which it is not occluded
+  (a part still hidden by something else, e.g. behind the body, cannot be labelled by any
+  tracker; fewer frames when the take ends or the pair touches again first). Events with
+  no such frame to check are not scored.
 * **Coverage** of a part: the fraction of frames with the part in view in which the tracker
   gives it a position (state not LOST); ``measured`` counts TRACKED only.
 """
@@ -195,16 +196,19 @@ def score_view(track: ViewTrack, take, side: int, frames=None) -> ViewScore:
             stop = int(fr[nxt[0][0]]) if nxt else int(fr[-1]) + 1
             sep = end + 1
             checked, ok = 0, True
-            for f in range(sep + GRACE, min(sep + GRACE + CHECK, stop)):
-                if f not in pos:
-                    continue
-                t = idx[pos[f]]
-                for p in pair:
-                    if truth.visible[f, side, p] == 0:
-                        continue
-                    checked += 1
+            for p in pair:
+                n = 0
+                for f in range(sep + GRACE, stop):
+                    if n == CHECK:
+                        break
+                    if f not in pos or truth.visible[f, side, p] == 0 \
+                            or truth.occluded[f, side, p]:
+                        continue  # hidden by something else: no tracker can tell
+                    n += 1
+                    t = idx[pos[f]]
                     ok &= _right(track.centroids[t, p], p, f, side, truth) and \
                         int(track.states[t, p]) != PartState.LOST
+                checked += n
             score.events.append(Event(PAIR_KIND[pair], pair, start, end,
                                       ok if checked else None))
     return score

@@ -10,6 +10,23 @@
 
 and returns a ``types.ViewObservation``. ``track(..., debug=True)`` also keeps the
 intermediate layers (``DebugLayers``) in ``obs.debug`` for ``overlay.draw_overlay``.
+
+What the observation's per-part values mean:
+
+* TRACKED: the part has a colour region of its own; ``centroids`` is that region's
+  full-resolution centroid, ``areas`` its pixel count, ``bboxes`` its box (block accurate),
+  ``confidence`` 0.5-1 (lower when its area is far from the part's usual area).
+* PREDICTED with ``merged >= 0``: the part shares a region with the parts of the same
+  ``merged`` id (hand over face, hands or feet together); ``centroids`` is its estimate
+  inside the region, ``areas`` its share; ``confidence`` 0.5 when its own lobe is seen,
+  0.3 when it is hidden behind the others.
+* PREDICTED with ``merged == -1``: no region (hidden behind the body, or too small this
+  frame): the 2D prediction, for at most ``LabelConfig.max_predict_frames`` frames; area 0,
+  confidence decaying from 0.3.
+* LOST: NaN centroid and box, area, velocity and confidence 0.
+
+``velocities`` are the filter's px/frame; ``hot_spots`` the contour's tips (px);
+``fraction_analysed`` the fraction of the image's pixels read this frame.
 ``Tracker2D.times``, when set to a dict, accumulates seconds per stage (the benchmark's
 breakdown). One tracker per camera; ``reset()`` forgets the tracks (a new take).
 """
