@@ -632,9 +632,32 @@ def test_export_fbx_and_bvh(s, take, tmp_path):
         bpy.ops.golem.export_fbx(filepath=str(fbx))
 
 
-def test_open_user_folder_and_cancel_without_job(s):
+def test_open_user_folder_show_preview_and_cancel_without_job(s):
     assert bpy.ops.golem.open_user_folder() == {"FINISHED"}
     assert bpy.ops.golem.cancel_job(step="background") == {"CANCELLED"}
+    assert bpy.data.images.get(common.PREVIEW_IMAGE) is not None
+    assert bpy.ops.golem.show_preview() == {"CANCELLED"}  # headless: no Image Editor to use
+
+
+def test_running_job_shows_progress_and_cancels(s):
+    from golem_addon.live.jobs import Job
+    from golem_addon.operators import jobop
+
+    def slow(ctl):
+        ctl.progress(0.4, "empty scene: frame 8 of 20")
+        ctl.sleep(30)
+
+    job = Job(slow, name="golem-background").start()
+    jobop.JOBS["background"] = job  # what the modal operator does in the UI
+    try:
+        time.sleep(0.1)
+        log = draw_panels(bpy.context)
+        assert ("progress", "empty scene: frame 8 of 20") in log
+        assert ("operator", "golem.learn_background") not in log  # replaced by the bar
+        assert bpy.ops.golem.cancel_job(step="background") == {"FINISHED"}
+        assert job.join(2) and job.cancelled
+    finally:
+        jobop.JOBS.pop("background", None)
 
 
 def test_threads_are_ours_only_while_needed():

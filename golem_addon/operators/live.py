@@ -525,10 +525,13 @@ def register() -> None:
 
 
 def unregister() -> None:
+    from .jobop import cancel_all
+
     if _on_load_pre in bpy.app.handlers.load_pre:
         bpy.app.handlers.load_pre.remove(_on_load_pre)
     if _session is not None:
         end_session("the add-on was disabled", bake=False)
+    cancel_all()
     if bpy.app.timers.is_registered(_timer_tick):
         bpy.app.timers.unregister(_timer_tick)
     _remove_draw_handler()

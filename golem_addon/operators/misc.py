@@ -6,7 +6,7 @@ import bpy
 from bpy.props import StringProperty
 
 from . import jobop
-from .common import user_root
+from .common import PREVIEW_IMAGE, user_root
 
 
 class GOLEM_OT_cancel_job(bpy.types.Operator):
@@ -45,4 +45,29 @@ class GOLEM_OT_open_user_folder(bpy.types.Operator):
         return {"FINISHED"}
 
 
-classes = (GOLEM_OT_cancel_job, GOLEM_OT_open_user_folder)
+class GOLEM_OT_show_preview(bpy.types.Operator):
+    """Show the image 'Golem Preview' (what the tracker sees in both cameras) in the
+    Image Editors of this window"""
+
+    bl_idname = "golem.show_preview"
+    bl_label = "Show Preview"
+    bl_options = {"REGISTER"}
+
+    def execute(self, context):
+        image = bpy.data.images.get(PREVIEW_IMAGE)
+        if image is None:
+            self.report({"WARNING"}, "No preview yet: test the cameras or start live tracking")
+            return {"CANCELLED"}
+        shown = 0
+        screen = context.window.screen if context.window else None
+        for area in screen.areas if screen else ():
+            if area.type == "IMAGE_EDITOR":
+                area.spaces.active.image = image
+                shown += 1
+        if not shown:
+            self.report({"INFO"}, f"Open an Image Editor to see {PREVIEW_IMAGE!r}")
+            return {"CANCELLED"}
+        return {"FINISHED"}
+
+
+classes = (GOLEM_OT_cancel_job, GOLEM_OT_open_user_folder, GOLEM_OT_show_preview)

@@ -250,7 +250,9 @@ class GOLEM_PT_tracking(_GolemPanel, bpy.types.Panel):
         col.prop(s, "min_cutoff")
         col.prop(s, "beta")
         col = layout.column(heading="Preview")
-        col.prop(s, "show_preview", text="Golem Preview Image")
+        row = col.row(align=True)
+        row.prop(s, "show_preview", text="Golem Preview Image")
+        row.operator("golem.show_preview", text="", icon="IMAGE_DATA")
         sub = col.row()
         sub.active = s.show_preview
         sub.prop(s, "preview_width")
