@@ -71,6 +71,8 @@ class LabelConfig:
     merged_sigma: float = 0.5  # extra uncertainty (x base) per frame spent in a merge
     head_merged_gain: float = 0.1  # the head moves little: its in-merge lobe counts less
     front_weight: float = 4.0  # a part seen whole lately is the one in front of a full overlap
+    speed_match: float = 2.0  # px/frame: a full overlap moves with the part in front
+    floor_cost: float = 1.0  # ... and for feet it is the lower one in the image
     gate: float = 3.0  # fast path: a region within this many sigmas of its part
     miss_cost: float = 8.0  # a tracked part left without a region
     lost_miss_cost: float = 5.0  # a lost part left lost
@@ -155,6 +157,7 @@ class Labeller:
         self.merge_age = [0] * N_PARTS  # consecutive frames inside a merge
         self.front = [1.0] * N_PARTS  # how visible the part was lately (share / expected)
         self.extent = [None] * N_PARTS  # typical half width, half height of its region (px)
+        self.merge_seen: dict[tuple, tuple] = {}  # parts -> (frame, centroid) of their merge
         self.area = [0.0] * N_PARTS
         self.facing = 1.0  # +1: the performer faces the cameras (own left on image right)
         self.last_index: int | None = None
@@ -465,20 +468,31 @@ class Labeller:
         area = regions.areas[rj]
         c = regions.centroids[rj]
         a = np.maximum([expected[p] for p in ps], 1.0)
+        key = tuple(ps)
+        before = self.merge_seen.get(key)
+        self.merge_seen[key] = (self.last_index, np.asarray(c, float))
         order = np.argsort(-a)
         show = cfg.feet_show if ps[0] >= L_FOOT else cfg.hands_show
         if area < a[order[0]] + show * a[order[1:]].min():
             mu = np.array([pred[p] if self.alive[p] else c for p in ps], float)
 
+            # The region moves with the part in front (what it shows is that part).
+            last = before
+            moved = (np.asarray(c) - last[1]) if last and last[0] == self.last_index - 1 \
+                else None
+
             def unlikely(k: int) -> float:  # the region is part k alone
                 d2 = ((mu[k] - c) ** 2).sum() / sigma[ps[k]] ** 2
-                return (d2 + (math.log(area / a[k]) / cfg.area_sigma) ** 2
+                cost = (d2 + (math.log(area / a[k]) / cfg.area_sigma) ** 2
                         - cfg.front_weight * self.front[ps[k]])
+                if moved is not None:
+                    cost += ((moved - self.vel[ps[k]]) ** 2).sum() / cfg.speed_match ** 2
+                if ps[0] >= L_FOOT and mu[k, 1] < mu[1 - k, 1] - 1.0:
+                    # Feet stand on the floor: the one nearer the camera is lower.
+                    cost += cfg.floor_cost
+                return cost
 
             front = min(range(len(ps)), key=unlikely)
-            if ps[0] >= L_FOOT and abs(mu[0, 1] - mu[1, 1]) > 1.0:
-                # Feet stand on the floor: the one nearer the camera is lower in the image.
-                front = int(np.argmax(mu[:, 1]))
             mu[front] = c
             share = np.zeros(len(ps))
             share[front] = area
