@@ -6,11 +6,12 @@ studio's own BVH reader, ``bvh.py``). **The motion is real, the body is not the 
 as a motion-capture studio retargets a capture onto a character, each clip's motion is
 transferred onto the standard anthropometric performer, ``skeleton_for_height(H)`` (the
 H-Anim LOA1 skeleton of ``body/skeleton.py``, the one procedural takes and the IK use),
-scaled to the subject's height H. What is kept of the clip: every segment's direction and
-the pelvis, chest, head and foot orientations, frame by frame, the root trajectory and the
-timing. What is not: the subject's own segment lengths and joint offsets (the cgspeed
-skeletons have too short backs, arms about 14% shorter than the anthropometric ratios and
-a pelvis centre ~10 cm above the hip joints; none of that reaches the truth).
+scaled to the subject's height H. What is kept of the clip: every limb segment's
+direction, the pelvis, chest and head orientations, the feet's direction and pitch, frame
+by frame, the root trajectory and the timing. What is not: the subject's own segment
+lengths and joint offsets (the cgspeed skeletons have too short backs, arms about 14%
+shorter than the anthropometric ratios and a pelvis centre ~10 cm above the hip joints;
+none of that reaches the truth).
 
 * Units and axes: BVH units x 0.056444 -> metres; BVH Y-up (x, y, z) -> Golem Z-up
   (x, -z, y), as Blender's importer with axis_forward='-Z', axis_up='Y'. In these axes the
