@@ -142,16 +142,16 @@ def test_missing_video_fails_with_the_side_and_the_fix(videos, tmp_path):
 
 
 class FileCamera:
-    """A ``cv2.VideoCapture``-like camera playing a video file, that can die after N grabs
-    (a camera unplugged mid-take)."""
+    """A ``cv2.VideoCapture``-like camera playing a video file in a loop at about 30 fps; it
+    can refuse to open, or die after N grabs (a camera unplugged mid-take)."""
 
-    def __init__(self, path, die_after=None):
-        self.cap = cv2.VideoCapture(str(path))
+    def __init__(self, path, die_after=None, opens=True):
+        self.cap = cv2.VideoCapture(str(path)) if opens else None
         self.die_after = die_after
         self.grabs = 0
 
     def isOpened(self):  # noqa: N802 - OpenCV's name
-        return self.cap.isOpened()
+        return self.cap is not None and self.cap.isOpened()
 
     def set(self, prop, value):
         return False
@@ -163,18 +163,18 @@ class FileCamera:
         self.grabs += 1
         if self.die_after is not None and self.grabs > self.die_after:
             return False
-        time.sleep(1 / 60)
-        ok = self.cap.grab()
-        if not ok:  # loop the file like an endless camera
+        time.sleep(1 / 30)
+        if not self.cap.grab():  # loop the file like an endless camera
             self.cap.set(cv2.CAP_PROP_POS_FRAMES, 0)
-            ok = self.cap.grab()
-        return ok
+            return self.cap.grab()
+        return True
 
     def retrieve(self):
         return self.cap.retrieve()
 
     def release(self):
-        self.cap.release()
+        if self.cap is not None:
+            self.cap.release()
 
 
 def test_camera_that_stops_mid_take_names_the_camera(videos):

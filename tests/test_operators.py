@@ -20,6 +20,8 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
+from test_live import FileCamera  # noqa: E402  (the video-playing camera of the live tests)
+
 import golem_addon  # noqa: E402
 from golem_addon.operators import common  # noqa: E402
 
@@ -305,7 +307,7 @@ def drive(session, *, until=None, timeout=30.0, on_tick=None):
     over (or ``until()``), then conclude it like the operator."""
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
-        going = session.tick(bpy.context)
+        going = live().safe_tick(session, bpy.context)
         if on_tick is not None:
             on_tick(session)
         if not going:
@@ -459,44 +461,6 @@ def test_worker_stops_on_unregister(s, videos):
 
 
 # --- cameras that fail -----------------------------------------------------------------------
-class FileCamera:
-    """A ``cv2.VideoCapture``-like camera playing a video file in a loop; it can refuse to
-    open, or die after N frames (unplugged mid-take)."""
-
-    def __init__(self, path, die_after=None, opens=True):
-        import cv2
-
-        self.cv2 = cv2
-        self.cap = cv2.VideoCapture(str(path)) if opens else None
-        self.die_after, self.grabs = die_after, 0
-
-    def isOpened(self):  # noqa: N802 - OpenCV's name
-        return self.cap is not None and self.cap.isOpened()
-
-    def set(self, prop, value):
-        return False
-
-    def get(self, prop):
-        return self.cap.get(prop)
-
-    def grab(self):
-        self.grabs += 1
-        if self.die_after is not None and self.grabs > self.die_after:
-            return False
-        time.sleep(1 / 30)
-        if not self.cap.grab():
-            self.cap.set(self.cv2.CAP_PROP_POS_FRAMES, 0)
-            return self.cap.grab()
-        return True
-
-    def retrieve(self):
-        return self.cap.retrieve()
-
-    def release(self):
-        if self.cap is not None:
-            self.cap.release()
-
-
 @pytest.fixture
 def cameras(s, videos):
     from golem_addon.operators.sources import set_capture_factory
@@ -532,6 +496,18 @@ def test_camera_that_stops_mid_take_is_reported_and_the_take_kept(s, videos, cam
     assert st.state == "failed" and st.error_side == "right"
     assert "stopped delivering" in st.error and "cable" in st.error
     assert action is not None and action.name.startswith("Unplugged")  # nothing lost
+
+
+def test_armature_deleted_mid_session_ends_it_with_a_message(s, videos):
+    use_videos(s, videos, realtime=False)
+    bpy.ops.golem.live_start()
+    session = live().active_session()
+    drive(session, until=lambda: live().STATUS.applied >= 3)
+    bpy.data.objects.remove(s.armature)
+    drive(session)
+    st = live().STATUS
+    assert "no longer exists" in st.error and not session.worker.alive
+    assert bpy.ops.golem.create_rig() == {"FINISHED"}  # for the tests that follow
 
 
 # --- offline -------------------------------------------------------------------------------------

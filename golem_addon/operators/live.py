@@ -315,16 +315,22 @@ def _worker_factory(context):
     return live_worker(context)
 
 
+def safe_tick(session: LiveSession, context) -> bool:
+    """``session.tick``, with a user-fixable failure (an armature deleted mid-session, a
+    bad pose) ending the session with its message instead of a traceback."""
+    try:
+        return session.tick(context)
+    except GolemError as err:
+        STATUS.error = str(err)
+        return False
+
+
 def _timer_tick():
     """``bpy.app.timers`` driver for sessions started from scripts (``execute``)."""
     session = _session
     if session is None or session.ended:
         return None
-    try:
-        going = session.tick(bpy.context)
-    except GolemError as err:
-        STATUS.error = str(err)
-        going = False
+    going = safe_tick(session, bpy.context)
     if not going:
         conclude(session)
         return None
@@ -419,12 +425,7 @@ class GOLEM_OT_live_start(bpy.types.Operator):
             return {"FINISHED"}
         if event.type != "TIMER":
             return {"PASS_THROUGH"}
-        try:
-            going = session.tick(context)
-        except GolemError as err:
-            STATUS.error = str(err)
-            going = False
-        if going:
+        if safe_tick(session, context):
             return {"PASS_THROUGH"}
         self._remove_timer(context)
         action = conclude(session)

@@ -23,6 +23,13 @@ def _s(context):
     return context.scene.golem
 
 
+def _split(layout):
+    """Blender's property-split layout (labels left, values right), no decorators."""
+    layout.use_property_split = True
+    layout.use_property_decorate = False
+    return layout
+
+
 def _status(layout, text: str, *, warn: bool = False) -> None:
     """A step's result line (or nothing)."""
     if text:
@@ -71,9 +78,7 @@ class GOLEM_PT_cameras(_GolemPanel, bpy.types.Panel):
 
     def draw(self, context):
         s = _s(context)
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
+        layout = _split(self.layout)
         layout.row().prop(s, "source_kind", expand=True)
         col = layout.column(align=True)
         if s.source_kind == "CAMERAS":
@@ -105,9 +110,7 @@ class GOLEM_PT_background(_GolemPanel, bpy.types.Panel):
 
     def draw(self, context):
         s = _s(context)
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
+        layout = _split(self.layout)
         layout.label(text="Clear the scene: nobody in view")
         layout.prop(s, "background_frames")
         if s.source_kind == "FILES":
@@ -131,9 +134,7 @@ class GOLEM_PT_calibration(_GolemPanel, bpy.types.Panel):
 
     def draw(self, context):
         s = _s(context)
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
+        layout = _split(self.layout)
         if s.calibration_model:
             rms_l, rms_r = s.calibration_rms
             poor = max(rms_l, rms_r) > POOR_RMS
@@ -174,9 +175,7 @@ class GOLEM_PT_performer(_GolemPanel, bpy.types.Panel):
 
     def draw(self, context):
         s = _s(context)
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
+        layout = _split(self.layout)
         layout.label(text="Stand facing the cameras, arms slightly out")
         col = layout.column(align=True)
         if s.source_kind == "FILES":
@@ -213,9 +212,7 @@ class GOLEM_PT_tracking(_GolemPanel, bpy.types.Panel):
 
     def draw(self, context):
         s = _s(context)
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
+        layout = _split(self.layout)
         row = layout.row(align=True)
         row.prop(s, "armature")
         row.operator("golem.create_rig", text="", icon="OUTLINER_OB_ARMATURE")
@@ -283,9 +280,7 @@ class GOLEM_PT_recording(_GolemPanel, bpy.types.Panel):
 
     def draw(self, context):
         s = _s(context)
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
+        layout = _split(self.layout)
         layout.prop(s, "take_name")
         session = active_session()
         row = layout.row()
@@ -317,9 +312,7 @@ class GOLEM_PT_export(_GolemPanel, bpy.types.Panel):
 
     def draw(self, context):
         s = _s(context)
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
+        layout = _split(self.layout)
         layout.prop_search(s, "export_action", bpy.data, "actions", text="Take")
         row = layout.row(align=True)
         row.operator("golem.export_fbx", text="FBX", icon="EXPORT")
