@@ -58,8 +58,12 @@ GROUPS = {"head": [HEAD], "hands": list(HANDS), "feet": [3, 4]}
 
 
 def _truth(motion: str, seconds: float | None, config: StudioConfig):
+    """Part centres of a take as the studio renders it: the reference pose (1 s), the
+    transition, then the motion; and the index where the motion starts."""
     pm = resolve_motion(motion, config, seconds)
-    return part_centres(pm.motion, pm.height), pm.height
+    joints = np.concatenate([np.repeat(pm.reference[None], int(config.reference_frames), 0),
+                             pm.transition, pm.motion])
+    return part_centres(joints, pm.height), pm.height, len(joints) - len(pm.motion)
 
 
 def _calibrations(config: StudioConfig, cams, local_box=None) -> dict:
@@ -70,12 +74,22 @@ def _calibrations(config: StudioConfig, cams, local_box=None) -> dict:
            "affine (markers)": calibrate_points(X, cams[0].project(X), cams[1].project(X),
                                                 size, model="affine")}
     if local_box is not None:
-        lo, hi = local_box
-        g = np.stack(np.meshgrid(*[np.linspace(lo[k], hi[k], 3) for k in range(3)],
-                                 indexing="ij"), -1).reshape(-1, 3)
-        out["affine (local)"] = calibrate_points(g, cams[0].project(g), cams[1].project(g),
-                                                 size, model="affine")
+        out["affine (local)"] = _local_affine(cams, local_box)
     return out
+
+
+def _local_affine(cams, box):
+    """The affine model calibrated from the markers of a 3x3x3 grid over ``box`` (lo, hi)
+    that both cameras see (a marker outside an image could not be measured)."""
+    lo, hi = box
+    g = np.stack(np.meshgrid(*[np.linspace(lo[k], hi[k], 3) for k in range(3)],
+                             indexing="ij"), -1).reshape(-1, 3)
+    uv = [c.project(g) for c in cams]
+    w, h = cams[0].size
+    seen = np.all([(u[:, 0] >= 0) & (u[:, 0] <= w - 1) & (u[:, 1] >= 0) & (u[:, 1] <= h - 1)
+                   for u in uv], axis=0)
+    return calibrate_points(g[seen], uv[0][seen], uv[1][seen], (cams[0].size, cams[1].size),
+                            model="affine")
 
 
 def _board_calibration(config: StudioConfig):
@@ -110,8 +124,12 @@ def _errors(out, truth) -> dict:
 
 
 def _recovery(cams, truth, out) -> tuple[int, int]:
+    """Hand-hand occlusion events (regions overlapping in a view) that end at least 30
+    frames before the take does, and how many of them had their labels right within 30
+    frames of the end (and for 10 frames in a row)."""
     bad = label_errors(out, truth)
-    events = occlusion_events(cams, truth, L_HAND, R_HAND)
+    events = [e for e in occlusion_events(cams, truth, L_HAND, R_HAND)
+              if e[1] + 30 <= len(truth)]
     ok = sum(1 for _, stop in events if (k := recovery_frames(bad, stop)) is not None and k <= 30)
     return ok, len(events)
 
@@ -137,45 +155,61 @@ def run(quick: bool = False) -> list:
                  "recovered <= 30 frames", "all (cm)"])
     board = _board_calibration(config)
     for motion in motions:
-        truth, height = _truth(motion, None if motion.startswith("mocap") else seconds, config)
+        truth, height, m0 = _truth(motion, None if motion.startswith("mocap") else seconds,
+                                   config)
         n = len(truth)
-        pts = truth.reshape(-1, 3)
+        tm = truth[m0:]  # scored: the motion frames
+        pts = tm.reshape(-1, 3)
         box = (np.nanmin(pts, 0) - 0.1, np.nanmax(pts, 0) + 0.1)
         calibs = _calibrations(config, cams, box)
         calibs = {**dict(list(calibs.items())[:1]), "projective (board)": board,
                   **dict(list(calibs.items())[1:])}
-        kind = _depth_kind(truth)
+        kind = _depth_kind(tm)
         for name, calib in calibs.items():
             trk = make_trackers(cams, truth, FPS, ErrorModel(noise_px=0.5, merge=True, seed=1))
-            out, _ = _solve(calib, height, trk, n, timing)
-            e = _errors(out, truth)
+            out = _solve(calib, height, trk, n, timing)[0][m0:]
+            e = _errors(out, tm)
             acc.add(motion, kind, name, e["head"], e["hands"], e["feet"], e["all"],
-                    100 * float(label_errors(out, truth).mean()))
-        swaps = [(f, s, g) for k, f in enumerate(range(60, n, 120))
+                    100 * float(label_errors(out, tm).mean()))
+        swaps = [(f, s, g) for k, f in enumerate(range(m0 + 30, n, 120))
                  for s, g in [((k % 2), ("hands", "feet")[(k // 2) % 2])]]
         trk = make_trackers(cams, truth, FPS, ErrorModel(noise_px=0.5, merge=True,
                                                          p_swap_after_merge=0.3, swaps=swaps,
                                                          seed=2))
-        out, _ = _solve(calibs["projective (markers)"], height, trk, n, timing)
-        ok, events = _recovery(cams, truth, out)
-        lab.add(motion, n, len(trk[0].injected) + len(trk[1].injected),
-                100 * float(label_errors(out, truth).mean()), events, f"{ok}/{events}",
-                _errors(out, truth)["all"])
+        out = _solve(calibs["projective (markers)"], height, trk, n, timing)[0][m0:]
+        ok, events = _recovery(cams, tm, out)
+        lab.add(motion, n - m0, len(trk[0].injected) + len(trk[1].injected),
+                100 * float(label_errors(out, tm).mean()), events, f"{ok}/{events}",
+                _errors(out, tm)["all"])
     acc.notes += ["paper Table 2 (affine): 3.3-3.6 cm at constant depth, 10.3-11.0 cm at "
                   "varying depth", "targets: projective <= 2 cm constant / <= 3 cm varying "
                   "depth; affine <= 3.5 cm constant depth",
-                  "affine (local): 27 markers on a grid over the take's working volume"]
+                  "affine (local): markers on a 3x3x3 grid over the take's working volume "
+                  "(those both cameras see)",
+                  "each take starts with the studio's 1 s reference pose and transition; "
+                  "errors over the motion frames",
+                  "truth-derived: exact part centres projected, 0.5 px noise, overlapping "
+                  "regions merged (both parts report the merged centroid)"]
     lab.notes += ["targets: swapped frames <= 0.5 %; hand-hand occlusions recovered within "
                   "30 frames in 100 % of events"]
     tables = [acc, lab, _end_to_end(config, motions, 4.0 if quick else 10.0)]
     cpu, frames = map(sum, zip(*timing, strict=True))
     speed = Table("Speed: stereo + label check + 3D filter per frame pair",
-                  ["frames", "CPU us/frame", "target us"])
-    speed.add(frames, 1e6 * cpu / frames, 200)
-    speed.notes.append("CPU time (time.process_time) of StereoSolver.solve; the machine is "
-                       "shared, so wall times vary more")
+                  ["frames", "CPU us/frame", "numpy add (5,) us", "target us"])
+    speed.add(frames, 1e6 * cpu / frames, _numpy_add_us(), 200)
+    speed.notes.append("CPU time (time.process_time) of StereoSolver.solve; the 'numpy add' "
+                       "column is the cost of one tiny numpy operation at the same time, a "
+                       "yardstick for the machine's load (about 0.5 us on an idle core)")
     tables.append(speed)
     return tables
+
+
+def _numpy_add_us(n: int = 20000) -> float:
+    a = np.zeros(5)
+    t0 = time.process_time()
+    for _ in range(n):
+        a + 1.0
+    return 1e6 * (time.process_time() - t0) / n
 
 
 def _end_to_end(config: StudioConfig, motions, seconds: float) -> Table:

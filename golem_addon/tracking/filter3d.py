@@ -188,6 +188,9 @@ class PlausibilityConfig:
     # Hands cross often (arms folded, clapping), but not by more than this: hands at rest
     # with their labels exchanged (0.9 m the wrong way round) are not a crossing.
     hands_side_margin: float = 0.5
+    side_stride_slack: float = 1.7  # extra margin per metre of fore-aft span (60 degrees)
+    heading_tau: float = 1.0  # s: averaging time of the feet's left-right vector
+    heading_min_span: float = 0.05  # m: a shorter average vector leaves the heading alone
 
 
 class BodyModel:
@@ -196,16 +199,34 @@ class BodyModel:
     The trunk is placed from the head alone (shoulder line ``head_to_shoulders`` below the
     head centre, hips at the standing hip height scaled by how far the head dropped), so
     the reach tests use the shoulder and hip *centres* with the half widths added to the
-    reach: they hold whichever way the performer faces. The left/right test of the feet
-    uses ``lateral``, the unit horizontal vector towards the performer's own left: +X, the
-    reference pose's (the paper's set-up faces the cameras; a turn of up to 90 degrees keeps
-    the test valid, and a pose solver that knows the trunk may set ``lateral``).
+    reach: they hold whichever way the performer faces. The left/right tests use
+    ``lateral``, the unit horizontal vector towards the performer's own left. It starts at
+    +X (the reference pose faces the cameras) and follows the body from the feet
+    (``observe``): the left-minus-right foot vector, averaged over ``heading_tau`` seconds
+    of trusted frames, points to the performer's left (a stride's fore-aft part alternates
+    and averages out), so walking diagonally or turning keeps the tests valid; one frame
+    cannot turn it far. A pose solver that knows the trunk may set ``lateral`` itself.
     """
 
     def __init__(self, height: float = 1.75, config: PlausibilityConfig | None = None):
         self.config = config or PlausibilityConfig()
         self.set_height(height)
+        self.reset()
+
+    def reset(self) -> None:
         self.lateral = np.array([1.0, 0.0, 0.0])
+        self._span = self.lateral * (2 * self.dims.hip_half)
+
+    def observe(self, l_foot: np.ndarray, r_foot: np.ndarray, dt: float) -> None:
+        """Follow the heading from a trusted frame's feet (see the class doc)."""
+        d = l_foot - r_foot
+        if not (d[0] == d[0] and d[1] == d[1]):
+            return
+        a = 1.0 - np.exp(-dt / self.config.heading_tau)
+        self._span = (1.0 - a) * self._span + a * np.array([d[0], d[1], 0.0])
+        n = float(np.hypot(self._span[0], self._span[1]))
+        if n > self.config.heading_min_span:
+            self.lateral = self._span / n
 
     def set_height(self, height: float) -> None:
         self.dims = BodyDims.for_height(height)
@@ -241,8 +262,12 @@ class BodyModel:
         row = excess * excess + above * above  # (8,)
         out = row[_CAND_ROWS_8].sum(-1)  # (2, 4)
         lat = P @ self.lateral  # (8,) along the performer's left
+        fwd = P @ np.array([-self.lateral[1], self.lateral[0], 0.0])  # (8,) fore-aft
+        fore_aft = np.abs(fwd[_CAND_ROWS_8[:, :, 1]] - fwd[_CAND_ROWS_8[:, :, 0]])
+        # left part on the right, beyond the margin; a stride (fore-aft span) widens the
+        # margin in proportion, so a heading error cannot turn a stride into a crossing
         crossed = np.maximum(lat[_CAND_ROWS_8[:, :, 1]] - lat[_CAND_ROWS_8[:, :, 0]]
-                             - self._side_margin, 0.0)  # (2, 4): left part on the right
+                             - self._side_margin - c.side_stride_slack * fore_aft, 0.0)
         out += crossed * crossed
         out *= 1.0 / c.scale**2
         return np.where(out == out, out, 0.0)

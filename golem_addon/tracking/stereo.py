@@ -103,11 +103,16 @@ class StereoResult:
     events: list[str] = field(default_factory=list)
 
 
+# Quality of a part's 2D data by (state + 3 * merged): tracked 1, predicted by the 2D tracker
+# 0.25, lost 0; a tracked part sharing a merged region 0.5.
+_QUALITY = np.array([1.0, 0.25, 0.0, 0.5, 0.25, 0.0])
+
+
 def _quality(obs: ViewObservation) -> np.ndarray:
     """Per part: 1 clean measurement, 0.5 merged region, 0.25 2D prediction, 0 nothing."""
-    st = obs.states
-    q = np.where(obs.merged >= 0, 0.5, 1.0) * (st == TRACKED) + 0.25 * (st == PREDICTED)
-    return q * ~np.isnan(obs.centroids[:, 0])
+    q = _QUALITY[obs.states + 3 * (obs.merged >= 0)]
+    c = obs.centroids[:, 0]
+    return np.where(c == c, q, 0.0)
 
 
 class StereoSolver:
@@ -140,6 +145,8 @@ class StereoSolver:
         self._doubt = [0, 0]  # per group: consecutive frames held in doubt
         self._calm = np.zeros((2, 2))  # per group and view: frames since it was not clean
         self._outliers = np.zeros(N_PARTS, dtype=np.int64)  # consecutive gated frames
+        self._plaus = np.zeros((2, 4))
+        self.body.reset()
 
     def set_height(self, height: float) -> None:
         self.body.set_height(height)
@@ -261,6 +268,10 @@ class StereoSolver:
             states[lost] = LOST
             pos[lost] = np.nan
             conf[lost] = 0.0
+        # follow the heading from feet tracked cleanly, with labels judged plausible
+        if checkable[1] and states[3] == TRACKED and states[4] == TRACKED and \
+                not any(sw[1] in FEET for sw in swaps) and self._plaus[1, 0] < cfg.plausible:
+            self.body.observe(pos[3], pos[4], dt)
         body = BodyPoints(index=left.index, timestamp=t, positions=pos, states=states,
                           residuals=np.where(paired, r, np.nan))
         raw = np.where(mask[:, None], z, np.nan)
@@ -329,6 +340,7 @@ class StereoSolver:
         alive = f.alive[_GROUP_PARTS][:, None]  # (2, 1, 2)
         cont = np.where(alive & (d2 == d2), np.minimum(d2, cfg.continuity_cap), 0.0).sum(-1)
         plaus = self.body.cost_groups(head, X)
+        self._plaus = plaus
         # prior: a view whose 2D tracker had no trouble with the group lately is less likely
         # to be the one that swapped it
         calm = np.minimum(self._calm, cfg.calm_frames) * (cfg.calm_penalty / cfg.calm_frames)
