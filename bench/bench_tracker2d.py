@@ -43,10 +43,10 @@ from golem_addon.tracking.background import BackgroundModel
 from golem_addon.tracking.colour import learn_performer
 from golem_addon.tracking.tracker2d import Tracker2D
 
-FULL = [  # (motion, seconds of motion; None: the clip's natural length)
+FULL = [  # (motion, seconds of motion; None: the clip's natural length; longer: ping-pong)
     ("walk_depth", 8.0), ("side_steps", 6.0), ("wave", 6.0), ("hands_cross", 6.0),
     ("hand_face", 6.0), ("turn", 6.0), ("mocap_07_01", None), ("mocap_16_18", None),
-    ("mocap_143_33", None), ("mocap_143_30", None), ("mocap_115_06", None),
+    ("mocap_143_33", 10.0), ("mocap_143_30", None), ("mocap_115_06", None),
 ]
 QUICK = [("hands_cross", 3.0), ("hand_face", 3.0), ("mocap_143_33", 4.0), ("mocap_07_01", 3.0)]
 STAGES = ("search", "silhouette", "classes", "contour", "labelling", "output")
