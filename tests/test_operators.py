@@ -507,7 +507,11 @@ def test_armature_deleted_mid_session_ends_it_with_a_message(s, videos):
     drive(session)
     st = live().STATUS
     assert "no longer exists" in st.error and not session.worker.alive
-    assert bpy.ops.golem.create_rig() == {"FINISHED"}  # for the tests that follow
+    # Start with no target: the rig is created from the asset (and kept for what follows).
+    assert s.armature is None
+    assert bpy.ops.golem.live_start() == {"FINISHED"}
+    assert s.armature is not None and len(s.armature.data.bones) == 18
+    assert bpy.ops.golem.live_stop() == {"FINISHED"}
 
 
 # --- offline -------------------------------------------------------------------------------------

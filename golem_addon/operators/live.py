@@ -355,7 +355,8 @@ def _finish_reason(session: LiveSession) -> str:
 
 
 class GOLEM_OT_live_start(bpy.types.Operator):
-    """Start live tracking: the cameras drive the target armature (ESC or Stop ends it)"""
+    """Start live tracking: the cameras drive the target armature (the H-Anim rig is
+    created when there is none); ESC or Stop ends it"""
 
     bl_idname = "golem.live_start"
     bl_label = "Start Live"
@@ -366,14 +367,17 @@ class GOLEM_OT_live_start(bpy.types.Operator):
         if _session is not None:
             cls.poll_message_set("Live tracking is already running")
             return False
-        if armature_of(context) is None:
-            cls.poll_message_set("Pick a target armature or press Create Rig")
-            return False
         return True
 
     def _start(self, context) -> LiveSession | None:
         s = settings(context)
         try:
+            if armature_of(context) is None:  # no target yet: the H-Anim rig from the asset
+                from ..blender.rig import load_rig
+
+                height = s.performer_height if s.performer_height > 0 else None
+                s.armature = load_rig(context.scene, height=height)
+                self.report({"INFO"}, f"Created the rig {s.armature.name!r} as the target")
             return start_session(context, lambda: _worker_factory(context), fps=s.fps)
         except GolemError as err:
             STATUS.error = str(err)
