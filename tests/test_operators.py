@@ -640,6 +640,52 @@ def test_running_job_shows_progress_and_cancels(s):
         jobop.JOBS.pop("background", None)
 
 
+def modal_job_operator(cls, reports):
+    """A stand-in ``self`` for a JobOperator's modal path (Blender creates operator
+    instances only in its event loop, which headless Blender does not have)."""
+    op = types.SimpleNamespace(step=cls.step, status_prop=cls.status_prop,
+                               bl_label=cls.bl_label, _timer=None,
+                               report=lambda kind, text: reports.append((kind, text)))
+    for name in ("_make", "make_job", "finish", "_status", "_conclude", "_cleanup", "modal",
+                 "cancel"):
+        setattr(op, name, types.MethodType(getattr(cls, name), op))
+    return op
+
+
+def test_job_operator_modal_path_in_a_thread(s, videos):
+    from golem_addon.live.jobs import Job
+    from golem_addon.operators import jobop
+    from golem_addon.operators.background import GOLEM_OT_learn_background as cls
+
+    use_videos(s, videos)
+    s.background_frames = 20
+    timer = types.SimpleNamespace(type="TIMER", value="NOTHING")
+    reports = []
+    op = modal_job_operator(cls, reports)
+    job = Job(op._make(bpy.context), name="golem-background").start()  # what invoke does
+    jobop.JOBS[cls.step] = job
+    assert cls.poll(bpy.context) is False  # one job per step
+    t0 = time.monotonic()
+    while (result := op.modal(bpy.context, timer)) == {"PASS_THROUGH"}:
+        assert time.monotonic() - t0 < 60
+        time.sleep(0.05)
+    assert result == {"FINISHED"} and "learned from 20 frames" in s.background_status
+    assert cls.step not in jobop.JOBS and reports[-1][0] == {"INFO"}
+    # ESC cancels; the next timer event concludes.
+    job = Job(op._make(bpy.context), name="golem-background").start()
+    jobop.JOBS[cls.step] = job
+    assert op.modal(bpy.context, types.SimpleNamespace(type="ESC", value="PRESS")) \
+        == {"RUNNING_MODAL"}
+    while (result := op.modal(bpy.context, timer)) == {"PASS_THROUGH"}:
+        time.sleep(0.05)
+    assert result == {"CANCELLED"} and s.background_status == "cancelled"
+    # Blender's cancel (file load): the job is stopped and forgotten.
+    job = Job(op._make(bpy.context), name="golem-background").start()
+    jobop.JOBS[cls.step] = job
+    op.cancel(bpy.context)
+    assert job.join(2) and cls.step not in jobop.JOBS
+
+
 def test_threads_are_ours_only_while_needed():
     time.sleep(0.1)
     assert not [t.name for t in threading.enumerate() if t.name.startswith("golem-live")]

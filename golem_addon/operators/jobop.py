@@ -25,6 +25,7 @@ from ..live.jobs import Job
 from .common import fail, tag_redraw
 
 JOBS: dict[str, Job] = {}  # step name -> its running job
+CANCEL_WAIT = 1.0  # s: how long a cancel waits for the job's thread
 
 
 def running(step: str) -> Job | None:
@@ -32,7 +33,7 @@ def running(step: str) -> Job | None:
     return job if job is not None and not job.done else None
 
 
-def cancel_all(timeout: float = 5.0) -> None:
+def cancel_all(timeout: float = 1.0) -> None:
     for job in list(JOBS.values()):
         job.cancel(timeout)
     JOBS.clear()
@@ -122,10 +123,12 @@ class JobOperator:
 
     def _cleanup(self, context) -> None:
         wm = context.window_manager
+        timer, self._timer = getattr(self, "_timer", None), None
         try:
-            wm.event_timer_remove(self._timer)
+            if timer is not None:
+                wm.event_timer_remove(timer)
             wm.progress_end()
-        except (ReferenceError, AttributeError):  # after a file load
+        except (ReferenceError, AttributeError, ValueError):  # after a file load
             pass
 
     def modal(self, context, event):
@@ -145,7 +148,9 @@ class JobOperator:
         return {"PASS_THROUGH"}
 
     def cancel(self, context):
+        # Blender calls this on file load and window close: never wait long for the job
+        # (a camera may hang); it ends on its own, its result unused.
         job = JOBS.pop(self.step, None)
         if job is not None:
-            job.cancel()
+            job.cancel(CANCEL_WAIT)
         self._cleanup(context)
