@@ -428,6 +428,31 @@ def test_worker_stops_on_cancel(s, videos):
     assert live().active_session() is None and not session.worker.alive
 
 
+def test_live_modal_path_ticks_and_ends_on_esc(s, videos):
+    cls = live().GOLEM_OT_live_start
+    use_videos(s, videos, realtime=False)
+    reports = []
+    op = types.SimpleNamespace(_timer=None, report=lambda kind, text: reports.append(text))
+    for name in ("_start", "_remove_timer", "_report_end", "modal", "cancel"):
+        setattr(op, name, types.MethodType(getattr(cls, name), op))
+    op._session = op._start(bpy.context)  # what invoke does, before adding the timer
+    timer = types.SimpleNamespace(type="TIMER", value="NOTHING")
+    mouse = types.SimpleNamespace(type="MOUSEMOVE", value="NOTHING")
+    assert op.modal(bpy.context, mouse) == {"PASS_THROUGH"}  # Blender stays usable
+    while live().STATUS.applied < 3:
+        assert op.modal(bpy.context, timer) == {"PASS_THROUGH"}
+        time.sleep(0.01)
+    esc = types.SimpleNamespace(type="ESC", value="PRESS")
+    assert op.modal(bpy.context, esc) == {"FINISHED"}
+    assert live().active_session() is None and not op._session.worker.alive
+    assert "ESC" in reports[-1]
+    # To the end of the video through timer events alone.
+    op._session = op._start(bpy.context)
+    while (result := op.modal(bpy.context, timer)) == {"PASS_THROUGH"}:
+        time.sleep(0.01)
+    assert result == {"FINISHED"} and "video ended" in reports[-1]
+
+
 def test_worker_stops_on_file_load(s, videos, tmp_path):
     use_videos(s, videos, realtime=False)
     saved = tmp_path / "scene.blend"
