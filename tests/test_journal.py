@@ -313,3 +313,4 @@ def test_killed_recording_is_recovered_to_the_last_second(learned):
     finally:
         golem_addon.unregister()
         common.set_user_dir(None)
+        bpy.ops.wm.read_homefile(use_empty=True)

@@ -57,6 +57,7 @@ def addon(tmp_path_factory):
     yield golem_addon
     golem_addon.unregister()
     common.set_user_dir(None)
+    bpy.ops.wm.read_homefile(use_empty=True)  # leave no Golem data to the next test module
 
 
 @pytest.fixture
