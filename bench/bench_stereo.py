@@ -219,7 +219,7 @@ def _end_to_end(config: StudioConfig, motions, seconds: float) -> Table:
 
     t = Table("End to end (sources -> real 2D tracker -> stereo), projective (markers), "
               f"{config.size[0]}x{config.size[1]}",
-              ["motion", "frames", "all (cm)", "head", "hands", "feet",
+              ["motion", "video", "frames", "all (cm)", "head", "hands", "feet",
                "visible-centroid floor (cm)", "swaps %", "lost %", "pairs/s",
                "decode ms", "track L+R ms", "stereo ms"])
     cams = studio_cameras(config)
@@ -228,32 +228,35 @@ def _end_to_end(config: StudioConfig, motions, seconds: float) -> Table:
                              (cams[0].size, cams[1].size))
     for motion in motions:
         take = render_take(motion, None if motion.startswith("mocap") else seconds, config)
-        with tempfile.TemporaryDirectory() as tmp:
-            paths = write_take(take, Path(tmp))
-            with open_stereo(paths["left"], paths["right"]) as src:
-                t0 = time.perf_counter()
-                n_dec = sum(1 for _ in src.frames(0, None))
-                decode = (time.perf_counter() - t0) / n_dec
-                run = track_source(src, calib, take.ranges["background"],
-                                   take.ranges["reference"])
-        idx = np.array([r.index for r in run.results])
-        out = np.array([r.body.positions for r in run.results])
-        states = np.array([r.body.states for r in run.results])
-        m0 = take.ranges["motion"][0]
-        keep = idx >= m0
-        truth = take.truth.parts[idx[keep]]
-        e = _errors(out[keep], truth)
-        vis = take.truth.centroid[idx[keep]]
-        Xv, _ = calib.triangulate(vis[:, 0].reshape(-1, 2), vis[:, 1].reshape(-1, 2))
-        floor = _errors(Xv.reshape(-1, 5, 3), truth)["all"]
-        n = len(run.results)
-        tm = run.times
-        t.add(motion, int(keep.sum()), e["all"], e["head"], e["hands"], e["feet"], floor,
-              100 * float(label_errors(out[keep], truth).mean()),
-              100 * float((states[keep] == 2).mean()), run.fps, 1000 * decode,
-              1000 * (tm["track_left"] + tm["track_right"]) / n, 1000 * tm["stereo"] / n)
+        for codec in ("ffv1", "mjpg"):
+            with tempfile.TemporaryDirectory() as tmp:
+                paths = write_take(take, Path(tmp), codec=codec)
+                with open_stereo(paths["left"], paths["right"]) as src:
+                    t0 = time.perf_counter()
+                    n_dec = sum(1 for _ in src.frames(0, None))
+                    decode = (time.perf_counter() - t0) / n_dec
+                    run = track_source(src, calib, take.ranges["background"],
+                                       take.ranges["reference"])
+            idx = np.array([r.index for r in run.results])
+            out = np.array([r.body.positions for r in run.results])
+            states = np.array([r.body.states for r in run.results])
+            keep = idx >= take.ranges["motion"][0]
+            truth = take.truth.parts[idx[keep]]
+            e = _errors(out[keep], truth)
+            vis = take.truth.centroid[idx[keep]]
+            Xv, _ = calib.triangulate(vis[:, 0].reshape(-1, 2), vis[:, 1].reshape(-1, 2))
+            floor = _errors(Xv.reshape(-1, 5, 3), truth)["all"]
+            n = len(run.results)
+            tm = run.times
+            t.add(motion, codec, int(keep.sum()), e["all"], e["head"], e["hands"], e["feet"],
+                  floor, 100 * float(label_errors(out[keep], truth).mean()),
+                  100 * float((states[keep] == 2).mean()), run.fps, 1000 * decode,
+                  1000 * (tm["track_left"] + tm["track_right"]) / n, 1000 * tm["stereo"] / n)
     t.notes += ["pairs/s: the tracked frames through the whole pipeline, decoding included "
-                "(target >= 100 pairs/s); decode: reading one pair alone",
+                "(target >= 100 pairs/s); decode: reading one pair alone; ffv1 is the "
+                "studio's lossless codec (slow to decode), mjpg what webcams deliver",
+                "track/stereo ms: wall time per pair inside the pipeline (the decoding "
+                "threads share the 2 cores)",
                 "visible-centroid floor: triangulating the truth visible-region centroids "
                 "(what a perfect 2D tracker measures)"]
     return t
