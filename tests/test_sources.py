@@ -1,7 +1,11 @@
 """Stereo frame sources on real files written and read back: takes written by the studio
 (``write_take``: FFV1 videos and PNG sequences, checked frame by frame against the take),
 small videos whose frames show their index (MJPG, natural sorting, real-time pacing), real
-OpenCV cameras (the unopenable case) and simulated cameras (stopping, dropping, drifting)."""
+OpenCV cameras (the unopenable case) and simulated cameras (stopping, dropping, drifting).
+
+Real-time playback is tested on counts and invariants that hold on a busy machine (every
+pair is delivered or counted as skipped; stamps never ahead of the schedule nor of the
+read), with a slow decoder made by wrapping the real readers (``reader_factory``)."""
 
 from __future__ import annotations
 
@@ -19,12 +23,14 @@ from golem_addon.studio.take import write_take
 from golem_addon.studio.take import write_video as studio_write_video
 from golem_addon.tracking.sources import (
     CameraStereoSource,
+    FileStereoSource,
     expand_image_pattern,
     open_stereo,
     parse_frame_range,
     parse_size,
     source_kind,
 )
+from golem_addon.tracking.sources.files import open_side_reader
 from golem_addon.tracking.types import FramePair
 
 W, H = 160, 120
@@ -269,31 +275,183 @@ def test_seek_and_frame_ranges(videos):
             parse_frame_range(bad, 24)
 
 
-def test_realtime_pacing_and_late_consumer(tmp_path):
+class SlowReader:
+    """A real side reader whose decoding takes at least ``delay`` s per frame; frame
+    ``stall_at`` waits for ``unblock`` (a decoder that hangs)."""
+
+    def __init__(self, reader, delay: float, stall_at: int | None = None):
+        self.reader, self.delay, self.stall_at = reader, delay, stall_at
+        self.unblock = threading.Event()
+
+    def read(self):
+        if self.reader.pos == self.stall_at:
+            self.unblock.wait(10)
+        time.sleep(self.delay)
+        return self.reader.read()
+
+    def __getattr__(self, name):
+        return getattr(self.reader, name)
+
+
+def slow_source(left, right, delay, *, sides=("left", "right"), stall_at=None, **kwargs):
+    made = {}
+
+    def factory(arg, side, kind, fps):
+        reader = open_side_reader(arg, side, kind, fps)
+        if side in sides:
+            reader = made[side] = SlowReader(reader, delay, stall_at)
+        return reader
+
+    return FileStereoSource(left, right, kind="video", realtime=True, reader_factory=factory,
+                            **kwargs), made
+
+
+def read_all(src, work: float = 0.0):
+    """Every pair of a real-time source, with the time each read returned."""
+    pairs, returned = [], []
+    while (p := src.read()) is not None:
+        returned.append(time.monotonic())
+        pairs.append(p)
+        if work:
+            time.sleep(work)
+    return pairs, np.array(returned)
+
+
+def assert_honest_stamps(pairs, returned, fps):
+    """Stamps rise, are never ahead of the file's schedule (anchored on the first pair)
+    nor of the moment the pair could be read; the fraction exactly on schedule."""
+    index = np.array([p.index for p in pairs])
+    stamps = np.array([p.t_left for p in pairs])
+    due = stamps[0] + (index - index[0]) / fps
+    assert np.all(np.diff(stamps) > 0) and np.all(np.diff(index) > 0)
+    assert np.all(stamps >= due - 1e-6)
+    assert np.all(returned >= stamps - 1e-6)
+    assert all(p.skew == 0 for p in pairs)
+    return float(np.mean(np.isclose(stamps, due, rtol=0, atol=1e-6)))
+
+
+@pytest.mark.parametrize("prefetch", [0, 4])
+def test_realtime_pacing_and_late_consumer(tmp_path, prefetch):
     fps = 50.0
     left = write_video(tmp_path / "l.mkv", "left", n=20, fps=fps)
     right = write_video(tmp_path / "r.mkv", "right", n=20, fps=fps)
-    with open_stereo(left, right, realtime=True) as src:
+    with open_stereo(left, right, realtime=True, prefetch=prefetch) as src:
         t0 = time.monotonic()
-        pairs = list(src)
+        pairs, returned = read_all(src)
         elapsed = time.monotonic() - t0
     index = np.array([p.index for p in pairs])
     # a fast consumer misses nothing (allow a few frames to a machine too busy to keep up)
     assert index[0] == 0 and index[-1] == 19 and len(index) >= 16
     assert len(index) + src.events.total("late") == 20
-    assert elapsed > 0.6 * 19 / fps  # paced, not as fast as decoding
-    stamps = np.array([p.t_left for p in pairs])
-    assert np.all(np.diff(stamps) > 0) and abs(stamps[0] - t0) < 0.5  # monotonic wall clock
-    assert np.allclose(np.diff(stamps), np.diff(index) / fps, atol=1e-6)  # the due times
-    with open_stereo(left, right, realtime=True) as src:
-        slow = []
-        while (p := src.read()) is not None:
-            slow.append(p.index)
-            time.sleep(3.5 / fps)  # a consumer slower than the camera would be
+    assert elapsed > 0.95 * 19 / fps  # paced, not as fast as decoding
+    for p in pairs:
+        assert_synchronised(p, p.index)
+    assert abs(pairs[0].t_left - t0) < 0.5  # the wall clock
+    # a fast decoder keeps the schedule: stamps are the due times (a few may be late on a
+    # busy machine, then stamped when they were decoded)
+    assert assert_honest_stamps(pairs, returned, fps) >= 0.5
+    with open_stereo(left, right, realtime=True, prefetch=prefetch) as src:
+        slow, _ = read_all(src, work=3.5 / fps)  # a consumer slower than the camera would be
+        slow = [p.index for p in slow]
     assert len(slow) < 12 and slow[0] == 0 and slow[-1] == 19
     assert all(b > a for a, b in zip(slow, slow[1:], strict=False))
-    late = src.events.total("late")
-    assert late == 20 - len(slow) and "late" in src.events.summary()
+    late = src.events.of("late")
+    assert sum(e.count for e in late) == 20 - len(slow) and "late" in src.events.summary()
+    for e, (a, b) in zip(late, [(a, b) for a, b in zip(slow, slow[1:], strict=False)
+                                if b > a + 1], strict=True):
+        assert e.index == b and e.count == b - a - 1  # exactly the pairs between two reads
+
+
+def test_realtime_slow_decoder_delivers_every_pair_it_decodes(tmp_path):
+    # Decoding three times slower than real time (as FFV1 at 640x480 can be here): the
+    # consumer still gets the pairs as they are decoded, stamped when they were decoded.
+    fps, n = 50.0, 20
+    left = write_video(tmp_path / "l.mkv", "left", n=n, fps=fps)
+    right = write_video(tmp_path / "r.mkv", "right", n=n, fps=fps)
+    src, _ = slow_source(left, right, 3 / fps)
+    with src:
+        pairs, returned = read_all(src)
+    index = [p.index for p in pairs]
+    assert index[0] == 0 and index[-1] == n - 1
+    assert len(pairs) + src.events.total("late") == n
+    assert len(pairs) >= n - 5  # the old pacing skipped all but one or two
+    for p in pairs:
+        assert_synchronised(p, p.index)
+    assert_honest_stamps(pairs, returned, fps)
+    # playback runs behind the file's schedule (at least 2 periods lost per pair) ...
+    behind = pairs[-1].t_left - (pairs[0].t_left + (n - 1) / fps)
+    assert behind > 0.5 * 2 * (n - 1) / fps
+    # ... but each pair is stamped when it became available, not at its past due time
+    assert float(np.median(returned - [p.t_left for p in pairs])) < 0.1
+    assert src.position == n
+
+
+def test_realtime_decoder_that_hangs_times_out_naming_the_side(tmp_path):
+    fps = 50.0
+    left = write_video(tmp_path / "l.mkv", "left", n=20, fps=fps)
+    right = write_video(tmp_path / "r.mkv", "right", n=20, fps=fps)
+    src, made = slow_source(left, right, 0.0, sides=("right",), stall_at=6)
+    try:
+        got = []
+        t0 = time.monotonic()
+        with pytest.raises(SourceError) as e:
+            while True:
+                got.append(src.read(timeout=0.3).index)
+        waited = time.monotonic() - t0
+        assert e.value.side == "right" and "stopped delivering" in str(e.value)
+        assert "within 0.3 s" in str(e.value) and str(right) in str(e.value)
+        assert got and got == sorted(got) and got[-1] == 5
+        assert waited < 6 / fps + 0.3 + 1.5  # within the timeout: no hang
+        with pytest.raises(SourceError, match="stopped delivering"):
+            src.read()  # sticky
+    finally:
+        made["right"].unblock.set()
+        src.close()
+
+
+# --- real-time playback of the studio's own files at 640x480 -----------------------------
+@pytest.fixture(scope="module")
+def studio_vga(tmp_path_factory):
+    """One second of a 640x480 studio take, written as FFV1 and as MJPG videos."""
+    config = StudioConfig(size=(640, 480), background_frames=2, reference_frames=2,
+                          transition_frames=2, keep_labels=False)
+    take = render_take("wave", 0.8, config)
+    d = tmp_path_factory.mktemp("vga")
+    return take, {c: write_take(take, d / c, codec=c) for c in ("ffv1", "mjpg")}
+
+
+def test_realtime_ffv1_at_640x480_delivers_what_decoding_allows(studio_vga):
+    take, files = studio_vga
+    n = len(take)
+    with open_stereo(files["ffv1"]["left"], files["ffv1"]["right"], realtime=True) as src:
+        pairs, returned = read_all(src)
+    assert len(pairs) + src.events.total("late") == n
+    # A fast consumer gets (nearly) every pair however slow decoding is: the old pacing
+    # delivered 2-3 of 125 here. Each is the take's frame, bit for bit (lossless).
+    assert len(pairs) >= 0.75 * n and pairs[-1].index == n - 1
+    for p in pairs:
+        assert_take_frame(p, take, p.index)
+    assert_honest_stamps(pairs, returned, take.fps)
+
+
+def test_realtime_mjpg_at_640x480_delivers_every_frame_at_30_fps(studio_vga):
+    take, files = studio_vga
+    n = len(take)
+    with open_stereo(files["mjpg"]["left"], files["mjpg"]["right"], realtime=True) as src:
+        assert "MJPG" in src.describe()
+        t0 = time.monotonic()
+        pairs, returned = read_all(src)
+        elapsed = time.monotonic() - t0
+    assert len(pairs) + src.events.total("late") == n
+    assert len(pairs) >= n - 3  # all of them unless the machine stalls the reader
+    assert elapsed > 0.95 * (n - 1) / take.fps  # paced at 30 fps, not decoding speed
+    on_schedule = assert_honest_stamps(pairs, returned, take.fps)
+    assert on_schedule >= 0.5
+    for p in pairs:  # lossy but close to the take's frame, and not to its neighbours'
+        err = np.abs(p.left.astype(np.int16) - take.left[p.index]).mean()
+        assert err < 4.0
+        if p.index + 1 < n:
+            assert err < np.abs(p.left.astype(np.int16) - take.left[p.index + 1]).mean()
 
 
 # --- image sequences --------------------------------------------------------------------

@@ -18,6 +18,14 @@ source, settings a camera did not accept) are recorded on ``source.events``.
 
 Timestamps (``FramePair.t_left``/``t_right``) are seconds: stream time for files and
 sequences, ``time.monotonic()`` for cameras and for files read in real-time mode.
+
+Real-time mode (``realtime=True`` on files) plays them as a camera would deliver them
+(``realtime.py``): pairs come at the file's fps, ``read`` returns the newest one due and
+decoded, and a pair is skipped (a "late" event, counted exactly) only when its successor
+was already decoded and due before it was read, i.e. the consumer, or a decoder catching
+up, was a frame or more behind. A decoder slower than the file (FFV1 at 640x480 can be)
+delivers every pair it decodes, as it decodes it. The stamp is the moment the pair became
+available: its due time, or the moment it was decoded when decoding ran late.
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """Video files and image sequences: a reader per side, parallel prefetching decoders,
-real-time pacing."""
+real-time pacing (``realtime.Player``)."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ import re
 import threading
 import time
 from collections import Counter
+from collections.abc import Callable
 from itertools import pairwise
 from pathlib import Path
 
@@ -29,6 +30,8 @@ from .base import (
     _ocv_message,
 )
 from .events import _Monitor
+from .realtime import END as _PLAYER_END
+from .realtime import Player, Stopped
 
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm")
 _GLOB_CHARS = re.compile(r"[*?\[]")
@@ -309,16 +312,39 @@ class _Prefetcher:
             except queue.Full:
                 continue
 
-    def get(self, timeout: float):
-        return self.q.get(timeout=timeout)
+    def get(self, timeout: float | None, stop: threading.Event | None = None):
+        """The next item; ``queue.Empty`` after ``timeout`` s (None: no limit, then
+        ``stop`` must be given); ``Stopped`` once ``stop`` is set."""
+        if stop is None:
+            return self.q.get(timeout=timeout)
+        end = None if timeout is None else time.monotonic() + timeout
+        while True:
+            if stop.is_set():
+                raise Stopped
+            wait = 0.05 if end is None else min(0.05, end - time.monotonic())
+            if wait <= 0:
+                raise queue.Empty
+            with contextlib.suppress(queue.Empty):
+                return self.q.get(timeout=wait)
 
-    def shutdown(self) -> bool:
+    def stop_soon(self) -> None:
+        """Ask the thread to stop (it does once its current decode returns)."""
         self.stop.set()
         with contextlib.suppress(queue.Empty):
             while True:
                 self.q.get_nowait()
-        self.thread.join(timeout=2.0)
-        return not self.thread.is_alive()
+
+
+ReaderFactory = Callable[[object, str, str, "float | None"], _SideReader]
+
+
+def open_side_reader(arg, side: str, kind: str, fps: float | None) -> _SideReader:
+    """The reader of one side: a ``_VideoReader`` (kind "video") or an ``_ImageReader``
+    ("images"). ``FileStereoSource(reader_factory=...)`` can wrap it (tests slow it down
+    to stand for a slow decoder)."""
+    if kind == "video":
+        return _VideoReader(Path(arg), side, fps)
+    return _ImageReader(str(arg), side, fps)
 
 
 class FileStereoSource(StereoSource):
@@ -326,26 +352,34 @@ class FileStereoSource(StereoSource):
 
     ``prefetch`` > 0 decodes each side in its own background thread, that many frames
     ahead (both sides in parallel); 0 reads both sides in the caller's thread, one after
-    the other (no timeout protection). ``realtime`` paces delivery at the file's fps on
-    ``time.monotonic()``: timestamps become the wall-clock time each frame is due, and
-    frames whose successor is already due when the consumer asks are skipped (recorded
-    as "late" events), as with a camera. ``allow_length_mismatch`` uses the shorter side's
+    the other (no timeout protection). ``allow_length_mismatch`` uses the shorter side's
     length (with a "length" event) instead of raising.
+
+    ``realtime`` plays the files as a camera would deliver them (``realtime.Player``, a
+    thread; with ``prefetch`` 0 it decodes both sides itself): a pair is due at the file's
+    fps on ``time.monotonic()``; ``read`` returns the newest pair due and decoded. A pair
+    is skipped only when its successor is already decoded and due before it is read (the
+    consumer, or a decoder catching up, is a frame or more behind): a "late" event counts
+    exactly the skipped pairs. A decoder slower than the file does not starve the consumer:
+    it gets every pair as soon as it is decoded (playback then runs behind the schedule).
+    Timestamps are the moment each pair became available, ``max(due, decoded)``.
+    ``reader_factory(arg, side, kind, fps)`` makes each side's reader (default
+    ``open_side_reader``).
     """
 
     def __init__(self, left, right, *, kind: str, fps: float | None = None,
                  size: tuple[int, int] | None = None, realtime: bool = False,
                  timeout: float = 2.0, prefetch: int = DEFAULT_PREFETCH,
-                 allow_length_mismatch: bool = False):
+                 allow_length_mismatch: bool = False,
+                 reader_factory: ReaderFactory | None = None):
         if kind not in ("video", "images"):
             raise ValueError(f"kind must be 'video' or 'images', not {kind!r}")
         self.kind = kind
-        make = (lambda p, s: _VideoReader(Path(p), s, fps)) if kind == "video" else \
-            (lambda p, s: _ImageReader(str(p), s, fps))
+        make = reader_factory or open_side_reader
         readers: list[_SideReader] = []
         try:
             for arg, side in zip((left, right), SIDES, strict=True):
-                readers.append(make(arg, side))
+                readers.append(make(arg, side, kind, fps))
         except BaseException:
             for r in readers:
                 r.close()
@@ -367,11 +401,13 @@ class FileStereoSource(StereoSource):
                             f"{rr.count}: using the first {count}.")
         self.prefetch = max(0, int(prefetch))
         self._workers: list[_Prefetcher] | None = None
+        self._player: Player | None = None
+        self._retired: list[tuple[tuple[str, ...], threading.Thread]] = []  # stopping
         self._broken: SourceError | None = None
         self._ended = False
         self._monitor = _Monitor(self.events, self.fps, lr.noun)
-        self._rt_origin: tuple[float, float] | None = None
-        self._position = 0
+        self._stream_pos = 0  # next pair the decoders hand over
+        self._position = 0  # next pair ``read`` returns (before real-time skipping)
 
     @staticmethod
     def _check_pair(lr: _SideReader, rr: _SideReader, size, allow_length_mismatch) -> None:
@@ -403,31 +439,34 @@ class FileStereoSource(StereoSource):
         """Index of the next pair ``read`` returns (before real-time skipping)."""
         return self._position
 
-    def _next_item(self, k: int, timeout: float):
+    def _stalled(self, k: int, timeout: float) -> SourceError:
         reader = self._readers[k]
-        if self._workers is None:
-            return reader.read()
+        return SourceError(
+            f"{reader.noun} stopped delivering: no frame decoded from {reader.name} "
+            f"within {timeout:g} s.",
+            "check the disk or network share holding it is responsive, or copy the "
+            "files to a local disk.", side=reader.side)
+
+    def _next_item(self, k: int, timeout: float | None, workers: list[_Prefetcher] | None,
+                   stop: threading.Event | None = None):
+        if workers is None:
+            return self._readers[k].read()
         try:
-            item = self._workers[k].get(timeout)
+            item = workers[k].get(timeout, stop)
         except queue.Empty:
-            raise SourceError(
-                f"{reader.noun} stopped delivering: no frame decoded from {reader.name} "
-                f"within {timeout:g} s.",
-                "check the disk or network share holding it is responsive, or copy the "
-                "files to a local disk.", side=reader.side) from None
+            raise self._stalled(k, timeout) from None
         if isinstance(item, SourceError):
             raise item
         return item
 
-    def _next_stream_pair(self, timeout: float) -> FramePair | None:
+    def _next_stream_pair(self, get: Callable[[int], object]) -> FramePair | None:
+        """The stream's next pair (None at its end); ``get(k)`` gives side k's next item."""
         if self._ended:
             return None
-        if self._position >= self.frame_count:
+        if self._stream_pos >= self.frame_count:
             self._ended = True
             return None
-        if self._workers is None and self.prefetch > 0:
-            self._workers = [_Prefetcher(r, self.prefetch) for r in self._readers]
-        items = [self._next_item(k, timeout) for k in (0, 1)]
+        items = [get(k) for k in (0, 1)]
         ends = [it is _END for it in items]
         if all(ends):
             self._ended = True
@@ -437,7 +476,7 @@ class FileStereoSource(StereoSource):
             short, long_ = (0, 1) if ends[0] else (1, 0)
             r = self._readers[short]
             raise SourceError(
-                f"{r.noun} {r.name} ended after {self._position} frames but the "
+                f"{r.noun} {r.name} ended after {self._stream_pos} frames but the "
                 f"{SIDES[long_]} one goes on (its header promised {r.count}).",
                 "the file is truncated or damaged: re-export or re-encode both sides with the "
                 "same length.", side=SIDES[short])
@@ -445,18 +484,23 @@ class FileStereoSource(StereoSource):
         if il != ir:  # cannot happen with both readers seeked together; guard the contract
             raise SourceError(f"the sides lost sync (left frame {il}, right frame {ir}).",
                               "reopen the source.")
-        self._position = il + 1
+        self._stream_pos = il + 1
         pair = FramePair(il, fl, fr, tl, tr)
         self._monitor.observe(pair)
         return pair
 
     def _note_short_end(self) -> None:
-        n = self._position
+        n = self._stream_pos
         if n < self.frame_count:
             self.events.add("length", None, n,
                             f"the {self._readers[0].noun}s held {n} frames, not the "
                             f"{self.frame_count} their headers promised.")
             self.frame_count = n
+
+    def _start_workers(self) -> list[_Prefetcher] | None:
+        if self._workers is None and self.prefetch > 0:
+            self._workers = [_Prefetcher(r, self.prefetch) for r in self._readers]
+        return self._workers
 
     def read(self, timeout: float | None = None) -> FramePair | None:
         self._check_open()
@@ -465,39 +509,55 @@ class FileStereoSource(StereoSource):
         timeout = self.timeout if timeout is None else float(timeout)
         try:
             if not self.realtime:
-                return self._next_stream_pair(timeout)
-            return self._read_paced(timeout)
+                workers = self._start_workers()
+                pair = self._next_stream_pair(lambda k: self._next_item(k, timeout, workers))
+            else:
+                pair = self._read_paced(timeout)
         except SourceError as err:
             self._broken = err
-            self._stop_workers()
+            self._stop_threads(wait=0.0)  # raise now; seek and close wait for them
             raise
+        if pair is not None:
+            self._position = pair.index + 1
+        return pair
+
+    # --- real time --------------------------------------------------------------------
+    def _start_player(self) -> Player:
+        workers = self._start_workers()
+
+        def pull(player: Player) -> FramePair | None:
+            def get(k: int):
+                player.stage = ("decoding", k, player.clock())
+                if player.stop.is_set():
+                    raise Stopped
+                return self._next_item(k, None, workers, player.stop)
+            return self._next_stream_pair(get)
+
+        self._player = Player(pull, f"golem-{self.kind}-player")
+        return self._player
 
     def _read_paced(self, timeout: float) -> FramePair | None:
-        period = 1.0 / self.fps
-        skipped: list[int] = []
-        while True:
-            pair = self._next_stream_pair(timeout)
-            if pair is None:
-                return None
-            now = time.monotonic()
-            if self._rt_origin is None:
-                self._rt_origin = (now, pair.t_left)
-            t0, s0 = self._rt_origin
-            due = t0 + (pair.t_left - s0)
-            if now >= due + period and pair.index + 1 < self.frame_count:
-                skipped.append(pair.index)  # its successor is already due: a camera would
-                continue  # have overwritten it
-            break
-        if skipped:
-            n = len(skipped)
+        player = self._player or self._start_player()
+        item, extra = player.take(timeout)
+        if item is None:  # nothing within the timeout
+            what, k, _t = extra
+            if what == "decoding":
+                raise self._stalled(k, timeout)
+            raise SourceError(f"real-time playback delivered no pair within {timeout:g} s.",
+                              "close the source and open it again.")
+        if item is _PLAYER_END:
+            return None
+        if isinstance(item, SourceError):
+            raise item
+        if extra is not None:
+            first, last, n = extra
             self.events.add(
-                "late", None, pair.index,
-                f"real-time playback skipped {n} pair{'s' * (n != 1)} ({skipped[0]}"
-                f"{'-' + str(skipped[-1]) if n > 1 else ''}): processing was slower than "
-                f"{self.fps:g} fps.", count=n)
-        if due > now:
-            time.sleep(due - now)
-        return FramePair(pair.index, pair.left, pair.right, due, due + pair.skew)
+                "late", None, item.index,
+                f"real-time playback skipped {n} pair{'s' * (n != 1)} ({first}"
+                f"{'-' + str(last) if n > 1 else ''}) before pair {item.index}: each was "
+                "replaced by a newer pair, decoded and due, before it was read (reading "
+                f"and processing slower than {self.fps:g} fps).", count=n)
+        return item
 
     def seek(self, index: int) -> None:
         self._check_open()
@@ -516,15 +576,31 @@ class FileStereoSource(StereoSource):
                               "re-encode the videos with an intra-frame codec (FFV1, MJPG).") \
                 from None
         self._broken = None
-        self._position = index
+        self._position = self._stream_pos = index
         self._ended = False
         self._monitor.reset()
-        self._rt_origin = None
+
+    def _stop_threads(self, wait: float = 2.0) -> list[str]:
+        """Stop the player and decoder threads and wait up to ``wait`` s for every thread
+        still stopping; the sides whose reader a thread still holds (stuck in a decode)."""
+        player, self._player = self._player, None
+        workers, self._workers = self._workers, None
+        if player is not None:
+            player.stop.set()  # before the decoders: it leaves its wait on them
+            # with prefetch 0 it decodes both sides itself
+            self._retired.append((SIDES if workers is None else (), player.thread))
+        for w in workers or ():
+            w.stop_soon()
+            self._retired.append(((w.reader.side,), w.thread))
+        end = time.monotonic() + wait
+        for _sides, thread in self._retired:
+            thread.join(max(0.0, end - time.monotonic()))
+        self._retired = [(sd, t) for sd, t in self._retired if t.is_alive()]
+        return [side for side in SIDES if any(side in sd for sd, _t in self._retired)]
 
     def _stop_workers(self) -> list[str]:
-        """Stop the decoder threads; the sides whose thread is stuck (then broken)."""
-        workers, self._workers = self._workers, None
-        stuck = [w.reader.side for w in workers if not w.shutdown()] if workers else []
+        """Stop the threads; the sides whose reader is stuck (the source is then broken)."""
+        stuck = self._stop_threads()
         if stuck:
             self._broken = SourceError(
                 f"the {' and '.join(stuck)} {self._readers[0].noun} reader is stuck and did "
@@ -547,8 +623,7 @@ class FileStereoSource(StereoSource):
         if self._closed:
             return
         self._closed = True
-        workers, self._workers = self._workers, None
-        alive = [w.shutdown() for w in workers] if workers else [True, True]
-        for r, ok in zip(self._readers, alive, strict=True):
-            if ok:  # never release a capture a stuck thread may still be using
+        stuck = self._stop_threads()
+        for r in self._readers:
+            if r.side not in stuck:  # never release a capture a stuck thread may still use
                 r.close()
