@@ -6,6 +6,12 @@ each format it times reading every pair with the decoders in the caller's thread
 (``prefetch=0``) and in two parallel prefetching threads (``prefetch`` 1 and 4); then again
 with a consumer doing OpenCV work on each pair (what ``golem track`` does), which is where
 decoding in the background pays.
+
+A second table plays the videos in real time (``realtime=True``, as the live worker and
+the add-on's latency benchmark do) with three consumers: one that keeps up, one doing the
+OpenCV work, one slower than the camera (50 ms per pair): pairs delivered and skipped,
+the rate they came at, the delay from each pair's stamp to its read, and the share
+stamped exactly on the file's schedule (the rest were decoded late).
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ import time
 from pathlib import Path
 
 import cv2
+import numpy as np
 
 from bench.table import Table
 from golem_addon.tracking.sources import open_stereo
@@ -72,6 +79,58 @@ def _time_read(left, right, prefetch: int, work: bool, repeats: int) -> tuple[fl
     return best, cpu
 
 
+SLOW_CONSUMER_S = 0.050
+
+
+def _play_realtime(left, right, consumer: str) -> dict:
+    """Read every pair in real time; what was delivered, skipped, when, how stale."""
+    stamps, index, delay = [], [], []
+    with open_stereo(left, right, realtime=True) as src:
+        t0 = time.monotonic()
+        while (pair := src.read()) is not None:
+            delay.append(time.monotonic() - pair.t_left)
+            stamps.append(pair.t_left)
+            index.append(pair.index)
+            if consumer == "work":
+                _consume(pair)
+            elif consumer == "slow":
+                time.sleep(SLOW_CONSUMER_S)
+        elapsed = time.monotonic() - t0
+        late, n, fps = src.events.total("late"), src.frame_count, src.fps
+    stamps, index = np.array(stamps), np.array(index)
+    due = stamps[0] + (index - index[0]) / fps
+    return {"n": n, "delivered": len(index), "late": late, "elapsed": elapsed,
+            "nominal": (n - 1) / fps, "rate": (len(index) - 1) / (stamps[-1] - stamps[0]),
+            "delay": 1e3 * float(np.median(delay)),
+            "on_schedule": float(np.mean(np.isclose(stamps, due, rtol=0, atol=1e-6)))}
+
+
+def _realtime_table(files, work_ms: float) -> Table:
+    table = Table("Real-time playback of the studio's videos (realtime=True)",
+                  ["format", "consumer", "delivered", "skipped (late)", "of", "delivered %",
+                   "playback s", "file s", "delivered fps", "stamp-to-read ms",
+                   "on schedule %"])
+    consumers = (("keeps up", "fast"), (f"OpenCV work {work_ms:.0f} ms", "work"),
+                 (f"slow {SLOW_CONSUMER_S * 1e3:.0f} ms/pair", "slow"))
+    for fmt, left, right in files:
+        if fmt.startswith("PNG"):
+            continue
+        for label, consumer in consumers:
+            r = _play_realtime(left, right, consumer)
+            table.add(fmt, label, r["delivered"], r["late"], r["n"],
+                      100 * r["delivered"] / r["n"], r["elapsed"], r["nominal"], r["rate"],
+                      r["delay"], 100 * r["on_schedule"])
+    table.notes += [
+        "a pair is skipped only when its successor was decoded and due before it was read; "
+        "delivered + skipped = all pairs",
+        "stamp = when the pair became available (its due time, or when it was decoded if "
+        "decoding ran late); stamp-to-read = median delay from it to the read's return",
+        "playback s longer than file s: decoding slower than real time (every decoded pair "
+        "is still delivered to a consumer that keeps up)",
+    ]
+    return table
+
+
 def run(quick: bool = False) -> list[Table]:
     n = 30 if quick else 90
     repeats = 1 if quick else 2
@@ -93,6 +152,7 @@ def run(quick: bool = False) -> list[Table]:
                 work, _ = _time_read(left, right, prefetch, True, repeats)
                 table.add(fmt, prefetch if prefetch else "0 (sequential)", read * 1000,
                           1 / read, cpu * 1000, work * 1000, 1 / work)
+        realtime = _realtime_table(files, work_ms)
     table.notes += [
         f"frames: {origin}; best of {repeats} run(s); timings are noisy on a shared machine",
         "cpu ms/pair: process CPU time (all threads) per pair, steadier than wall time "
@@ -102,4 +162,6 @@ def run(quick: bool = False) -> list[Table]:
         f"'with work': a consumer doing {work_ms:.1f} ms of OpenCV work per pair "
         "(HSV, blur, pyrDown, threshold on both views)",
     ]
-    return [table]
+    realtime.notes.append(f"frames: {origin}; one run each; timings are noisy on a shared "
+                          "machine")
+    return [table, realtime]

@@ -409,6 +409,28 @@ def test_realtime_decoder_that_hangs_times_out_naming_the_side(tmp_path):
         src.close()
 
 
+def test_realtime_seek_restarts_the_schedule_and_a_dropped_source_stops(videos):
+    before = set(threading.enumerate())  # other tests' threads are not ours to judge
+
+    def player_threads():
+        return [t for t in threading.enumerate()
+                if t.name.startswith("golem-") and t not in before]
+
+    src = open_stereo(*videos["MJPG"], realtime=True)
+    got = [p.index for p in src.frames(5, 9)]
+    assert got[0] == 5 and got == sorted(got) and set(got) <= {5, 6, 7, 8}
+    src.seek(N - 2)
+    first = src.read()
+    assert first.index == N - 2 and src.position == N - 1
+    assert abs(first.t_left - time.monotonic()) < 0.5  # a new schedule from now
+    assert player_threads()  # the player and the two decoders
+    del src, first  # never closed: the threads still stop
+    deadline = time.monotonic() + 5.0
+    while player_threads() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not player_threads()
+
+
 # --- real-time playback of the studio's own files at 640x480 -----------------------------
 @pytest.fixture(scope="module")
 def studio_vga(tmp_path_factory):

@@ -11,6 +11,7 @@ import queue
 import re
 import threading
 import time
+import weakref
 from collections import Counter
 from collections.abc import Callable
 from itertools import pairwise
@@ -524,14 +525,19 @@ class FileStereoSource(StereoSource):
     # --- real time --------------------------------------------------------------------
     def _start_player(self) -> Player:
         workers = self._start_workers()
+        ref = weakref.ref(self)  # a source dropped without close() still stops playing
 
         def pull(player: Player) -> FramePair | None:
+            src = ref()
+            if src is None:
+                raise Stopped
+
             def get(k: int):
                 player.stage = ("decoding", k, player.clock())
                 if player.stop.is_set():
                     raise Stopped
-                return self._next_item(k, None, workers, player.stop)
-            return self._next_stream_pair(get)
+                return src._next_item(k, None, workers, player.stop)
+            return src._next_stream_pair(get)
 
         self._player = Player(pull, f"golem-{self.kind}-player")
         return self._player
@@ -594,7 +600,8 @@ class FileStereoSource(StereoSource):
             self._retired.append(((w.reader.side,), w.thread))
         end = time.monotonic() + wait
         for _sides, thread in self._retired:
-            thread.join(max(0.0, end - time.monotonic()))
+            if thread is not threading.current_thread():  # (garbage-collected in it)
+                thread.join(max(0.0, end - time.monotonic()))
         self._retired = [(sd, t) for sd, t in self._retired if t.is_alive()]
         return [side for side in SIDES if any(side in sd for sd, _t in self._retired)]
 
