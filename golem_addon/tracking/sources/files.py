@@ -336,7 +336,7 @@ class _Prefetcher:
                 self.q.get_nowait()
 
 
-ReaderFactory = Callable[[object, str, str, "float | None"], _SideReader]
+ReaderFactory = Callable[[object, str, str, float | None], _SideReader]
 
 
 def open_side_reader(arg, side: str, kind: str, fps: float | None) -> _SideReader:
@@ -561,8 +561,9 @@ class FileStereoSource(StereoSource):
                 "late", None, item.index,
                 f"real-time playback skipped {n} pair{'s' * (n != 1)} ({first}"
                 f"{'-' + str(last) if n > 1 else ''}) before pair {item.index}: each was "
-                "replaced by a newer pair, decoded and due, before it was read (reading "
-                f"and processing slower than {self.fps:g} fps).", count=n)
+                "replaced by a newer pair, decoded and due, before it was read (reading and "
+                f"processing fell a frame or more behind the {self.fps:g} fps playback).",
+                count=n)
         return item
 
     def seek(self, index: int) -> None:
