@@ -39,6 +39,7 @@ from bench.stereo_views import (
 )
 from bench.table import Table
 from golem_addon.body.skeleton import part_centres
+from golem_addon.errors import GolemError
 from golem_addon.studio import StudioConfig, render_board_views, render_take, studio_cameras
 from golem_addon.studio.calib import calibration_points
 from golem_addon.studio.mocap import resolve_motion
@@ -235,8 +236,13 @@ def _end_to_end(config: StudioConfig, motions, seconds: float) -> Table:
                     t0 = time.perf_counter()
                     n_dec = sum(1 for _ in src.frames(0, None))
                     decode = (time.perf_counter() - t0) / n_dec
-                    run = track_source(src, calib, take.ranges["background"],
-                                       take.ranges["reference"])
+                    try:
+                        run = track_source(src, calib, take.ranges["background"],
+                                           take.ranges["reference"])
+                    except GolemError as err:  # e.g. learning refuses the lossy frames
+                        t.add(motion, codec, "-", f"failed: {err.problem[:60]}", *[""] * 8,
+                              1000 * decode, "", "")
+                        continue
             idx = np.array([r.index for r in run.results])
             out = np.array([r.body.positions for r in run.results])
             states = np.array([r.body.states for r in run.results])
