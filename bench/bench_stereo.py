@@ -240,7 +240,7 @@ def _end_to_end(config: StudioConfig, motions, seconds: float) -> Table:
                         run = track_source(src, calib, take.ranges["background"],
                                            take.ranges["reference"])
                     except GolemError as err:  # e.g. learning refuses the lossy frames
-                        t.add(motion, codec, "-", f"failed: {err.problem[:60]}", *[""] * 8,
+                        t.add(motion, codec, "-", f"failed: {err.problem[:60]}", *[""] * 7,
                               1000 * decode, "", "")
                         continue
             idx = np.array([r.index for r in run.results])
