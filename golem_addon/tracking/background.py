@@ -22,6 +22,27 @@ see; elsewhere the YUV test decides. For speed the YUV test is written as three 
 integer comparisons, ``|dY| > theta``, ``|dU| > theta/4``, ``|dV| > theta/4``, which is the
 same test for integer pixels.
 
+**Lossy video (MJPG).** JPEG codes colour at half resolution and quantises it in blocks, so
+a strongly coloured object smears its chroma a few pixels (up to a 16 px block) into the
+background around it: a halo that differs from the background in chroma only, by a few
+levels, enough for ``4|dU|`` to pass theta (a JPEG background's learned chroma spread is
+about 0: its noise is quantised away). The full-frame test (``foreground``, used by the
+learning) removes it with two rules:
+
+* the **smear test** (``ForegroundConfig.smear_radius``, ``smear_kept``): a pixel whose Y
+  matches the background's is smear when its chroma lies on the way from its background's
+  chroma to that of the most different pixel within the radius (its source), nearer the
+  background. An object's own pixels are as far from their background as their source,
+  or of another colour altogether (not on that way), and stay.
+* **hysteresis** (``strong_factor``, ``speck_area``): a small blob (a codec block or two)
+  must hold a pixel beyond ``strong_factor`` times its threshold; the specks JPEG leaves
+  away from the body never reach 3 theta, the body's pieces (a hand cut off at a wrist whose
+  colour cancels the floor's) reach 6 theta and more.
+
+The tracker's own per-frame test (``segment``) keeps the plain eqs. (1)-(2): its coarse
+silhouette and topological filter drop specks, and its class pixels must match a colour
+class, which the halo does not.
+
 Files: ``save(path)`` writes one ``.npz`` (no pickle) holding the arrays and a JSON header
 with a format name and version; ``load(path, expected_size=...)`` checks both and the
 camera resolution.
@@ -29,6 +50,7 @@ camera resolution.
 
 from __future__ import annotations
 
+import functools
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -91,6 +113,14 @@ class ForegroundConfig:
     min_chroma_threshold: float = 0.08  # in U/Y units
     chroma_threshold: float | None = None
     dark_level: float = 60.0
+    # Lossy video (MJPG): a pixel that differs from the background in chroma only is
+    # codec smear when its chroma is nearer its background's than that of the most
+    # different pixel within ``smear_radius`` px (0: no smear test). See the docstring.
+    smear_radius: int = 8
+    # Full-frame test (learning): a blob smaller than ``speck_area`` px must hold a pixel
+    # beyond ``strong_factor`` times its threshold (0: off). Codec specks do not.
+    strong_factor: float = 4.0
+    speck_area: int = 64
 
     def replace(self, **changes) -> ForegroundConfig:
         from dataclasses import replace
@@ -107,6 +137,9 @@ class ForegroundThresholds:
     dark: np.ndarray  # (H, W) bool: the normalised test applies here
     chroma_mean: np.ndarray  # (H, W, 2) float32
     chroma_limit: np.ndarray  # (H, W) float32
+    smear_radius: int = 0  # px; 0: no smear test
+    strong_factor: float = 0.0  # hysteresis of the full-frame test; 0: none
+    speck_area: int = 0
 
 
 def foreground_yuv(yuv: np.ndarray, mean: np.ndarray, limits: np.ndarray) -> np.ndarray:
@@ -117,6 +150,41 @@ def foreground_yuv(yuv: np.ndarray, mean: np.ndarray, limits: np.ndarray) -> np.
     over = cv2.compare(cv2.absdiff(yuv, mean), limits, cv2.CMP_GT)
     # Any channel over its limit: the grey conversion of 0/255 channels is non-zero iff any is.
     return cv2.cvtColor(over, cv2.COLOR_BGR2GRAY)
+
+
+def smear_kept(yuv: np.ndarray, mean: np.ndarray, over: np.ndarray,
+               radius: int) -> np.ndarray:
+    """The chroma-smear test of aligned uint8 arrays ``(h, w, 3)`` (see the module docstring).
+
+    ``over`` is ``cv2.compare(|yuv - mean|, limits, CMP_GT)``. Returns a uint8 mask, 0 where
+    a pixel is codec smear: its Y matches the background's and its chroma (U, V) lies on
+    the way from its background's chroma to its source's, nearer the background (L1
+    distances in U, V: ``d_b <= d_s`` and ``d_b + d_s <= 1.25 D + 4``, D the source's distance
+    from the background). The source is the pixel of largest chroma difference within
+    ``radius``: one dilation of the key ``dC * 2^16 + U * 2^8 + V`` (dC the larger of |dU|,
+    |dV|; exact in float32) finds it and carries its U, V.
+    """
+    d = cv2.absdiff(yuv, mean)
+    dc = cv2.max(d[..., 1], d[..., 2]).astype(np.float32)
+    u, v = yuv[..., 1].astype(np.float32), yuv[..., 2].astype(np.float32)
+    key = dc * 65536.0 + u * 256.0 + v
+    src = cv2.dilate(key, _disc(radius))
+    su = np.floor(src * (1.0 / 256.0))  # dC * 256 + U
+    sv = src - su * 256.0
+    su -= np.floor(su * (1.0 / 256.0)) * 256.0
+    ub, vb = mean[..., 1].astype(np.float32), mean[..., 2].astype(np.float32)
+    d_b = d[..., 1].astype(np.float32) + d[..., 2]
+    d_s = cv2.absdiff(u, su) + cv2.absdiff(v, sv)
+    big = cv2.absdiff(su, ub) + cv2.absdiff(sv, vb)
+    smear = cv2.bitwise_and(cv2.compare(d_b, d_s, cv2.CMP_LE),
+                            cv2.compare(d_b + d_s, big * 1.25 + 4.0, cv2.CMP_LE))
+    return cv2.bitwise_or(cv2.bitwise_not(smear), over[..., 0])
+
+
+@functools.lru_cache(maxsize=16)
+def _disc(radius: int) -> np.ndarray:
+    r = int(radius)
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
 
 
 def foreground_chroma(yuv: np.ndarray, chroma_mean: np.ndarray,
@@ -204,7 +272,8 @@ class BackgroundModel:
                                 config.chroma_sigmas * self.chroma_sigma.max(axis=2))
         dark = self.mean_yuv[..., 0].astype(np.float32) < config.dark_level
         return ForegroundThresholds(self.mean_yuv, limits, dark, self.chroma_mean,
-                                    climit.astype(np.float32))
+                                    climit.astype(np.float32), int(config.smear_radius),
+                                    float(config.strong_factor), int(config.speck_area))
 
     def foreground(self, image: np.ndarray, config: ForegroundConfig | None = None,
                    thresholds: ForegroundThresholds | None = None) -> np.ndarray:
@@ -216,11 +285,29 @@ class BackgroundModel:
         self._check_image(image)
         th = thresholds or self.thresholds(config)
         yuv = to_yuv(image)
-        fg = foreground_yuv(yuv, th.mean, th.limits) > 0
+        d = cv2.absdiff(yuv, th.mean)
+        over = cv2.compare(d, th.limits, cv2.CMP_GT)
+        raw = cv2.cvtColor(over, cv2.COLOR_BGR2GRAY) > 0
+        fg = raw & (smear_kept(yuv, th.mean, over, th.smear_radius) > 0) \
+            if th.smear_radius > 0 else raw.copy()
+        strong = None
+        if th.strong_factor > 0:
+            lim = th.limits.astype(np.float32) * np.float32(th.strong_factor)
+            strong = (d > lim).any(axis=2)
         if th.dark.any():
-            ys, xs = np.nonzero(th.dark & ~fg)
-            fg[ys, xs] = foreground_chroma(yuv[ys, xs], th.chroma_mean[ys, xs],
-                                           th.chroma_limit[ys, xs])
+            ys, xs = np.nonzero(th.dark & ~raw)
+            dc = np.abs(chroma(yuv[ys, xs]) - th.chroma_mean[ys, xs]).max(axis=1)
+            lim = th.chroma_limit[ys, xs]
+            fg[ys, xs] = dc > lim
+            if strong is not None:
+                strong[ys, xs] = dc > th.strong_factor * lim
+        if strong is not None:  # hysteresis: a small blob must hold a strong pixel
+            n, lab, stats, _ = cv2.connectedComponentsWithStats(fg.view(np.uint8),
+                                                                connectivity=8)
+            keep = stats[:, cv2.CC_STAT_AREA] >= th.speck_area
+            keep[lab[strong & fg]] = True
+            keep[0] = False
+            fg = keep[lab]
         return fg
 
     def _check_image(self, image: np.ndarray) -> None:
