@@ -22,6 +22,22 @@ and the shirt's and pants', sets the thresholds from the samples' spread, and ch
 the classes are separable. It raises ``LearningError`` when the performer or a part cannot
 be found (not in the reference pose) or when colours clash (skin-coloured clothing, shoes
 the colour of the pants).
+
+Lossy video (MJPG webcams, 320x240 views) shapes the learning:
+
+* the silhouette comes from the background's full-frame test, which drops JPEG's chroma
+  halo and its specks (``background``); sizeable pieces beside the body are kept (a hand
+  whose wrist matched the floor), and a hand is the lowest end of its arm's pieces;
+* the hands confirm the face's colour and give the skin class only their pixels that have
+  it (a small hand's border is smeared with the sleeve and the floor); the shoe rows give
+  the shoe class only the pixels the pants class does not claim (the shanks' ends);
+* touching shoes (feet close, a low resolution, the gap smeared) are one region split
+  between the legs: at the middle of the two leg axes at shank height, or the legs' own
+  middle when they touch there too;
+* the thresholds follow the samples' spread, which JPEG's chroma quantisation widens a lot
+  for small parts; classes are then compared as the tracker uses them (each pixel to the
+  relatively closest class): a clash is a class taking many of another's samples, not
+  overlapping acceptance regions.
 """
 
 from __future__ import annotations
@@ -100,7 +116,10 @@ class ColourConfig:
     The floors are in the metrics' own units: ``min_threshold`` = 50^2 (a Y difference of
     50 grey levels, or 12.5 in U or V: Lambert shading moves Y a lot) for eq. (3);
     ``min_chroma_threshold`` for eq. (4).
-    ``max_clash`` is the largest fraction of another class's samples a class may accept.
+    ``max_clash`` is the largest fraction of a class's samples that may be classified as
+    another class (``PerformerModel.classify``: each pixel to its relatively closest class);
+    ``max_shoe_claim`` the largest fraction of the shoe rows' pixels the pants class may
+    accept (more: the shoes are the pants' colour).
     """
 
     quantile: float = 0.95
@@ -108,6 +127,7 @@ class ColourConfig:
     min_threshold: float = 50.0 ** 2
     min_chroma_threshold: float = 0.05 ** 2
     max_clash: float = 0.2
+    max_shoe_claim: float = 0.3  # the pants class may claim this much of the shoe rows
     max_frames: int = 12  # reference frames read (spread over those given)
 
 
@@ -261,27 +281,43 @@ def learn_performer(frames, background: BackgroundModel, config: ColourConfig | 
     cat = {k: np.concatenate(getattr(samples, k)) for k in ("face", "shirt", "pants")}
     hands = [np.concatenate(h) for h in samples.hands]
     shoes = [np.concatenate(s) for s in samples.shoes]
-    skin = ColourClass.from_samples("skin", _trim(cat["face"]), config)
+    face = ColourClass.from_samples("skin", _trim(cat["face"]), config)
     # Both hands must look like the face: otherwise they were not found (or wear gloves).
+    # Lossy video smears a small hand's colour with its neighbours': the hand's own pixels
+    # are those that have the face's colour.
+    own = []
     for k, h in enumerate(hands):
         # Shading changes Y a lot between face and hands: compare the normalised chroma.
-        _, mc = skin.metrics(h)
-        if (mc < 4.0 * skin.chroma_threshold).mean() < 0.5:
+        _, mc = face.metrics(h)
+        agree = mc < 4.0 * face.chroma_threshold
+        if agree.mean() < 0.5:
             where = "image-left" if k == 0 else "image-right"
             raise LearningError(
                 f"the {where} hand was not found where the reference pose puts it: the "
                 "lateral extremity at hip height does not have the face's colour.",
                 _FIX_POSE + " Hands must be bare (only the face and hands skin-coloured).",
                 side=side)
-    skin = ColourClass.from_samples("skin", _trim(np.concatenate([cat["face"], *hands])), config)
-    shoe_samples = _trim(np.concatenate(shoes))
+        own.append(h[agree])
+    skin_samples = np.concatenate([cat["face"], *own])
+    pants = ColourClass.from_samples("pants", _trim(cat["pants"]), config)
+    # The shoe rows also hold the shanks' ends (and, in lossy video, their colour smeared
+    # into the shoes'): the shoes' own pixels are those the pants do not claim. If the pants
+    # claim many of them, the shoes are the pants' colour.
+    shoe_all = np.concatenate(shoes)
+    free = ~pants.accepts(shoe_all)
+    if free.mean() < 1.0 - config.max_shoe_claim:
+        problem, fix = _CLASHES[("shoes", "pants")]
+        raise LearningError(f"{problem} ({100 * (1 - free.mean()):.0f}% of the shoes' pixels "
+                            "have the pants' colour).", f"{fix}, and learn the performer again.",
+                            side=side)
+    shoe_samples = _trim(shoe_all[free])
     classes = {
-        "skin": skin,
+        "skin": ColourClass.from_samples("skin", _trim(skin_samples), config),
         "shoes": ColourClass.from_samples("shoes", shoe_samples, config),
         "shirt": ColourClass.from_samples("shirt", _trim(cat["shirt"]), config),
-        "pants": ColourClass.from_samples("pants", _trim(cat["pants"]), config),
+        "pants": pants,
     }
-    all_samples = {"skin": np.concatenate([cat["face"], *hands]), "shoes": shoe_samples,
+    all_samples = {"skin": skin_samples, "shoes": shoe_samples,
                    "shirt": cat["shirt"], "pants": cat["pants"]}
     _check_clashes(classes, all_samples, config, side)
     bbox = tuple(float(v) for v in np.mean(samples.bboxes, axis=0))
@@ -291,8 +327,32 @@ def learn_performer(frames, background: BackgroundModel, config: ColourConfig | 
     return model
 
 
-def _sample_reference(fg: np.ndarray, yuv: np.ndarray, s: _Samples, side) -> np.ndarray:
+@dataclass
+class _Located:
+    """Where the reference pose puts the parts in one frame (full-resolution masks)."""
+
+    sil: np.ndarray
+    bbox: tuple[int, int, int, int]  # x0, y0, x1, y1
+    masks: dict  # face, hand0, hand1, shoe0, shoe1 (image-left first), shirt, pants
+    split: float  # x between the feet (where touching shoes are split)
+
+
+def _sample_reference(fg: np.ndarray, yuv: np.ndarray, s: _Samples, side) -> _Located:
     """Locate face, hands, shoes, shirt and pants in one frame and append their pixels."""
+    loc = _locate_reference(fg, side)
+    m = loc.masks
+    s.face.append(yuv[m["face"]])
+    for k in range(2):
+        s.hands[k].append(yuv[m[f"hand{k}"]])
+        s.shoes[k].append(yuv[m[f"shoe{k}"]])
+    s.shirt.append(yuv[m["shirt"]])
+    s.pants.append(yuv[m["pants"]])
+    s.bboxes.append(loc.bbox)
+    return loc
+
+
+def _locate_reference(fg: np.ndarray, side) -> _Located:
+    """Find face, hands, shoes, shirt and pants from the silhouette's geometry alone."""
     h_img, w_img = fg.shape
     n, lab, stats, _ = cv2.connectedComponentsWithStats(fg.astype(np.uint8), connectivity=8)
     if n < 2 or stats[1:, cv2.CC_STAT_AREA].max() < 0.003 * fg.size:
@@ -306,7 +366,7 @@ def _sample_reference(fg: np.ndarray, yuv: np.ndarray, s: _Samples, side) -> np.
     mx, my, mw, mh, ma = (int(v) for v in stats[main])
     pad = 0.5 * mh
     st = stats[1:]
-    keep = np.flatnonzero((st[:, 4] >= 0.05 * ma) & (st[:, 0] + st[:, 2] > mx - pad)
+    keep = np.flatnonzero((st[:, 4] >= 0.005 * ma) & (st[:, 0] + st[:, 2] > mx - pad)
                           & (st[:, 0] < mx + mw + pad) & (st[:, 1] + st[:, 3] > my - pad)
                           & (st[:, 1] < my + mh + pad)) + 1
     sil = np.isin(lab, keep)
@@ -349,42 +409,39 @@ def _sample_reference(fg: np.ndarray, yuv: np.ndarray, s: _Samples, side) -> np.
     hand_masks = []
     for k_side, test in ((0, lambda k: sb[k, 0] + sb[k, 2] - 1 < cx0),
                          (1, lambda k: sb[k, 0] > cx1)):
-        cands = [k for k in range(1, nb) if k != centre and sb[k, 4] >= min_area and test(k)]
-        if not cands:
+        # The arm on that side may come in pieces (a wrist whose colour matched the
+        # background): the hand is the lowest end of all of them.
+        cands = [k for k in range(1, nb) if k != centre and test(k)
+                 and sb[k, 4] >= 0.25 * min_area]
+        if not cands or sum(int(sb[k, 4]) for k in cands) < min_area:
             where = "image-left" if k_side == 0 else "image-right"
             raise LearningError(f"the {where} hand is not clear of the body at hip height in "
                                 "the reference frames.", _FIX_POSE, side=side)
-        k = max(cands, key=lambda c: sb[c, 4])
-        comp = lb == k
-        bottom = sb[k, 1] + sb[k, 3] - 1
+        comp = np.isin(lb, cands)
+        bottom = max(int(sb[k, 1] + sb[k, 3]) - 1 for k in cands)
         comp[: max(0, bottom - max(1, int(round(0.045 * bh))) + 1)] = False
         m = np.zeros_like(sil)
         m[band_rows] = comp
         hand_masks.append(m)
-    # Shoes: the two lowest extremities, apart.
+    # Shoes: the two lowest extremities. When they touch (feet close together, low
+    # resolution, lossy video smearing the gap) their one region is split between the legs.
+    split = _legs_split(sil, rows(0.80, 0.93))
     shoe_rows = rows(0.955, 1.0)
     low = sil[shoe_rows].astype(np.uint8)
     ns, ls, ss, _ = cv2.connectedComponentsWithStats(low, connectivity=8)
     feet = sorted(range(1, ns), key=lambda k: -ss[k, 4])[:2]
     if not feet:
         raise LearningError("no feet at the bottom of the silhouette.", _FIX_POSE, side=side)
-    shoe_masks = []
     if len(feet) == 2 and ss[feet[1], 4] >= 0.2 * ss[feet[0], 4]:
         feet.sort(key=lambda k: ss[k, 0])
-        for k in feet:
-            m = np.zeros_like(sil)
-            m[shoe_rows] = ls == k
-            shoe_masks.append(m)
+        halves = [ls == k for k in feet]
     else:
-        # Seen from an angle the two shoes overlap: sample the two halves of the blob.
-        comp = ls == feet[0]
-        cut = int(np.median(np.nonzero(comp)[1]))
-        for half in (slice(0, cut), slice(cut, None)):
-            m = np.zeros_like(sil)
-            part = np.zeros_like(comp)
-            part[:, half] = comp[:, half]
-            m[shoe_rows] = part
-            shoe_masks.append(m)
+        halves = _split_region(ls == feet[0], split)
+    shoe_masks = []
+    for part in halves:
+        m = np.zeros_like(sil)
+        m[shoe_rows] = part
+        shoe_masks.append(m)
     # Context: the chest's centre (shirt) and the thighs (pants).
     er = cv2.erode(sil.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
     shirt = np.zeros_like(sil)
@@ -399,14 +456,35 @@ def _sample_reference(fg: np.ndarray, yuv: np.ndarray, s: _Samples, side) -> np.
     if shirt.sum() < 4 or pants.sum() < 4:
         raise LearningError("the silhouette has no chest or legs where the reference pose "
                             "puts them.", _FIX_POSE, side=side)
-    s.face.append(yuv[head & er] if (head & er).sum() >= 12 else yuv[head])
+    masks = {"face": head & er if (head & er).sum() >= 12 else head, "shirt": shirt,
+             "pants": pants}
     for k in range(2):
-        s.hands[k].append(yuv[hand_masks[k]])
-        s.shoes[k].append(yuv[shoe_masks[k]])
-    s.shirt.append(yuv[shirt])
-    s.pants.append(yuv[pants])
-    s.bboxes.append((x0, y0, x1, y1))
-    return sil
+        masks[f"hand{k}"] = hand_masks[k]
+        masks[f"shoe{k}"] = shoe_masks[k]
+    return _Located(sil, (x0, y0, x1, y1), masks, split)
+
+
+def _legs_split(sil: np.ndarray, band_rows: slice) -> float:
+    """The x between the legs at shank height: the middle of the gap between the two leg
+    axes when the legs are apart there, else the legs' own middle (the body's midline)."""
+    band = sil[band_rows].astype(np.uint8)
+    n, _, st, ce = cv2.connectedComponentsWithStats(band, connectivity=8)
+    legs = sorted(range(1, n), key=lambda k: -st[k, 4])[:2]
+    if len(legs) == 2 and st[legs[1], 4] >= 0.3 * st[legs[0], 4]:
+        return float(ce[legs[0], 0] + ce[legs[1], 0]) / 2.0
+    xs = np.nonzero(band)[1]
+    return float(np.median(xs)) if len(xs) else float("nan")
+
+
+def _split_region(mask: np.ndarray, split: float) -> list[np.ndarray]:
+    """One region of two touching parts, split at ``split`` (image-left part first); at its
+    median column when that leaves one side nearly empty (one shoe hidden behind the other)."""
+    xs = np.nonzero(mask)[1]
+    cut = split
+    if not np.isfinite(cut) or min((xs < cut).sum(), (xs >= cut).sum()) < 0.25 * len(xs):
+        cut = float(np.median(xs))
+    cols = np.arange(mask.shape[1])[None, :]
+    return [mask & (cols < cut), mask & (cols >= cut)]
 
 
 def _trim(yuv: np.ndarray, keep: float = 0.8) -> np.ndarray:
@@ -437,22 +515,32 @@ _CLASHES = {
 
 def _check_clashes(classes: dict[str, ColourClass], samples: dict[str, np.ndarray],
                    config: ColourConfig, side) -> None:
-    """Each class of interest must reject the other classes' samples."""
+    """The classes must tell their samples apart as the tracker will: each pixel goes to the
+    class it is relatively closest to (``PerformerModel.classify``). Lossy video widens the
+    classes until their acceptance regions overlap; what counts is how many of a class's
+    samples the other class takes."""
+    probe = PerformerModel((1, 1), classes, ReferenceGeometry((0.0, 0.0, 1.0, 1.0)))
+    codes = {n: probe.classify(samples[n]) for n in CLASS_NAMES}
     for (a, b), (problem, fix) in _CLASHES.items():
-        clash = max(float(classes[a].accepts(samples[b]).mean()),
-                    float(classes[b].accepts(samples[a]).mean()))
+        clash = max(float((codes[b] == CLASS_CODE[a]).mean()),
+                    float((codes[a] == CLASS_CODE[b]).mean()))
         if clash > config.max_clash:
-            raise LearningError(f"{problem} ({100 * clash:.0f}% of the pixels match both "
-                                "colour classes).", f"{fix}, and learn the performer again.",
+            raise LearningError(f"{problem} ({100 * clash:.0f}% of the pixels of one are read "
+                                "as the other).", f"{fix}, and learn the performer again.",
                                 side=side)
 
 
 def _reference_parts(model: PerformerModel, masks, bbox, side) -> ReferenceGeometry:
-    """Classify the reference frames with the learned classes; find the five parts."""
+    """Classify the reference frames with the learned classes; find the five parts.
+
+    ``masks`` holds (yuv, _Located) per frame. Hands are the largest skin regions at hip
+    height on each side of the face; touching shoes are split between the legs.
+    """
     x0, y0, x1, y1 = bbox
     bh = y1 - y0 + 1
     cents, areas = [], []
-    for yuv, sil in masks:
+    for yuv, loc in masks:
+        sil = loc.sil
         ys, xs = np.nonzero(sil)
         codes = model.classify(yuv[ys, xs])
         c = np.full((N_PARTS, 2), np.nan)
@@ -467,11 +555,13 @@ def _reference_parts(model: PerformerModel, masks, bbox, side) -> ReferenceGeome
             if code == SKIN:
                 top = [k for k in order if ce[k, 1] < y0 + 0.2 * bh]
                 mid = [k for k in order if y0 + 0.35 * bh < ce[k, 1] < y0 + 0.75 * bh]
-                if not top or len(mid) < 2:
+                axis = ce[top[0], 0] if top else np.nan
+                sides = [[k for k in mid if ce[k, 0] < axis], [k for k in mid if ce[k, 0] > axis]]
+                if not top or not sides[0] or not sides[1]:
                     raise LearningError("with the learned colours the face and both hands "
                                         "are not all visible in the reference pose.",
                                         _FIX_POSE, side=side)
-                found = [(ce[k], st[k, 4]) for k in [top[0]] + mid[:2]]
+                found = [(ce[k], st[k, 4]) for k in (top[0], sides[0][0], sides[1][0])]
             else:
                 low = [k for k in order if ce[k, 1] > y0 + 0.85 * bh]
                 if not low:
@@ -479,12 +569,10 @@ def _reference_parts(model: PerformerModel, masks, bbox, side) -> ReferenceGeome
                                         "in the reference pose.", _FIX_POSE, side=side)
                 if len(low) >= 2 and st[low[1], 4] > 0.3 * st[low[0], 4]:
                     found = [(ce[k], st[k, 4]) for k in low[:2]]
-                else:  # at low resolution the two shoes can touch: split at the middle
-                    yy, xx = np.nonzero(lab == low[0])
-                    cut = np.median(xx)
-                    for half in (xx < cut, xx >= cut):
-                        found.append((np.array([xx[half].mean(), yy[half].mean()]),
-                                      half.sum()))
+                else:  # the two shoes touch: split between the legs
+                    for half in _split_region(lab == low[0], loc.split):
+                        yy, xx = np.nonzero(half)
+                        found.append((np.array([xx.mean(), yy.mean()]), float(len(xx))))
             # Facing the cameras the performer's own left is on the image's right: sort
             # hands and shoes by decreasing x (the head stays first).
             rest = sorted(found[len(parts) - 2:], key=lambda f: -f[0][0])
