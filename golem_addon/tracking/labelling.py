@@ -325,6 +325,17 @@ class Labeller:
                          - cfg.hand_side_delay)
             weight = min(cfg.hand_side_max, cfg.hand_side_cost + cfg.hand_side_rate * unseen)
             cost = cost + weight * crossed
+        if (L_FOOT in parts_l and not self.alive[L_FOOT] and not self.alive[R_FOOT]
+                and cfg.side_cost):
+            # Both feet recovered at once (the first frame): no track says which is which,
+            # only their order (the performer's left foot on the image's right while facing
+            # the cameras). Their priors against the body axis cannot tell when both lie on
+            # one side of it.
+            il, ir = parts_l.index(L_FOOT), parts_l.index(R_FOOT)
+            jl, jr = combos[:, il], combos[:, ir]
+            xs = np.append(cent[:, 0], 0.0)
+            crossed = (jl < R) & (jr < R) & (jl != jr) & ((xs[jl] - xs[jr]) * self.facing < 0)
+            cost = cost + cfg.side_cost * crossed
         best = combos[int(np.argmin(cost))]
         return [int(j) if j < R else -1 for j in best]
 
@@ -435,7 +446,11 @@ class Labeller:
                 else:
                     d = cfg.merged_damping ** dt
                 px, py = self.pos[p][0] + d * v[0] * dt, self.pos[p][1] + d * v[1] * dt
-                qx, qy = min(max(px, x0), x1), min(max(py, y0), y1)
+                # Its centre stays within its own half-size of the region (a foot behind
+                # the other overlaps it; it is not dragged along by the one in front).
+                ex, ey = self.extent[p] if p >= L_FOOT and self.extent[p] else (0.0, 0.0)
+                qx = min(max(px, x0 - ex), x1 + ex)
+                qy = min(max(py, y0 - ey), y1 + ey)
                 self.vel[p] = [d * v[0] if qx == px else 0.0, d * v[1] if qy == py else 0.0]
                 self.pos[p] = [qx, qy]
             self.alive[p] = True
