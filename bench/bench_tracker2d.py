@@ -31,13 +31,18 @@ table gives the median over frames. The targets: median 2 ms at 640x480, 0.3 ms 
 
 from __future__ import annotations
 
+import dataclasses
+import tempfile
 import time
+from pathlib import Path
 
 import cv2
 import numpy as np
 
 from bench.table import Table
+from golem_addon.errors import LearningError
 from golem_addon.studio import StudioConfig, render_take
+from golem_addon.studio.take import read_video, write_video
 from golem_addon.tracking import score2d
 from golem_addon.tracking.background import BackgroundModel
 from golem_addon.tracking.colour import learn_performer
@@ -62,6 +67,19 @@ def trackers_for(take, side: int) -> tuple[Tracker2D, np.ndarray]:
     return Tracker2D(bg, perf), frames
 
 
+def mjpg_take(take):
+    """``take`` with both views written by the studio's MJPG writer and decoded back."""
+    with tempfile.TemporaryDirectory(prefix="golem-mjpg-") as tmp:
+        views = []
+        for side, frames in (("left", take.left), ("right", take.right)):
+            path = Path(tmp) / f"{side}.avi"
+            write_video(path, frames, take.fps, codec="mjpg")
+            views.append(read_video(path))
+    if any(len(v) != len(take.left) for v in views):
+        raise RuntimeError(f"MJPG round trip of {take.motion} lost frames")
+    return dataclasses.replace(take, left=views[0], right=views[1])
+
+
 def score_take(take) -> tuple[list[score2d.ViewScore], float]:
     scores = []
     t_track = 0.0
@@ -80,29 +98,23 @@ def _events(summary, kind: str) -> str:
     return f"{rec}/{scored}" if scored else "-"
 
 
-def accuracy_tables(quick: bool) -> list[Table]:
-    motions = QUICK if quick else FULL
-    per = Table("2D tracker accuracy per take (640x480, both views)",
-                ["motion", "frames", "err med px", "err p90 px", "labels %", "hand-hand",
-                 "head-hand", "foot-foot", "coverage %", "read %"])
-    all_scores = []
-    mocap = 0
-    for motion, seconds in motions:
-        take = render_take(motion, seconds, StudioConfig(size=(640, 480)))
-        scores, _ = score_take(take)
-        all_scores += scores
-        mocap += motion.startswith("mocap")
-        s = score2d.summarise(scores)
-        r0 = take.ranges["reference"][1]
-        per.add(motion, len(take) - r0, s.median_error, s.p90_error, 100 * s.label_rate,
-                _events(s, "hand-hand"), _events(s, "head-hand"), _events(s, "foot-foot"),
-                100 * float(s.coverage.min()), 100 * s.fraction_median)
-        del take
+def _per_take_table(title: str) -> Table:
+    return Table(title, ["motion", "frames", "err med px", "err p90 px", "labels %",
+                         "hand-hand", "head-hand", "foot-foot", "coverage %", "read %"])
+
+
+def _add_take(per: Table, motion: str, frames: int, s) -> None:
+    per.add(motion, frames, s.median_error, s.p90_error, 100 * s.label_rate,
+            _events(s, "hand-hand"), _events(s, "head-hand"), _events(s, "foot-foot"),
+            100 * float(s.coverage.min()), 100 * s.fraction_median)
+
+
+def _totals(title: str, all_scores) -> Table:
+    tot = Table(title, ["measure", "value", "target", "met"])
+    if not all_scores:
+        tot.notes.append("nothing to score: learning failed on every take.")
+        return tot
     s = score2d.summarise(all_scores)
-    per.notes.append(f"{len(motions)} takes, {mocap} driven by CMU mocap clips; events are "
-                     "recovered/scored (see the docstring for the definitions).")
-    tot = Table("2D tracker accuracy, all takes, against issue 3's targets",
-                ["measure", "value", "target", "met"])
 
     def rate(kind):
         rec, scored, _ = s.events.get(kind, (0, 0, 0))
@@ -126,7 +138,45 @@ def accuracy_tables(quick: bool) -> list[Table]:
             f"{100 * s.fraction_median:.2f} / {100 * s.fraction_max:.2f}", "< 10 (fig. 5)",
             s.fraction_max < 0.10)
     tot.add("clear part-frames scored", s.clear, "-", "")
-    return [per, tot]
+    return tot
+
+
+def accuracy_tables(quick: bool) -> list[Table]:
+    """Per-take and total tables on the lossless takes, then the same on their MJPG copies."""
+    motions = QUICK if quick else FULL
+    per = _per_take_table("2D tracker accuracy per take (640x480, both views, lossless)")
+    per_j = _per_take_table("2D tracker accuracy per take on MJPG (640x480, both views, "
+                            "the studio's MJPG writer, quality 95, decoded by OpenCV)")
+    all_scores, all_j = [], []
+    mocap = 0
+    failed = []
+    for motion, seconds in motions:
+        take = render_take(motion, seconds, StudioConfig(size=(640, 480)))
+        mocap += motion.startswith("mocap")
+        n = len(take) - take.ranges["reference"][1]
+        scores, _ = score_take(take)
+        all_scores += scores
+        _add_take(per, motion, n, score2d.summarise(scores))
+        take = mjpg_take(take)
+        try:
+            scores, _ = score_take(take)
+        except LearningError as err:  # reported, the table goes on
+            failed.append(f"{motion}: {err}")
+            per_j.add(motion, n, *(["learning failed"] + ["-"] * 7))
+        else:
+            all_j += scores
+            _add_take(per_j, motion, n, score2d.summarise(scores))
+        del take
+    note = (f"{len(motions)} takes, {mocap} driven by CMU mocap clips; events are "
+            "recovered/scored (see the docstring for the definitions).")
+    per.notes.append(note)
+    per_j.notes.append(note + " Learning (background and performer) and tracking both "
+                       "read the decoded MJPG frames; the truth is the lossless render's.")
+    per_j.notes += [f"learning failed (not scored) on {f}" for f in failed]
+    return [per, _totals("2D tracker accuracy, all takes, against issue 3's targets "
+                         "(lossless)", all_scores),
+            per_j, _totals("2D tracker accuracy on MJPG, all takes, against issue 3's "
+                           "targets", all_j)]
 
 
 def time_take(take, passes: int = 3) -> tuple[np.ndarray, dict[str, np.ndarray], float]:
