@@ -29,7 +29,7 @@ levels, enough for ``4|dU|`` to pass theta (a JPEG background's learned chroma s
 about 0: its noise is quantised away). The full-frame test (``foreground``, used by the
 learning) removes it with two rules:
 
-* the **smear test** (``ForegroundConfig.smear_radius``, ``smear_kept``): a pixel whose Y
+* the **smear test** (``ForegroundConfig.smear_radius``, ``smear_sources``, ``smear_kept``): a pixel whose Y
   matches the background's is smear when its chroma lies on the way from its background's
   chroma to that of the most different pixel within the radius (its source), nearer the
   background. An object's own pixels are as far from their background as their source,
@@ -152,33 +152,44 @@ def foreground_yuv(yuv: np.ndarray, mean: np.ndarray, limits: np.ndarray) -> np.
     return cv2.cvtColor(over, cv2.COLOR_BGR2GRAY)
 
 
-def smear_kept(yuv: np.ndarray, mean: np.ndarray, over: np.ndarray,
-               radius: int) -> np.ndarray:
-    """The chroma-smear test of aligned uint8 arrays ``(h, w, 3)`` (see the module docstring).
+def smear_sources(yuv: np.ndarray, mean: np.ndarray, radius: int) -> np.ndarray:
+    """Per pixel of ``(h, w, 3)`` uint8 YUV, the pixel of largest chroma difference from the
+    background within ``radius`` (its smear source), as the float32 key
+    ``dC * 2^16 + U * 2^8 + V`` (dC the larger of |dU|, |dV|; exact in float32): one
+    dilation finds it and carries its U, V (``source_uv``)."""
+    d = cv2.absdiff(yuv[..., 1:3], mean[..., 1:3])
+    dc = cv2.max(d[..., 0], d[..., 1]).astype(np.float32)
+    key = dc * 65536.0 + yuv[..., 1].astype(np.float32) * 256.0 + yuv[..., 2]
+    return cv2.dilate(key, _disc(radius))
 
-    ``over`` is ``cv2.compare(|yuv - mean|, limits, CMP_GT)``. Returns a uint8 mask, 0 where
-    a pixel is codec smear: its Y matches the background's and its chroma (U, V) lies on
-    the way from its background's chroma to its source's, nearer the background (L1
-    distances in U, V: ``d_b <= d_s`` and ``d_b + d_s <= 1.25 D + 4``, D the source's distance
-    from the background). The source is the pixel of largest chroma difference within
-    ``radius``: one dilation of the key ``dC * 2^16 + U * 2^8 + V`` (dC the larger of |dU|,
-    |dV|; exact in float32) finds it and carries its U, V.
-    """
-    d = cv2.absdiff(yuv, mean)
-    dc = cv2.max(d[..., 1], d[..., 2]).astype(np.float32)
-    u, v = yuv[..., 1].astype(np.float32), yuv[..., 2].astype(np.float32)
-    key = dc * 65536.0 + u * 256.0 + v
-    src = cv2.dilate(key, _disc(radius))
+
+def source_uv(src: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """U, V (float32) of ``smear_sources`` keys."""
     su = np.floor(src * (1.0 / 256.0))  # dC * 256 + U
     sv = src - su * 256.0
     su -= np.floor(su * (1.0 / 256.0)) * 256.0
+    return su, sv
+
+
+def smear_kept(yuv: np.ndarray, mean: np.ndarray, over_y: np.ndarray,
+               src: np.ndarray) -> np.ndarray:
+    """The chroma-smear test (see the module docstring) of aligned arrays: ``yuv`` and the
+    background ``mean`` ``(h, w, 3)`` uint8, ``over_y`` (h, w) uint8 non-zero where |dY|
+    exceeds its limit, ``src`` the pixels' ``smear_sources`` keys (h, w). Returns a uint8
+    mask, 0 where a pixel is codec smear: its Y matches the background's and its chroma
+    lies on the way from its background's chroma to its source's, nearer the background
+    (L1 distances in U, V: ``d_b <= d_s`` and ``d_b + d_s <= 1.25 D + 4``, D the source's
+    distance from the background).
+    """
+    su, sv = source_uv(src)
+    u, v = yuv[..., 1].astype(np.float32), yuv[..., 2].astype(np.float32)
     ub, vb = mean[..., 1].astype(np.float32), mean[..., 2].astype(np.float32)
-    d_b = d[..., 1].astype(np.float32) + d[..., 2]
+    d_b = cv2.absdiff(u, ub) + cv2.absdiff(v, vb)
     d_s = cv2.absdiff(u, su) + cv2.absdiff(v, sv)
     big = cv2.absdiff(su, ub) + cv2.absdiff(sv, vb)
     smear = cv2.bitwise_and(cv2.compare(d_b, d_s, cv2.CMP_LE),
                             cv2.compare(d_b + d_s, big * 1.25 + 4.0, cv2.CMP_LE))
-    return cv2.bitwise_or(cv2.bitwise_not(smear), over[..., 0])
+    return cv2.bitwise_or(cv2.bitwise_not(smear), over_y)
 
 
 @functools.lru_cache(maxsize=16)
@@ -288,8 +299,7 @@ class BackgroundModel:
         d = cv2.absdiff(yuv, th.mean)
         over = cv2.compare(d, th.limits, cv2.CMP_GT)
         raw = cv2.cvtColor(over, cv2.COLOR_BGR2GRAY) > 0
-        fg = raw & (smear_kept(yuv, th.mean, over, th.smear_radius) > 0) \
-            if th.smear_radius > 0 else raw.copy()
+        fg = raw.copy()
         strong = None
         if th.strong_factor > 0:
             lim = th.limits.astype(np.float32) * np.float32(th.strong_factor)
@@ -301,6 +311,9 @@ class BackgroundModel:
             fg[ys, xs] = dc > lim
             if strong is not None:
                 strong[ys, xs] = dc > th.strong_factor * lim
+        if th.smear_radius > 0:
+            src = smear_sources(yuv, th.mean, th.smear_radius)
+            fg &= smear_kept(yuv, th.mean, np.ascontiguousarray(over[..., 0]), src) > 0
         if strong is not None:  # hysteresis: a small blob must hold a strong pixel
             n, lab, stats, _ = cv2.connectedComponentsWithStats(fg.view(np.uint8),
                                                                 connectivity=8)

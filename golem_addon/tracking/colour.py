@@ -31,9 +31,8 @@ Lossy video (MJPG webcams, 320x240 views) shapes the learning:
 * the hands confirm the face's colour and give the skin class only their pixels that have
   it (a small hand's border is smeared with the sleeve and the floor); the shoe rows give
   the shoe class only the pixels the pants class does not claim (the shanks' ends);
-* touching shoes (feet close, a low resolution, the gap smeared) are one region split
-  between the legs: at the middle of the two leg axes at shank height, or the legs' own
-  middle when they touch there too;
+* touching shoes (feet close, a low resolution, the gap smeared) are one region split in
+  equal halves (better, measured, than between the two leg axes: feet turn out);
 * the thresholds follow the samples' spread, which JPEG's chroma quantisation widens a lot
   for small parts; classes are then compared as the tracker uses them (each pixel to the
   relatively closest class): a clash is a class taking many of another's samples, not
@@ -42,6 +41,7 @@ Lossy video (MJPG webcams, 320x240 views) shapes the learning:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -270,6 +270,11 @@ def learn_performer(frames, background: BackgroundModel, config: ColourConfig | 
     pick = np.unique(np.linspace(0, len(frames) - 1, min(len(frames), config.max_frames))
                      .round().astype(int))
     th = background.thresholds(foreground)
+    # The geometry reads the foreground cleaned of codec smear and specks; the parts'
+    # pixels are classified on the plain test near the silhouette, as the tracker sees them
+    # (the smear test also drops a face's pixels whose colour is close to the poster behind).
+    plain = dataclasses.replace(th, smear_radius=0, strong_factor=0.0)
+    near = np.ones((2 * max(1, th.smear_radius) + 1,) * 2, np.uint8)
     samples = _Samples()
     masks = []
     for i in pick:
@@ -277,7 +282,9 @@ def learn_performer(frames, background: BackgroundModel, config: ColourConfig | 
         background._check_image(img)
         fg = background.foreground(img, thresholds=th)
         yuv = to_yuv(img)
-        masks.append((yuv, _sample_reference(fg, yuv, samples, side)))
+        loc = _sample_reference(fg, yuv, samples, side)
+        body = cv2.dilate(loc.sil.view(np.uint8), near).view(bool)
+        masks.append((yuv, body & background.foreground(img, thresholds=plain)))
     cat = {k: np.concatenate(getattr(samples, k)) for k in ("face", "shirt", "pants")}
     hands = [np.concatenate(h) for h in samples.hands]
     shoes = [np.concatenate(s) for s in samples.shoes]
@@ -334,7 +341,6 @@ class _Located:
     sil: np.ndarray
     bbox: tuple[int, int, int, int]  # x0, y0, x1, y1
     masks: dict  # face, hand0, hand1, shoe0, shoe1 (image-left first), shirt, pants
-    split: float  # x between the feet (where touching shoes are split)
 
 
 def _sample_reference(fg: np.ndarray, yuv: np.ndarray, s: _Samples, side) -> _Located:
@@ -423,9 +429,8 @@ def _locate_reference(fg: np.ndarray, side) -> _Located:
         m = np.zeros_like(sil)
         m[band_rows] = comp
         hand_masks.append(m)
-    # Shoes: the two lowest extremities. When they touch (feet close together, low
-    # resolution, lossy video smearing the gap) their one region is split between the legs.
-    split = _legs_split(sil, rows(0.80, 0.93))
+    # Shoes: the two lowest extremities. When they touch (feet close together, a low
+    # resolution, lossy video smearing the gap) their one region is split in halves.
     shoe_rows = rows(0.955, 1.0)
     low = sil[shoe_rows].astype(np.uint8)
     ns, ls, ss, _ = cv2.connectedComponentsWithStats(low, connectivity=8)
@@ -436,7 +441,7 @@ def _locate_reference(fg: np.ndarray, side) -> _Located:
         feet.sort(key=lambda k: ss[k, 0])
         halves = [ls == k for k in feet]
     else:
-        halves = _split_region(ls == feet[0], split)
+        halves = _split_region(ls == feet[0])
     shoe_masks = []
     for part in halves:
         m = np.zeros_like(sil)
@@ -461,28 +466,15 @@ def _locate_reference(fg: np.ndarray, side) -> _Located:
     for k in range(2):
         masks[f"hand{k}"] = hand_masks[k]
         masks[f"shoe{k}"] = shoe_masks[k]
-    return _Located(sil, (x0, y0, x1, y1), masks, split)
+    return _Located(sil, (x0, y0, x1, y1), masks)
 
 
-def _legs_split(sil: np.ndarray, band_rows: slice) -> float:
-    """The x between the legs at shank height: the middle of the gap between the two leg
-    axes when the legs are apart there, else the legs' own middle (the body's midline)."""
-    band = sil[band_rows].astype(np.uint8)
-    n, _, st, ce = cv2.connectedComponentsWithStats(band, connectivity=8)
-    legs = sorted(range(1, n), key=lambda k: -st[k, 4])[:2]
-    if len(legs) == 2 and st[legs[1], 4] >= 0.3 * st[legs[0], 4]:
-        return float(ce[legs[0], 0] + ce[legs[1], 0]) / 2.0
-    xs = np.nonzero(band)[1]
-    return float(np.median(xs)) if len(xs) else float("nan")
-
-
-def _split_region(mask: np.ndarray, split: float) -> list[np.ndarray]:
-    """One region of two touching parts, split at ``split`` (image-left part first); at its
-    median column when that leaves one side nearly empty (one shoe hidden behind the other)."""
-    xs = np.nonzero(mask)[1]
-    cut = split
-    if not np.isfinite(cut) or min((xs < cut).sum(), (xs >= cut).sum()) < 0.25 * len(xs):
-        cut = float(np.median(xs))
+def _split_region(mask: np.ndarray) -> list[np.ndarray]:
+    """One region of two touching shoes, split into equal halves at its median column
+    (image-left part first). Measured on the studio's reference frames (both views, 320 and
+    640 px, lossless and MJPG) this places the shoes better than the middle of the two leg
+    axes extended down: feet turn out from the legs' line."""
+    cut = float(np.median(np.nonzero(mask)[1]))
     cols = np.arange(mask.shape[1])[None, :]
     return [mask & (cols < cut), mask & (cols >= cut)]
 
@@ -533,14 +525,13 @@ def _check_clashes(classes: dict[str, ColourClass], samples: dict[str, np.ndarra
 def _reference_parts(model: PerformerModel, masks, bbox, side) -> ReferenceGeometry:
     """Classify the reference frames with the learned classes; find the five parts.
 
-    ``masks`` holds (yuv, _Located) per frame. Hands are the largest skin regions at hip
-    height on each side of the face; touching shoes are split between the legs.
+    ``masks`` holds (yuv, performer's pixels) per frame. Hands are the largest skin regions
+    at hip height on each side of the face; touching shoes are split in halves.
     """
     x0, y0, x1, y1 = bbox
     bh = y1 - y0 + 1
     cents, areas = [], []
-    for yuv, loc in masks:
-        sil = loc.sil
+    for yuv, sil in masks:
         ys, xs = np.nonzero(sil)
         codes = model.classify(yuv[ys, xs])
         c = np.full((N_PARTS, 2), np.nan)
@@ -569,8 +560,8 @@ def _reference_parts(model: PerformerModel, masks, bbox, side) -> ReferenceGeome
                                         "in the reference pose.", _FIX_POSE, side=side)
                 if len(low) >= 2 and st[low[1], 4] > 0.3 * st[low[0], 4]:
                     found = [(ce[k], st[k, 4]) for k in low[:2]]
-                else:  # the two shoes touch: split between the legs
-                    for half in _split_region(lab == low[0], loc.split):
+                else:  # the two shoes touch: split in halves
+                    for half in _split_region(lab == low[0]):
                         yy, xx = np.nonzero(half)
                         found.append((np.array([xx.mean(), yy.mean()]), float(len(xx))))
             # Facing the cameras the performer's own left is on the image's right: sort
