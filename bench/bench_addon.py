@@ -34,7 +34,7 @@ TARGET_BAKE_S = 1.0
 
 def _poses(n: int):
     """n real poses: the IK on a studio take's true part positions, looped."""
-    from golem_addon.live.solve import BodySettings, solve_points
+    from golem_addon.body.stage import BodySettings, solve_points
     from golem_addon.studio import StudioConfig, render_take
     from golem_addon.tracking.types import BodyPoints
 
@@ -70,9 +70,9 @@ def run(quick: bool = False) -> list[Table]:
 
     import golem_addon
     from golem_addon.blender.rig import load_rig
+    from golem_addon.body.stage import BodySettings
     from golem_addon.live.handover import Newest
     from golem_addon.live.process import FrameProcessor, load_models
-    from golem_addon.live.solve import BodySettings
     from golem_addon.live.worker import LiveFrame, LiveWorker, Recording
     from golem_addon.operators import common
     from golem_addon.operators import live as live_mod
@@ -184,7 +184,7 @@ def run(quick: bool = False) -> list[Table]:
         t0 = time.perf_counter()
         action = live_mod.bake_recording(rec, rig.name, FPS)
         bake_s = time.perf_counter() - t0
-        from golem_addon.live.solve import solve_points
+        from golem_addon.body.stage import solve_points
 
         t0 = time.perf_counter()
         solve_points(pts, BodySettings(height=1.75))

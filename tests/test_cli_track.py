@@ -1,15 +1,18 @@
 """``golem calibrate`` and ``golem track`` on a short studio take, run through ``main``:
 real videos written and read back, the pipeline with the real 2D tracker, positions.csv
-checked against the studio's truth, and every bad-input refusal with its message."""
+and joints.csv checked against the studio's truth, the .blend/FBX/BVH exports, and every
+bad-input refusal with its message."""
 
 import json
 
+import bvh
 import numpy as np
 import pytest
 
+from golem_addon.body.skeleton import JOINTS
 from golem_addon.cli import main
-from golem_addon.cli.track import POSITIONS_HEADER, read_positions
 from golem_addon.studio import StudioConfig, render_take, write_take
+from golem_addon.takefiles import POSITIONS_HEADER, read_joints, read_positions
 from golem_addon.tracking.calibration import load_calibration
 from golem_addon.tracking.types import PARTS, PartState
 
@@ -51,10 +54,22 @@ def test_calibrate_points_writes_a_valid_file(take, calib_file, capsys):
 
 def test_track_writes_positions_that_match_the_truth(take, calib_file, tmp_path, capsys):
     tk, _, _ = take
+    exports = {k: tmp_path / "exp" / f"take.{k}" for k in ("blend", "fbx", "bvh")}
     assert _track(take, calib_file, tmp_path, "--background", "0:20", "--reference",
-                  "20:50") == 0
+                  "20:50", *[a for k, v in exports.items() for a in (f"--{k}", str(v))]) == 0
     out = capsys.readouterr()
     assert "tracked" in out.out and "pairs/s" in out.out
+    # joints.csv: the solved H-Anim joints for the same frames, near the truth joints
+    jframes, joints = read_joints(tmp_path / "joints.csv")
+    assert jframes.tolist() == list(range(50, len(tk)))
+    jerr = np.linalg.norm(joints - tk.truth.joints[jframes], axis=-1)
+    assert np.isfinite(joints).all() and jerr.mean() < 0.06
+    # the exports: Blender's BVH read back by an independent parser, FBX and .blend written
+    mocap = bvh.Bvh(exports["bvh"].read_text())
+    assert mocap.nframes == len(jframes)
+    assert sorted(mocap.get_joints_names()) == sorted(JOINTS)
+    assert exports["fbx"].stat().st_size > 10_000 and exports["blend"].stat().st_size > 10_000
+    assert all(str(p) in out.out for p in exports.values())
     csv = tmp_path / "positions.csv"
     assert csv.read_text().splitlines()[0] == ",".join(POSITIONS_HEADER)
     frames, pos, states = read_positions(csv)

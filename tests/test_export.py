@@ -3,11 +3,6 @@ BVH parser (the PyPI ``bvh`` package), on the real bpy (headless)."""
 
 from __future__ import annotations
 
-import csv
-import subprocess
-import sys
-from pathlib import Path
-
 import bpy
 import bvh  # the independent BVH parser (test extras)
 import numpy as np
@@ -19,7 +14,6 @@ from golem_addon.blender.export import (
     export_bvh,
     export_fbx,
     export_take,
-    write_joints_csv,
 )
 from golem_addon.blender.rig import load_rig
 from golem_addon.body.skeleton import JOINTS, PARENT, skeleton_for_height, world_to_spec
@@ -132,19 +126,6 @@ def test_blend_holds_the_rig_and_the_baked_take(take):
     bpy.ops.wm.read_factory_settings(use_empty=True)
 
 
-def test_joints_csv(tmp_path):
-    poses = motion(4)
-    path = write_joints_csv(tmp_path / "out" / "joints.csv", [10, 11, 12, 13], poses)
-    with path.open() as f:
-        rows = list(csv.reader(f))
-    assert rows[0] == ["frame", "joint", "x", "y", "z"]
-    assert len(rows) == 1 + 4 * len(JOINTS)
-    assert [r[1] for r in rows[1:len(JOINTS) + 1]] == list(JOINTS)
-    values = np.array([[float(v) for v in r[2:]] for r in rows[1:]]).reshape(4, len(JOINTS), 3)
-    np.testing.assert_allclose(values, np.array([p.joints for p in poses]), atol=1e-6)
-    assert {int(r[0]) for r in rows[1:]} == {10, 11, 12, 13}
-
-
 def test_unwritable_paths_and_empty_takes_are_take_errors(tmp_path):
     bpy.ops.wm.read_factory_settings(use_empty=True)
     ob = load_rig(bpy.context.scene)
@@ -156,8 +137,6 @@ def test_unwritable_paths_and_empty_takes_are_take_errors(tmp_path):
         export_bvh(tmp_path, ob)
     with pytest.raises(TakeError, match="no poses"):
         export_take([], skeleton_for_height(1.7), 30.0, fbx=tmp_path / "x.fbx")
-    with pytest.raises(TakeError, match="cannot create the folder"):
-        write_joints_csv(blocker / "joints.csv", None, motion(2))
 
 
 def test_frame_subrange_and_z_up_bvh(tmp_path):
@@ -181,24 +160,3 @@ def test_frame_subrange_and_z_up_bvh(tmp_path):
     arm = next(o for o in bpy.context.scene.objects if o.type == "ARMATURE")
     assert not [o for o in bpy.context.scene.objects if o.type == "MESH"]
     assert tuple(arm.animation_data.action.frame_range) == (5.0, 10.0)
-
-
-def test_joints_csv_writer_needs_no_blender(tmp_path):
-    code = (
-        "import sys\n"
-        "class Block:\n"
-        "    def find_spec(self, name, path=None, target=None):\n"
-        "        if name.split('.')[0] in ('bpy', 'mathutils', 'bpy_extras'):\n"
-        "            raise ImportError('blocked ' + name)\n"
-        "sys.meta_path.insert(0, Block())\n"
-        "import numpy as np\n"
-        "from golem_addon.blender.export import write_joints_csv\n"
-        "from golem_addon.tracking.types import Pose\n"
-        "p = Pose(0, 0.0, np.zeros(3), np.tile([1.0, 0, 0, 0], (18, 1)), np.ones((18, 3)))\n"
-        f"write_joints_csv({str(tmp_path / 'j.csv')!r}, None, [p, p])\n"
-        "assert 'bpy' not in sys.modules\n"
-    )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          cwd=Path(__file__).resolve().parents[1])
-    assert proc.returncode == 0, proc.stderr
-    assert len((tmp_path / "j.csv").read_text().splitlines()) == 1 + 2 * len(JOINTS)

@@ -169,7 +169,7 @@ RECORDING = r"""
 import json, sys, time
 from golem_addon.live.journal import JournalWriter
 from golem_addon.live.process import FrameProcessor, load_models
-from golem_addon.live.solve import BodySettings
+from golem_addon.body.stage import BodySettings
 from golem_addon.live.worker import LiveWorker
 from golem_addon.tracking.sources import open_stereo
 

@@ -328,8 +328,8 @@ def bone_joints(ob) -> np.ndarray:
 
 def offline_poses(s, videos, upto: int):
     """The pipeline's poses for frames 0..upto, computed apart from the add-on."""
+    from golem_addon.body.stage import BodySettings
     from golem_addon.live.process import FrameProcessor, load_models
-    from golem_addon.live.solve import BodySettings
     from golem_addon.tracking.sources import open_stereo
 
     models = load_models(s.background_path, s.performer_path, s.calibration_path,
@@ -589,8 +589,8 @@ def journal_of_truth(take, folder: Path, name="Truth take", torn=False) -> Path:
 
 def test_recover_take_rebuilds_the_take(s, take):
     from golem_addon.blender.bake import action_frame_range
+    from golem_addon.body.stage import BodySettings, solve_points
     from golem_addon.live.journal import list_journals
-    from golem_addon.live.solve import BodySettings, solve_points
 
     path = journal_of_truth(take, common.user_dir("takes"), torn=True)
     assert [j.path for j in list_journals(common.user_dir("takes"), unfinished_only=True)] \

@@ -7,7 +7,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PURE_PACKAGES = ("golem_addon.tracking", "golem_addon.body", "golem_addon.studio",
                  "golem_addon.live")
-PURE_MODULES = ("golem_addon", "golem_addon.errors", "golem_addon.cli.progress")
+PURE_MODULES = ("golem_addon", "golem_addon.errors", "golem_addon.takefiles",
+                "golem_addon.cli.progress")
 
 SCRIPT = r"""
 import importlib, pkgutil, sys

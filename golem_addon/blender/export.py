@@ -1,4 +1,4 @@
-"""Export a take: FBX and BVH through Blender's own exporters, the .blend, and joints.csv.
+"""Export a take: FBX and BVH through Blender's own exporters, and the .blend.
 
 * ``export_fbx`` / ``export_bvh`` export an armature that carries a baked action (see
   ``bake.py``), headless-safe: they run the exporters under a context override naming the
@@ -6,9 +6,8 @@
 * ``export_take`` is what ``golem track --blend/--fbx/--bvh`` calls: it makes a fresh scene
   with the rig at the performer's height, bakes the poses, writes the files and removes the
   scene again (the current file is otherwise untouched).
-* ``write_joints_csv`` is pure (no bpy): ``frame,joint,x,y,z`` rows, H-Anim 2.0 names,
-  world metres. This module imports bpy only inside the Blender functions so that the CSV
-  writer works without Blender.
+* ``joints.csv`` is written by the pure ``golem_addon.takefiles.write_joints``. This module
+  imports bpy only inside its functions, so importing it needs no Blender.
 
 FBX: Blender's defaults for a game engine (-Z forward, Y up, metres written as FBX
 centimetres with the unit scale in the file), no leaf bones (``add_leaf_bones=False``: the
@@ -31,37 +30,11 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
-
-from ..body.skeleton import JOINTS, Skeleton
+from ..body.skeleton import Skeleton
 from ..errors import TakeError
 from ..tracking.types import Pose
 
 BVH_ROTATION_ORDER = "ZXY"
-
-
-def write_joints_csv(path, frames: Sequence[int] | None, poses: Sequence[Pose]) -> Path:
-    """Write ``frame,joint,x,y,z`` (one row per frame and joint, ``JOINTS`` order, world
-    metres, 6 decimals; ``frames`` defaults to each pose's index). Pure: no bpy."""
-    path = _writable(path, "joints CSV")
-    n = len(poses)
-    if frames is None:
-        frames = [p.index for p in poses]
-    frames = np.asarray(frames, dtype=np.int64).reshape(-1)
-    if len(frames) != n:
-        raise ValueError(f"{len(frames)} frame numbers for {n} poses")
-    joints = np.array([p.joints for p in poses], dtype=np.float64).reshape(n, len(JOINTS), 3)
-    lines = ["frame,joint,x,y,z"]
-    names = JOINTS
-    for f, pj in zip(frames.tolist(), joints, strict=True):
-        lines.extend(f"{f},{name},{x:.6f},{y:.6f},{z:.6f}"
-                     for name, (x, y, z) in zip(names, pj.tolist(), strict=True))
-    try:
-        path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    except OSError as err:
-        raise TakeError(f"cannot write the joints CSV {path}: {err.strerror or err}.",
-                        "choose a writable output folder.") from err
-    return path
 
 
 def _writable(path, what: str) -> Path:

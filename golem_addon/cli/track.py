@@ -1,7 +1,8 @@
 """``golem track``: turn two videos into 3D tracks of head, hands and feet.
 
     golem track LEFT RIGHT --calib CALIB.json [--background A:B] [--reference C:D] -o OUTDIR
-                [--fps F] [--stop N]
+                [--blend FILE] [--fbx FILE] [--bvh FILE] [--fps F] [--stop N]
+                [--min-cutoff HZ] [--beta S_PER_M]
 
 LEFT and RIGHT are video files, image-sequence patterns (``left/%06d.png``, a glob or a
 folder) or camera indices. ``--background A:B`` is the frame range of the empty scene and
@@ -9,37 +10,39 @@ folder) or camera indices. ``--background A:B`` is the frame range of the empty 
 exclusive); when absent, both are found automatically at the start of the take. The
 calibration must have been made at the videos' resolution.
 
-Writes ``OUTDIR/positions.csv``::
+Always writes, for every frame after the reference range (formats in
+``golem_addon.takefiles``):
 
-    frame,part,x,y,z,state
+* ``OUTDIR/positions.csv``, ``frame,part,x,y,z,state``: ``frame`` is the 0-based input
+  frame index, ``part`` one of head, l_hand, r_hand, l_foot, r_foot, ``state`` tracked,
+  predicted or lost, x, y, z metres in the calibration's world frame (empty when lost);
+* ``OUTDIR/joints.csv``, ``frame,joint,x,y,z``: the 18 H-Anim 2.0 joint centres of the
+  solved pose (One-Euro smoothing, then the heuristic IK, on the performer's skeleton).
 
-one row per part for every frame after the reference range: ``frame`` is the 0-based
-input frame index, ``part`` one of head, l_hand, r_hand, l_foot, r_foot, ``state`` tracked,
-predicted or lost, and x, y, z metres in the calibration's world frame (empty when lost).
-A progress bar with the frame rate is shown on a terminal; bad input (ranges, calibration
-size mismatch, unreadable videos, ...) exits non-zero with a one-line reason.
+``--blend``, ``--fbx`` and ``--bvh`` also bake the poses onto the H-Anim rig at the
+performer's height and write the Blender file and Blender's own FBX and BVH exports
+(keyframe 1 is the first tracked frame). A progress bar with the frame rate is shown on a
+terminal; bad input (ranges, calibration size mismatch, unreadable videos, ...) exits
+non-zero with a one-line reason.
 
 For other tools: ``track_source(source, calibration, background, reference)`` runs the
-pipeline and returns a ``TrackRun`` (per-frame results, ranges, timings); ``write_positions``
-writes the CSV. Further outputs (joints, .blend, FBX, BVH) plug in after ``track_source``.
+pipeline and returns a ``TrackRun`` (per-frame results with their poses, ranges, timings).
 """
 
 from __future__ import annotations
 
-import csv
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from time import perf_counter
 
-import numpy as np
-
-from ..errors import SourceError
-from ..tracking.types import PARTS, PartState
+from ..body.stage import BodySettings, BodyStage
+from ..errors import GolemError, SourceError
+from ..takefiles import write_joints, write_positions
 from .progress import Progress
 
-POSITIONS_HEADER = ("frame", "part", "x", "y", "z", "state")
+DEFAULT_BODY = BodySettings()
 
 
 @dataclass
@@ -49,6 +52,7 @@ class TrackRun:
     results: list  # pipeline.FrameResult per tracked frame, in order
     ranges: dict[str, tuple[int, int]]
     height: float | None  # performer height measured in the reference pose, m
+    body: BodySettings | None = None  # what solved the poses (None: no poses)
     times: dict[str, float] = field(default_factory=dict)  # seconds per stage
     wall: float = 0.0  # seconds for the tracked frames (decoding included)
     learn: float = 0.0  # seconds for learning and the reference warm-up
@@ -61,18 +65,23 @@ class TrackRun:
 
 def track_source(source, calibration, background: tuple[int, int] | None = None,
                  reference: tuple[int, int] | None = None, *, stop: int | None = None,
-                 progress: Callable[[int], None] | None = None, pose_solver=None,
-                 tracker_config=None, stereo_config=None,
-                 on_start: Callable[[int], None] | None = None) -> TrackRun:
+                 progress: Callable[[int], None] | None = None,
+                 body: BodySettings | None = DEFAULT_BODY, tracker_config=None,
+                 stereo_config=None, on_start: Callable[[int], None] | None = None) -> TrackRun:
     """Learn from the ranges, then track every frame after the reference range.
 
-    ``progress(n)`` is called per tracked pair; ``on_start(first_frame)`` once learning is
-    done (ranges given or detected)."""
+    Each result carries its ``pose`` solved by the body stage with ``body``'s smoothing and
+    the height measured in the reference pose (``body.height`` when none could be
+    measured); ``body=None`` skips the poses. ``progress(n)`` is called per tracked pair;
+    ``on_start(first_frame)`` once learning is done (ranges given or detected)."""
     from ..tracking.pipeline import build_pipeline, run
 
     t0 = perf_counter()
-    pipe = build_pipeline(source, calibration, background, reference, pose_solver=pose_solver,
+    pipe = build_pipeline(source, calibration, background, reference,
                           tracker_config=tracker_config, stereo_config=stereo_config)
+    if body is not None:
+        body = replace(body, height=pipe.height or body.height)
+        pipe.pose_solver = BodyStage(body)
     start = pipe.ranges["reference"][1]
     pipe.times = dict.fromkeys(pipe.times, 0.0)
     if on_start is not None:
@@ -80,42 +89,9 @@ def track_source(source, calibration, background: tuple[int, int] | None = None,
     t1 = perf_counter()
     results = list(run(pipe, source, start, stop, progress))
     t2 = perf_counter()
-    return TrackRun(results=results, ranges=dict(pipe.ranges), height=pipe.height,
+    return TrackRun(results=results, ranges=dict(pipe.ranges), height=pipe.height, body=body,
                     times=dict(pipe.times), wall=t2 - t1, learn=t1 - t0,
                     events=source.events.summary() if len(source.events) else "")
-
-
-def write_positions(path, results) -> Path:
-    """Write ``positions.csv`` (see the module doc) from pipeline results."""
-    path = Path(path)
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(POSITIONS_HEADER)
-        for r in results:
-            body = r.body
-            for p, name in enumerate(PARTS):
-                state = PartState(int(body.states[p]))
-                x, y, z = body.positions[p]
-                if state == PartState.LOST or not np.isfinite([x, y, z]).all():
-                    w.writerow((r.index, name, "", "", "", PartState.LOST.label))
-                else:
-                    w.writerow((r.index, name, f"{x:.5f}", f"{y:.5f}", f"{z:.5f}", state.label))
-    return path
-
-
-def read_positions(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Read ``positions.csv`` back: frames (N,), positions (N, 5, 3), states (N, 5)."""
-    rows = list(csv.DictReader(Path(path).open(newline="")))
-    frames = sorted({int(r["frame"]) for r in rows})
-    at = {f: i for i, f in enumerate(frames)}
-    pos = np.full((len(frames), len(PARTS), 3), np.nan)
-    st = np.full((len(frames), len(PARTS)), int(PartState.LOST), dtype=np.int8)
-    for r in rows:
-        i, p = at[int(r["frame"])], PARTS.index(r["part"])
-        st[i, p] = int(PartState.parse(r["state"]))
-        if r["x"] != "":
-            pos[i, p] = (float(r["x"]), float(r["y"]), float(r["z"]))
-    return np.array(frames), pos, st
 
 
 class _LazyProgress:
@@ -156,6 +132,10 @@ def _run(args) -> int:
     from ..tracking.calibration import load_calibration
     from ..tracking.sources import open_stereo
 
+    if not args.min_cutoff > 0 or not args.beta >= 0:
+        raise GolemError(f"smoothing --min-cutoff {args.min_cutoff:g} / --beta {args.beta:g} "
+                         "is out of range.", "give --min-cutoff > 0 (Hz) and --beta >= 0")
+    body = BodySettings(min_cutoff=args.min_cutoff, beta=args.beta)
     calib = load_calibration(args.calib)
     out = Path(args.output)
     with open_stereo(args.left, args.right, fps=args.fps) as src:
@@ -178,11 +158,14 @@ def _run(args) -> int:
         end = n if args.stop is None or n is None else min(n, args.stop)
         bar = _LazyProgress(end, "tracking", ref[1] if ref is not None else None)
         try:
-            tr = track_source(src, calib, bg, ref, stop=end, progress=bar.update,
+            fps = src.fps
+            tr = track_source(src, calib, bg, ref, stop=end, progress=bar.update, body=body,
                               on_start=bar.start)
         finally:
             bar.finish()
-    path = write_positions(out / "positions.csv", tr.results)
+    files = [write_positions(out / "positions.csv", [r.body for r in tr.results]),
+             write_joints(out / "joints.csv", [r.pose for r in tr.results])]
+    files += _export(tr, fps, blend=args.blend, fbx=args.fbx, bvh=args.bvh)
     r = tr.ranges
     msg = (f"tracked {len(tr.results)} frame pairs ({tr.fps:.1f} pairs/s) after background "
            f"{r['background'][0]}:{r['background'][1]} and reference "
@@ -192,8 +175,23 @@ def _run(args) -> int:
     print(msg)
     if tr.events:
         print(f"golem track: warning: {tr.events}", file=sys.stderr)
-    print(f"wrote {path}")
+    for f in files:
+        print(f"wrote {f}")
     return 0
+
+
+def _export(tr: TrackRun, fps: float, **paths) -> list[Path]:
+    """Bake the take onto the rig and write the .blend/FBX/BVH asked for (needs bpy)."""
+    if not any(paths.values()) or not tr.results:
+        return []
+    from ..blender.export import export_take
+    from ..body.skeleton import skeleton_for_height
+
+    print(f"baking {len(tr.results)} poses onto the H-Anim rig "
+          f"(height {tr.body.height:.2f} m) and exporting", file=sys.stderr)
+    written = export_take([r.pose for r in tr.results], skeleton_for_height(tr.body.height),
+                          fps, **paths)
+    return list(written.values())
 
 
 def register(subparsers) -> None:
@@ -213,4 +211,13 @@ def register(subparsers) -> None:
                    help="frame rate of image sequences (default 30)")
     p.add_argument("--stop", type=int, default=None, metavar="N",
                    help="stop before frame N (default: the end of the take)")
+    p.add_argument("--blend", metavar="FILE", help="also write a .blend with the baked take")
+    p.add_argument("--fbx", metavar="FILE", help="also export the take as FBX")
+    p.add_argument("--bvh", metavar="FILE", help="also export the take as BVH")
+    p.add_argument("--min-cutoff", type=float, default=BodySettings.min_cutoff, metavar="HZ",
+                   help="One-Euro smoothing: cutoff at rest, Hz (lower: steadier, more lag; "
+                        f"default {BodySettings.min_cutoff:g})")
+    p.add_argument("--beta", type=float, default=BodySettings.beta, metavar="S_PER_M",
+                   help="One-Euro smoothing: speed coefficient (higher: less lag in fast "
+                        f"moves; default {BodySettings.beta:g})")
     p.set_defaults(func=_run)

@@ -1,8 +1,8 @@
 """The per-frame pipeline the live worker runs, and the learned models it needs. Pure.
 
 frame pair -> ``Tracker2D`` per view (``ViewObservation``) -> ``StereoSolver``
-(``BodyPoints``) -> ``LiveBody`` (One-Euro smoothing + IK: ``Pose``): the straight line of
-``golem_addon.tracking.pipeline.Pipeline``, with ``LiveBody`` as its pose solver; a few
+(``BodyPoints``) -> ``BodyStage`` (One-Euro smoothing + IK: ``Pose``): the straight line of
+``golem_addon.tracking.pipeline.Pipeline``, with ``BodyStage`` as its pose solver; a few
 times per second also the tracker's overlay of both views for the preview.
 
 ``StereoModels`` holds what the Background, Performer and Calibration steps learned (one
@@ -15,9 +15,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..body.stage import BodySettings, BodyStage
 from ..errors import CalibrationError, LearningError
 from ..tracking.types import SIDES, FramePair
-from .solve import BodySettings, LiveBody
 from .steps import load_backgrounds, side_paths
 from .worker import Processed
 
@@ -80,13 +80,13 @@ class _Tracker:
 
 class FrameProcessor:
     """``processor(pair, want_overlay) -> Processed``: one frame pair through the pipeline
-    (``golem_addon.tracking.pipeline.Pipeline`` with ``LiveBody`` as its pose solver)."""
+    (``golem_addon.tracking.pipeline.Pipeline`` with ``BodyStage`` as its pose solver)."""
 
     def __init__(self, models: StereoModels, body: BodySettings | None = None):
         from ..tracking.pipeline import Models, Pipeline, make_trackers
 
         self.models = models
-        self.body = LiveBody(body or BodySettings(height=models.height))
+        self.body = BodyStage(body or BodySettings(height=models.height))
         trackers = make_trackers(Models(models.backgrounds, models.performers))
         self._switches = [_Tracker(t) for t in trackers]
         self.pipeline = Pipeline(models.calibration, self._switches, height=models.height,

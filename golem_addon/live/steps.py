@@ -314,11 +314,11 @@ def offline_job(left: str, right: str, calibration_path: str, *, background: str
     """
     def run(ctl: JobControl) -> OfflineResult:
         from ..body.height import measure_height
+        from ..body.stage import BodySettings
         from ..tracking.calibration import load_calibration
         from ..tracking.pipeline import detect_ranges, learn_models
         from ..tracking.sources import open_stereo, parse_frame_range
         from .process import FrameProcessor, StereoModels, load_performers
-        from .solve import BodySettings
 
         ctl.progress(0.0, "opening the videos ...")
         with open_stereo(left, right) as src:

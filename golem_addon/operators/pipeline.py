@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from ..body.stage import BodySettings
 from ..live.process import FrameProcessor, load_models
-from ..live.solve import BodySettings
 from ..live.worker import LiveWorker
 from .common import abspath, settings
 from .sources import source_opener

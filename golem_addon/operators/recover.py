@@ -8,9 +8,9 @@ from pathlib import Path
 import bpy
 from bpy.props import BoolProperty, EnumProperty, StringProperty
 
+from ..body.stage import BodySettings, BodyStage
 from ..errors import TakeError
 from ..live.journal import Journal, list_journals, mark_recovered, read_journal
-from ..live.solve import BodySettings, LiveBody
 from ..live.timeline import take_frames
 from .common import abspath, armature_of, settings, user_dir
 from .jobop import JobOperator
@@ -46,7 +46,7 @@ def recover_job(path: Path, default_fps: float):
             raise TakeError(f"the journal {path.name} holds no frames (the recording stopped "
                             "before the first frame reached the disk).", "Nothing to recover.")
         body = BodySettings.from_header(journal.header)
-        solve = LiveBody(body)
+        solve = BodyStage(body)
         poses = []
         n = len(journal.points)
         for k, p in enumerate(journal.points):

@@ -1,6 +1,7 @@
-"""3D tracks to poses, live (frame by frame) and for a whole recorded take. Pure.
+"""The body stage: 3D tracks to poses, frame by frame or for a whole take. Pure.
 
-The body stage of the pipeline: One-Euro smoothing of the five part positions
+The last stage of the pipeline (``tracking.pipeline``'s pose solver), shared by the add-on's
+live session, *Recover Take* and ``golem track``: One-Euro smoothing of the five part positions
 (``golem_addon.body.smoothing``), then the heuristic IK (``golem_addon.body.ik``) on the
 performer's skeleton. The take journal stores the tracks *before* this stage, with the
 height and smoothing parameters in its header, so *Recover Take* solves a recording with
@@ -12,11 +13,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from ..body.ik import BodySolver
-from ..body.skeleton import skeleton_for_height
-from ..body.smoothing import DEFAULT_BETA, DEFAULT_MIN_CUTOFF, PointSmoother
 from ..errors import TakeError
 from ..tracking.types import BodyPoints, Pose
+from .ik import BodySolver
+from .skeleton import skeleton_for_height
+from .smoothing import DEFAULT_BETA, DEFAULT_MIN_CUTOFF, PointSmoother
 
 DEFAULT_HEIGHT = 1.75  # m, when no performer was learned
 
@@ -40,7 +41,7 @@ class BodySettings:
                 "smoothing": {"min_cutoff": self.min_cutoff, "beta": self.beta}}
 
 
-class LiveBody:
+class BodyStage:
     """Frame by frame: ``body(points) -> Pose`` (keeps the filter and solver state)."""
 
     def __init__(self, settings: BodySettings | None = None):
@@ -59,8 +60,8 @@ class LiveBody:
 
 def solve_points(points: Sequence[BodyPoints], settings: BodySettings | None = None
                  ) -> list[Pose]:
-    """The poses of a whole take of tracks, as ``LiveBody`` would have produced them."""
+    """The poses of a whole take of tracks, as ``BodyStage`` would have produced them."""
     if not points:
         raise TakeError("the take has no frames.", "record at least one frame.")
-    body = LiveBody(settings)
+    body = BodyStage(settings)
     return [body(p) for p in points]
