@@ -20,7 +20,9 @@ array operations instead of the recursion, and reads only a small fraction of th
    pixel) straight from a ``(H/s, s, W/s, s, 3)`` strided view of the frame, converted to
    YUV, tested against the background and classified; per-block pixel counts and sums give
    full-resolution areas and centroids without building a full-resolution mask. Regions are
-   the 8-connected components of the blocks that hold class pixels.
+   the 8-connected components of the class pixels; the shoes' are 4-connected, so that two
+   feet side by side do not merge through one diagonal pixel (lossy video smears the gap
+   between them into the shoes' colour).
 
 ``step`` defaults to ``round(width / 160)``: 1 at 160x120 (every pixel of the region of
 interest, as the paper), 4 at 640x480 (a 160x120 grid). ``Segmentation.pixels_read`` counts
@@ -42,7 +44,7 @@ from .background import (
     foreground_chroma,
     foreground_yuv,
 )
-from .colour import _LUT_SHIFT, CLASS_CODE, INTEREST, LUT_BITS, PerformerModel
+from .colour import _LUT_SHIFT, CLASS_CODE, INTEREST, LUT_BITS, SHOES, PerformerModel
 
 _EMPTY2 = np.zeros((0, 2), np.float32)
 
@@ -420,9 +422,11 @@ class Segmenter:
                 dbg.append((np.stack([origin[0] + r * xs, origin[1] + r * ys], 1), code))
 
     def _components(self, code, mask, origin, scale, unit) -> ClassRegions:
-        """Regions: 8-connected components of ``mask`` (image px = origin + scale * xy)."""
+        """Regions: components of ``mask`` (image px = origin + scale * xy), 8-connected (the
+        shoes' 4-connected)."""
+        conn = 4 if code == SHOES else 8
         n, lab, stats, cents = cv2.connectedComponentsWithStatsWithAlgorithm(
-            mask, 8, cv2.CV_32S, cv2.CCL_BBDT)
+            mask, conn, cv2.CV_32S, cv2.CCL_BBDT if conn == 8 else cv2.CCL_SAUF)
         ox, oy = origin
         areas, cs, boxes, labels = [], [], [], []
         min_area = self.min_region
