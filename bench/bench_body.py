@@ -99,17 +99,25 @@ def evaluate(points: Sequence[BodyPoints] | np.ndarray, truth_joints: np.ndarray
     solver = BodySolver(skeleton or skeleton_for_height(height), config)
     sol = solver.solve_take(positions=pos, timestamps=ts)
     keep = slice(reference.stop, None)
-    truth = truth_joints[keep]
-    solved = sol.joints[keep]
+    return compare_joints(sol.joints[keep], truth_joints[keep], height=height,
+                          height_true=height_true, residuals=sol.residuals[keep])
+
+
+def compare_joints(solved: np.ndarray, truth: np.ndarray, *, height: float,
+                   height_true: float | None = None,
+                   residuals: np.ndarray | None = None) -> Evaluation:
+    """Errors of solved joint centres (T, 18, 3) against the truth's, frame by frame."""
     flex = {}
     for side in ("l_", "r_"):
         for name, chain in FLEXION.items():
             flex[side + name] = np.abs(_flexion(solved, side, chain) - _flexion(truth, side, chain))
     d = heading_of_joints(solved) - heading_of_joints(truth)
     heading = np.degrees(np.abs((d + np.pi) % (2 * np.pi) - np.pi))
+    if residuals is None:
+        residuals = np.zeros((len(truth), 4))
     return Evaluation(height_true=height_true, height=float(height), frames=len(truth),
                       error=np.linalg.norm(solved - truth, axis=-1), flexion_error=flex,
-                      heading_error=heading, residuals=sol.residuals[keep])
+                      heading_error=heading, residuals=residuals)
 
 
 def accuracy_row(name: str, ev: Evaluation) -> list:
