@@ -20,10 +20,17 @@
    little; the table also gives the error of triangulating the truth visible centroids),
    label errors, and the frame rate with its breakdown (decoding measured separately).
 4. **Speed** of stereo + label check + 3D filter per frame pair (CPU time).
+
+Subsets while iterating (the full run takes about ten minutes): ``GOLEM_BENCH_MOTIONS``
+(comma-separated motion names) and ``GOLEM_BENCH_STEREO`` (comma-separated sections among
+``accuracy``, ``labels``, ``e2e``, ``speed``), e.g.
+``GOLEM_BENCH_STEREO=labels,speed GOLEM_BENCH_MOTIONS=hands_cross .venv/bin/python -m bench
+stereo``.
 """
 
 from __future__ import annotations
 
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -140,10 +147,28 @@ def _depth_kind(truth) -> str:
     return "varying" if np.nanmax(y) - np.nanmin(y) > 0.4 else "constant"
 
 
+SECTIONS = ("accuracy", "labels", "e2e", "speed")
+
+
+def _selection(quick: bool) -> tuple[tuple[str, ...], set[str]]:
+    motions = QUICK if quick else MOTIONS
+    if os.environ.get("GOLEM_BENCH_MOTIONS"):
+        motions = tuple(m.strip() for m in os.environ["GOLEM_BENCH_MOTIONS"].split(",")
+                        if m.strip())
+    sections = set(SECTIONS)
+    if os.environ.get("GOLEM_BENCH_STEREO"):
+        sections = {x.strip() for x in os.environ["GOLEM_BENCH_STEREO"].split(",")}
+        unknown = sections - set(SECTIONS)
+        if unknown:
+            raise SystemExit(f"GOLEM_BENCH_STEREO: unknown section(s) {sorted(unknown)}; "
+                             f"choose among {', '.join(SECTIONS)}")
+    return motions, sections
+
+
 def run(quick: bool = False) -> list:
     config = StudioConfig()
     cams = studio_cameras(config)
-    motions = QUICK if quick else MOTIONS
+    motions, sections = _selection(quick)
     seconds = 6.0 if quick else 20.0
     timing: list = []
 
@@ -154,7 +179,7 @@ def run(quick: bool = False) -> list:
                 "swaps), projective (markers)",
                 ["motion", "frames", "injected", "swapped frames %", "hand-hand events",
                  "recovered <= 30 frames", "all (cm)"])
-    board = _board_calibration(config)
+    board = _board_calibration(config) if "accuracy" in sections else None
     for motion in motions:
         truth, height, m0 = _truth(motion, None if motion.startswith("mocap") else seconds,
                                    config)
@@ -163,15 +188,19 @@ def run(quick: bool = False) -> list:
         pts = tm.reshape(-1, 3)
         box = (np.nanmin(pts, 0) - 0.1, np.nanmax(pts, 0) + 0.1)
         calibs = _calibrations(config, cams, box)
-        calibs = {**dict(list(calibs.items())[:1]), "projective (board)": board,
-                  **dict(list(calibs.items())[1:])}
-        kind = _depth_kind(tm)
-        for name, calib in calibs.items():
-            trk = make_trackers(cams, truth, FPS, ErrorModel(noise_px=0.5, merge=True, seed=1))
-            out = _solve(calib, height, trk, n, timing)[0][m0:]
-            e = _errors(out, tm)
-            acc.add(motion, kind, name, e["head"], e["hands"], e["feet"], e["all"],
-                    100 * float(label_errors(out, tm).mean()))
+        if "accuracy" in sections:
+            calibs = {**dict(list(calibs.items())[:1]), "projective (board)": board,
+                      **dict(list(calibs.items())[1:])}
+            kind = _depth_kind(tm)
+            for name, calib in calibs.items():
+                trk = make_trackers(cams, truth, FPS, ErrorModel(noise_px=0.5, merge=True,
+                                                                 seed=1))
+                out = _solve(calib, height, trk, n, timing)[0][m0:]
+                e = _errors(out, tm)
+                acc.add(motion, kind, name, e["head"], e["hands"], e["feet"], e["all"],
+                        100 * float(label_errors(out, tm).mean()))
+        if not sections & {"labels", "speed"}:
+            continue
         swaps = [(f, s, g) for k, f in enumerate(range(m0 + 30, n, 120))
                  for s, g in [((k % 2), ("hands", "feet")[(k // 2) % 2])]]
         trk = make_trackers(cams, truth, FPS, ErrorModel(noise_px=0.5, merge=True,
@@ -193,7 +222,11 @@ def run(quick: bool = False) -> list:
                   "regions merged (both parts report the merged centroid)"]
     lab.notes += ["targets: swapped frames <= 0.5 %; hand-hand occlusions recovered within "
                   "30 frames in 100 % of events"]
-    tables = [acc, lab, _end_to_end(config, motions, 4.0 if quick else 10.0)]
+    tables = [t for t, name in ((acc, "accuracy"), (lab, "labels")) if name in sections]
+    if "e2e" in sections:
+        tables.append(_end_to_end(config, motions, 4.0 if quick else 10.0))
+    if "speed" not in sections:
+        return tables
     cpu, frames = map(sum, zip(*timing, strict=True))
     speed = Table("Speed: stereo + label check + 3D filter per frame pair",
                   ["frames", "CPU us/frame", "numpy add (5,) us", "target us"])

@@ -169,11 +169,14 @@ def test_consistent_swap_in_both_views_is_undone(calib, cams, motion, group):
 
 def test_second_system_relabels_after_persisting_implausibility(calib, cams):
     """Feet exchanged in both views from the start: only mildly implausible per frame (17 cm
-    the wrong way round), so it takes the second system's persistence to relabel."""
+    the wrong way round), so it takes a few frames of implausibility, adding up in the label
+    hypotheses' costs, to relabel (once, in both views)."""
     err = ErrorModel(noise_px=0.5, swaps=[(0, 0, "feet"), (0, 1, "feet")])
     _, _, res, _ = run(calib, cams, "side_steps", err, frames=30)
     relabel = [i for i, r in enumerate(res) if r.relabelled]
-    assert relabel == [4] and res[4].relabelled == ("feet",)  # persist_frames = 5
+    assert len(relabel) == 1 and 1 <= relabel[0] <= 6
+    assert res[relabel[0]].relabelled == ("feet",)
+    assert set(res[relabel[0]].swaps) == {(0, *FEET), (1, *FEET)}
 
 
 def test_trackers_that_cannot_be_told_get_corrected_by_the_solver(calib, cams):

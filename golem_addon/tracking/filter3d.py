@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -156,6 +157,7 @@ class BodyDims:
     hip_z: float  # hip joints above the floor, standing
     hip_half: float
     leg_reach: float  # hip to foot centre, leg straight
+    foot_z: float = 0.0  # foot part centre above the floor, standing
 
     @classmethod
     def for_height(cls, height: float) -> BodyDims:
@@ -167,7 +169,8 @@ class BodyDims:
                    shoulder_half=float(ls[0]),
                    arm_reach=float(np.linalg.norm(pc[L_HAND] - ls)),
                    hip_z=float(lh[2]), hip_half=float(lh[0]),
-                   leg_reach=float(np.linalg.norm(pc[L_FOOT] - lh)))
+                   leg_reach=float(np.linalg.norm(pc[L_FOOT] - lh)),
+                   foot_z=float(pc[L_FOOT, 2]))
 
 
 # The 8 triangulated rows 1-8 of ``stereo`` (own pairs of l_hand, r_hand, l_foot, r_foot,
@@ -189,7 +192,15 @@ class PlausibilityConfig:
     # with their labels exchanged (0.9 m the wrong way round) are not a crossing.
     hands_side_margin: float = 0.5
     side_stride_slack: float = 1.7  # extra margin per metre of fore-aft span (60 degrees)
-    heading_tau: float = 1.0  # s: averaging time of the feet's left-right vector
+    # A part centre cannot go below the floor: a foot more than floor_margin below its
+    # standing height costs (excess / floor_scale)^2 (a sharp test: a wrong pairing of two
+    # planted feet puts one of them under the floor).
+    floor_margin: float = 0.015
+    floor_scale: float = 0.015
+    heading_tau: float = 0.5  # s: averaging time of the heading's votes (observe_body)
+    hands_weight: float = 1.0  # weight of the hands' left-right vector among them
+    walk_speed: float = 0.35  # m/s: above this the walking direction votes ...
+    walk_weight: float = 0.5  # ... like a 0.5 m left-right vector
     heading_min_span: float = 0.05  # m: a shorter average vector leaves the heading alone
 
 
@@ -218,15 +229,48 @@ class BodyModel:
         self._span = self.lateral * (2 * self.dims.hip_half)
 
     def observe(self, l_foot: np.ndarray, r_foot: np.ndarray, dt: float) -> None:
-        """Follow the heading from a trusted frame's feet (see the class doc)."""
-        d = l_foot - r_foot
-        if not (d[0] == d[0] and d[1] == d[1]):
+        """Follow the heading from a trusted frame's feet (see ``observe_body``)."""
+        self.observe_body(dt, feet=(l_foot, r_foot))
+
+    def observe_body(self, dt: float, hands=None, feet=None, velocity=None) -> None:
+        """Follow the heading from the parts of a frame whose labels are trusted.
+
+        ``hands``/``feet``: (left, right) positions, or None; ``velocity``: the head's
+        (trunk's) velocity, m/s, or None. Each cue votes with a horizontal vector towards
+        the performer's left: the left-minus-right hand and foot vectors (a stride's or an
+        arm swing's fore-aft part alternates and averages out), and while walking
+        (``walk_speed``) the walking direction turned a quarter to the left, weighted by
+        ``walk_weight`` and only when it is within 60 degrees of the current heading (a
+        side step is no clue). The votes are averaged over ``heading_tau`` seconds."""
+        c = self.config
+        tx = ty = 0.0
+        n = 0
+        for pair, w in ((feet, 1.0), (hands, c.hands_weight)):
+            if pair is None:
+                continue
+            dx, dy = float(pair[0][0] - pair[1][0]), float(pair[0][1] - pair[1][1])
+            if dx == dx and dy == dy:
+                tx += w * dx
+                ty += w * dy
+                n += 1
+        if velocity is not None:
+            vx, vy = float(velocity[0]), float(velocity[1])
+            speed = math.hypot(vx, vy)
+            if speed > c.walk_speed:
+                lx, ly = -vy / speed, vx / speed
+                if lx * self.lateral[0] + ly * self.lateral[1] > 0.5:
+                    tx += c.walk_weight * lx
+                    ty += c.walk_weight * ly
+                    n += 1
+        if n == 0:
             return
-        a = 1.0 - np.exp(-dt / self.config.heading_tau)
-        self._span = (1.0 - a) * self._span + a * np.array([d[0], d[1], 0.0])
-        n = float(np.hypot(self._span[0], self._span[1]))
-        if n > self.config.heading_min_span:
-            self.lateral = self._span / n
+        a = 1.0 - math.exp(-dt / c.heading_tau)
+        sx = (1.0 - a) * float(self._span[0]) + a * tx
+        sy = (1.0 - a) * float(self._span[1]) + a * ty
+        self._span = np.array([sx, sy, 0.0])
+        norm = math.hypot(sx, sy)
+        if norm > c.heading_min_span:
+            self.lateral = np.array([sx / norm, sy / norm, 0.0])
 
     def set_height(self, height: float) -> None:
         self.dims = BodyDims.for_height(height)
@@ -235,6 +279,7 @@ class BodyModel:
         self._foot_reach = (d.leg_reach + d.hip_half) * (1 + c.reach_margin)
         self._row_reach = np.where(_ROW_GROUP == 0, self._hand_reach, self._foot_reach)
         self._side_margin = np.array([[c.hands_side_margin], [c.feet_side_margin]])
+        self._floor_z = d.foot_z - c.floor_margin
 
     def anchors(self, head: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Estimated shoulder centre and hip centre (3,) from the head position."""
@@ -259,7 +304,8 @@ class BodyModel:
         diff = P - anchors[_ROW_GROUP]
         excess = np.maximum(np.sqrt((diff * diff).sum(-1)) - self._row_reach, 0.0)
         above = np.maximum(P[:, 2] - (hip_z + c.foot_above_hip * d.height), 0.0) * _ROW_FOOT
-        row = excess * excess + above * above  # (8,)
+        below = np.maximum(self._floor_z - P[:, 2], 0.0) * (c.scale / c.floor_scale)
+        row = excess * excess + above * above + below * below  # (8,)
         out = row[_CAND_ROWS_8].sum(-1)  # (2, 4)
         lat = P @ self.lateral  # (8,) along the performer's left
         fwd = P @ np.array([-self.lateral[1], self.lateral[0], 0.0])  # (8,) fore-aft

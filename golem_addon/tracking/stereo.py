@@ -80,16 +80,23 @@ class StereoConfig:
     merged_gate: float = 0.15  # m: a merged triangulation farther than this (and 3 sigma)
     #                            from the prediction does not pull the part's depth
     residual_cap: float = 400.0  # cap of one pair's squared residual score
-    continuity_cap: float = 16.0  # cap of one part's squared prediction distance score
-    swap_evidence: float = 30.0  # accumulated score advantage that adopts an alternative
-    evidence_drift: float = 3.0  # per-frame advantage needed for evidence to build up
-    doubt_evidence: float = 8.0  # evidence above which the tracks stop following the labels
-    max_doubt_frames: int = 6
+    # Label hypotheses (see ``LabelHypotheses``): costs are in chi-square units (2 x the
+    # negative log-likelihood).
+    motion_cap: float = 25.0  # cap of one part's squared jump from its hypothesis track
+    motion_sigma: float = 0.02  # m, std of a triangulated part about its track's prediction
+    planted_margin: float = 0.03  # m above its standing height a foot counts as planted
+    planted_accel: float = 1.0  # m/s^2, acceleration noise of a foot on the floor ...
+    planted_speed: float = 0.4  # m/s ... moving slower than this (a stance foot)
+    switch_cost: float = 3.0  # prior cost of a 2D tracker exchanging a group's labels in a
+    #                           view right after trouble with the group (merge, occlusion) ...
+    calm_switch_cost: float = 24.0  # ... and after calm_frames frames without trouble
+    fresh_switch_cost: float = 0.5  # ... and while its labels are new (a part was lost)
+    calm_frames: float = 30.0
+    adopt_margin: float = 6.0  # cost by which another labelling must beat the given one
+    doubt_margin: float = 3.0  # above this, the tracks stop following the given labels ...
+    max_doubt_frames: int = 6  # ... for at most this many frames
+    hypothesis_gap: float = 1.0  # s without a check after which a group's hypotheses restart
     plausible: float = 1.0  # implausibility under which a labelling counts as plausible
-    implausible: float = 4.0  # implausibility above which the current labelling is wrong
-    persist_frames: int = 5  # frames of implausibility before relabelling (section 3.1)
-    calm_penalty: float = 6.0  # score cost of swapping a view whose tracker had no trouble ...
-    calm_frames: float = 30.0  # ... with the group (merge, occlusion) for this many frames
     smooth: bool = True  # report the filtered positions (False: the raw triangulation)
 
 
@@ -134,22 +141,25 @@ class StereoSolver:
         self._max_res = cfg.max_residual_px + 3.0 * rms
         self._merged_res = cfg.merged_residual_px + 3.0 * rms
         self._sigma_clean = np.full(N_PARTS, cfg.sigma_tracked)
+        self.labels = LabelHypotheses(cfg, self.filter.config)
+        self.labels.planted_z = self.body.dims.foot_z + cfg.planted_margin
         self.reset()
 
     def reset(self) -> None:
         """Forget all tracks and label state (a new take)."""
         self.filter.reset()
+        self.labels.reset()
         self.perm = [np.arange(N_PARTS), np.arange(N_PARTS)]
-        self._evidence = np.zeros((2, 4))  # CUSUM per group and candidate
-        self._persist = [[0, 0], [0, 0]]  # per group: [candidate, frames] (second system)
         self._doubt = [0, 0]  # per group: consecutive frames held in doubt
         self._calm = np.zeros((2, 2))  # per group and view: frames since it was not clean
+        self._fresh = np.zeros((2, 2), dtype=bool)  # per group and view: labels not proven
         self._outliers = np.zeros(N_PARTS, dtype=np.int64)  # consecutive gated frames
         self._plaus = np.zeros((2, 4))
         self.body.reset()
 
     def set_height(self, height: float) -> None:
         self.body.set_height(height)
+        self.labels.planted_z = self.body.dims.foot_z + self.config.planted_margin
 
     # --- the frame -------------------------------------------------------------------
     def solve(self, left: ViewObservation, right: ViewObservation) -> StereoResult:
@@ -171,52 +181,54 @@ class StereoSolver:
         checkable = clean[_GROUP_PARTS].all(axis=1)  # (2,)
         # A 2D tracker mislabels right after a merge or an occlusion of the group in its view:
         # count, per group and view, the frames since that last happened.
-        calm_now = np.stack([ql[_GROUP_PARTS], qr[_GROUP_PARTS]], axis=1).min(axis=-1) == 1
-        self._calm = np.where(calm_now, self._calm + 1, 0.0)
+        qg = np.stack([ql[_GROUP_PARTS], qr[_GROUP_PARTS]], axis=1).min(axis=-1)  # (2, 2)
+        self._calm = np.where(qg == 1, self._calm + 1, 0.0)
+        # a view that lost a part of the group starts its labels afresh: nothing is known
+        # of them until the group is checked against the other view
+        self._fresh |= qg == 0
         swaps: list[tuple[int, int, int]] = []
         relabelled: list[str] = []
         events: list[str] = []
         doubt = None
         rows = use_l = use_r = None
-        if checkable.any():
-            head = X[HEAD] if qq[HEAD] > 0 else f.x[HEAD]
-            for gi, (choice, restart) in enumerate(self._check(X, res, head, checkable)):
-                g, a, b = GROUPS[gi]
-                if choice == 0:
-                    # evidence against the given labels is building up: hold the tracks on
-                    # their prediction rather than follow measurements about to be undone
-                    if checkable[gi] and self._evidence[gi].max() > cfg.doubt_evidence and \
-                            self._doubt[gi] < cfg.max_doubt_frames:
-                        self._doubt[gi] += 1
-                        if doubt is None:
-                            doubt = np.zeros(N_PARTS, dtype=bool)
-                        doubt[[a, b]] = True
-                    else:
-                        self._doubt[gi] = 0
-                    continue
-                self._doubt[gi] = 0
-                if rows is None:
-                    rows, use_l, use_r = np.arange(N_PARTS), np.arange(N_PARTS), np.arange(N_PARTS)
-                rows[[a, b]] = _CAND_ROWS[gi, choice]
-                for side in _SWAP_SIDES[choice]:
-                    swaps.append((side, a, b))
-                    (use_l if side == 0 else use_r)[[a, b]] = (b, a)
-                    if self.own_labels:
-                        self.perm[side][[a, b]] = self.perm[side][[b, a]]
-                if restart:
-                    relabelled.append(g)
-                    if choice == 3:
-                        f.swap(a, b)
-                    else:
-                        f.alive[[a, b]] = False
-                else:  # the last frames' measurements may have been wrong: loosen the tracks
-                    f.pxx[[a, b]] += cfg.sigma_merged**2
-                    f.pvv[[a, b]] += 1.0
-                events.append(f"{g}: {CANDIDATES[choice]}" + (" (relabelled)" if restart else ""))
-        else:
-            self._evidence[:] = 0.0
-            self._persist = [[0, 0], [0, 0]]
-            self._doubt = [0, 0]
+        head = X[HEAD] if qq[HEAD] > 0 else f.x[HEAD]
+        choices, held = self._check(X, res, head, checkable, dt)
+        self._fresh &= ~checkable[:, None]
+        for gi in (0, 1):
+            g, a, b = GROUPS[gi]
+            choice = choices[gi]
+            if choice == 0:
+                # the given labels are no longer the best hypothesis: hold the tracks on
+                # their prediction rather than follow measurements about to be undone
+                if held[gi] and self._doubt[gi] < cfg.max_doubt_frames:
+                    self._doubt[gi] += 1
+                    if doubt is None:
+                        doubt = np.zeros(N_PARTS, dtype=bool)
+                    doubt[[a, b]] = True
+                else:
+                    self._doubt[gi] = 0
+                continue
+            self._doubt[gi] = 0
+            if rows is None:
+                rows, use_l, use_r = np.arange(N_PARTS), np.arange(N_PARTS), np.arange(N_PARTS)
+            rows[[a, b]] = _CAND_ROWS[gi, choice]
+            for side in _SWAP_SIDES[choice]:
+                swaps.append((side, a, b))
+                (use_l if side == 0 else use_r)[[a, b]] = (b, a)
+                if self.own_labels:
+                    self.perm[side][[a, b]] = self.perm[side][[b, a]]
+            # the 3D tracks followed the old labels: restart them from the adopted
+            # hypothesis' own track (continuous under the new labels)
+            hx, hv, hp = self.labels.track(gi)
+            f.x[[a, b]] = hx
+            f.v[[a, b]] = hv
+            f.pxx[[a, b]] = hp[0] + cfg.sigma_tracked**2
+            f.pxv[[a, b]] = hp[1]
+            f.pvv[[a, b]] = hp[2] + 1.0
+            f.alive[[a, b]] = True
+            if choice == 3:  # the same points with their names exchanged: section 3.1
+                relabelled.append(g)
+            events.append(f"{g}: {CANDIDATES[choice]}" + (" (relabelled)" if choice == 3 else ""))
 
         # --- measurements -----------------------------------------------------------
         if rows is None:
@@ -268,10 +280,20 @@ class StereoSolver:
             states[lost] = LOST
             pos[lost] = np.nan
             conf[lost] = 0.0
-        # follow the heading from feet tracked cleanly, with labels judged plausible
-        if checkable[1] and states[3] == TRACKED and states[4] == TRACKED and \
-                not any(sw[1] in FEET for sw in swaps) and self._plaus[1, 0] < cfg.plausible:
-            self.body.observe(pos[3], pos[4], dt)
+        # follow the heading from the parts tracked cleanly whose labels are trusted
+        trusted = checkable & (self._plaus[:, 0] < cfg.plausible) & \
+            (self.labels.cost[:, 0] == 0.0)
+        for sw in swaps:
+            trusted[0 if sw[1] in HANDS else 1] = False
+        hands = feet = vel = None
+        if trusted[0] and states[1] == TRACKED and states[2] == TRACKED:
+            hands = (pos[1], pos[2])
+        if trusted[1] and states[3] == TRACKED and states[4] == TRACKED:
+            feet = (pos[3], pos[4])
+        if states[HEAD] == TRACKED:
+            vel = f.v[HEAD]
+        if hands is not None or feet is not None or vel is not None:
+            self.body.observe_body(dt, hands=hands, feet=feet, velocity=vel)
         body = BodyPoints(index=left.index, timestamp=t, positions=pos, states=states,
                           residuals=np.where(paired, r, np.nan))
         raw = np.where(mask[:, None], z, np.nan)
@@ -322,79 +344,39 @@ class StereoSolver:
 
     # --- label checks ----------------------------------------------------------------
     def scores(self, X: np.ndarray, res: np.ndarray, head: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Scores (2 groups, 4 candidates) of the labellings of the hands and the feet.
-
-        Returns (total, residual term, continuity term, implausibility), each (2, 4); the
-        pair residuals of each candidate are ``res[_CAND_ROWS]``.
-        """
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per-frame costs (2 groups, 4 candidates) of the labellings of the hands and the
+        feet: (total, residual term, implausibility); the pair residuals of each candidate
+        are ``res[_CAND_ROWS]``. Continuity is judged by ``LabelHypotheses``."""
         cfg = self.config
-        f = self.filter
-        pts = X[_CAND_ROWS]  # (2, 4, 2, 3)
         rr = res[_CAND_ROWS]  # (2, 4, 2)
         rs = np.minimum((rr * (1.0 / self._sigma_px)) ** 2, cfg.residual_cap).sum(-1)
         rs = np.where(rs == rs, rs, 2 * cfg.residual_cap)  # NaN: a pair not triangulated
-        pred = f.x[_GROUP_PARTS]  # (2, 2, 3)
-        var = f.pxx[_GROUP_PARTS] + cfg.sigma_tracked**2  # (2, 2)
-        d2 = ((pts - pred[:, None]) ** 2).sum(-1) / var[:, None]  # (2, 4, 2)
-        alive = f.alive[_GROUP_PARTS][:, None]  # (2, 1, 2)
-        cont = np.where(alive & (d2 == d2), np.minimum(d2, cfg.continuity_cap), 0.0).sum(-1)
         plaus = self.body.cost_groups(head, X)
         self._plaus = plaus
-        # prior: a view whose 2D tracker had no trouble with the group lately is less likely
-        # to be the one that swapped it
-        calm = np.minimum(self._calm, cfg.calm_frames) * (cfg.calm_penalty / cfg.calm_frames)
-        prior = np.stack([np.zeros(2), calm[:, 0], calm[:, 1], calm.sum(axis=1)], axis=1)
-        return rs + cont + plaus + prior, rs, cont, plaus
+        return rs + plaus, rs, plaus
 
-    def _check(self, X, res, head, checkable) -> list[tuple[int, bool]]:
-        """Per group: the labelling to adopt now (index into CANDIDATES) and whether it is
-        a relabelling by the second recovery system (the 3D tracks must then follow)."""
+    def _check(self, X, res, head, checkable, dt) -> tuple[list[int], list[bool]]:
+        """Per group: the labelling to adopt now (index into CANDIDATES, 0 = keep) and
+        whether the given labels are in doubt (another hypothesis is ahead)."""
         cfg = self.config
-        score, rs, _, plaus = self.scores(X, res, head)
-        # Sequential evidence (CUSUM) for each alternative: one frame with an overwhelming
-        # advantage, or a steady advantage over a few frames, adopts it.
-        acc = np.maximum(0.0, self._evidence + (score[:, :1] - score) - cfg.evidence_drift)
-        acc[:, 0] = 0.0
-        acc[~checkable] = 0.0
-        self._evidence = acc
-        best = acc.argmax(axis=1)
-        out = [(0, False), (0, False)]
+        emission = self.scores(X, res, head)[0]
+        # prior cost of a view's 2D tracker exchanging the group's labels this frame
+        calm = np.minimum(self._calm, cfg.calm_frames) * (1.0 / cfg.calm_frames)
+        switch = np.where(self._fresh, cfg.fresh_switch_cost,
+                          cfg.switch_cost + (cfg.calm_switch_cost - cfg.switch_cost) * calm)
+        cost = self.labels.step(X[_CAND_ROWS], emission, switch, checkable, dt)
+        choices, held = [0, 0], [False, False]
         for gi in (0, 1):
             if not checkable[gi]:
-                self._persist[gi] = [0, 0]
                 continue
-            if acc[gi, best[gi]] > cfg.swap_evidence:
-                acc[gi] = 0.0
-                self._persist[gi] = [0, 0]
-                out[gi] = (int(best[gi]), False)
-                continue
-            # Second system: the current labelling is implausible, another one plausible, for
-            # persist_frames frames in a row. The 3D tracks are assumed to have followed the
-            # wrong labels, so continuity has no say: exchanging the labels in both views
-            # keeps the same points and is preferred; swapping one view (other points) needs
-            # residuals at least as good as the current pairs'.
-            if plaus[gi, 0] <= cfg.implausible:
-                self._persist[gi] = [0, 0]
-                continue
-            rr = res[_CAND_ROWS[gi]]  # (4, 2)
-            good = (rr <= self._max_res).all(axis=1) & (plaus[gi] < cfg.plausible)
-            good[1:3] &= rs[gi, 1:3] <= rs[gi, 0] + 1.0
-            good[0] = False
-            if not good.any():
-                self._persist[gi] = [0, 0]
-                continue
-            alt = 3 if good[3] else int(1 + np.argmin(plaus[gi, 1:3] + rs[gi, 1:3]
-                                                      + np.where(good[1:3], 0.0, np.inf)))
-            prev, count = self._persist[gi]
-            count = count + 1 if prev == alt else 1
-            if count >= cfg.persist_frames:
-                self._persist[gi] = [0, 0]
-                acc[gi] = 0.0
-                out[gi] = (alt, True)
+            best = int(np.argmin(cost[gi]))
+            if best != 0 and cost[gi, 0] - cost[gi, best] > cfg.adopt_margin:
+                choices[gi] = best
+                self.labels.adopt(gi, best)
             else:
-                self._persist[gi] = [alt, count]
-        return out
+                held[gi] = cost[gi, 0] - cost[gi, best] > cfg.doubt_margin
+        return choices, held
 
     def _single_view(self, single, va, vb, cl, cr, anchor) -> np.ndarray:
         """For parts usable in one view: the point on that view's ray nearest ``anchor``.
@@ -419,3 +401,134 @@ class StereoSolver:
             dirs[take] = d[take]
             best_d[take] = dist[take]
         return out, dirs
+
+
+# XOR table of the candidate labellings (bit 0: left view swapped, bit 1: right view): going
+# from hypothesis i to j exchanges the labels in the views of bits i ^ j.
+_XOR = np.arange(4)[:, None] ^ np.arange(4)[None, :]
+_FLIP_L = (_XOR & 1).astype(np.float64)
+_FLIP_R = (_XOR >> 1).astype(np.float64)
+_MIRROR = np.array([3, 2, 1, 0])  # the same points with the two names exchanged
+
+
+class LabelHypotheses:
+    """The four labellings of the hands and of the feet, followed over time (section 3).
+
+    Per group (hands, feet) and hypothesis h (``CANDIDATES``: the given labels, swapped in
+    the left view, in the right view, in both), relative to the labels the solver currently
+    uses: a cumulative cost and a 3D track of the group's two parts (constant-velocity
+    Kalman filter). Each checked frame is one Viterbi step::
+
+        cost[h] = min over h' of (cost[h'] + switch(h' -> h) + jump(h' -> h)) + emission[h]
+
+    where ``switch`` is the prior cost of a 2D tracker exchanging the labels in the views
+    that differ (cheap right after a merge or an occlusion in that view, dear in a calm
+    view), ``jump`` the squared distance of hypothesis h's points to hypothesis h''s track
+    prediction (a 3D track does not jump: a one-view swap shows as a jump and residuals that
+    grow), and ``emission`` the residual and implausibility terms of ``StereoSolver.scores``.
+    Each hypothesis keeps the track of its best predecessor, so the continuity of a wrong
+    labelling is never borrowed from the right one (or the reverse): the labels the solver
+    followed do not bias the check. Costs are kept relative to the best hypothesis.
+    When the solver adopts hypothesis k, the hypotheses are renamed (h -> h ^ k).
+    """
+
+    def __init__(self, config: StereoConfig, filter_config: FilterConfig):
+        self.config = config
+        self._q2 = filter_config.accel_sigma**2
+        self._q2_planted = config.planted_accel**2
+        self._r2 = config.motion_sigma**2
+        self._v0 = filter_config.init_speed_sigma**2
+        self.planted_z = 0.07  # m: a foot centre lower than this is planted (set_height)
+        self.reset()
+
+    def reset(self) -> None:
+        self.cost = np.zeros((2, 4))
+        self.x = np.zeros((2, 4, 2, 3))
+        self.v = np.zeros((2, 4, 2, 3))
+        self.p = np.zeros((3, 2, 4, 2))  # pxx, pxv, pvv per group, hypothesis and part
+        self.alive = np.zeros(2, dtype=bool)
+        self.age = np.zeros(2)  # s since the group's last check
+
+    def step(self, pts: np.ndarray, emission: np.ndarray, switch: np.ndarray,
+             live: np.ndarray, dt: float) -> np.ndarray:
+        """One frame: ``pts`` (2, 4, 2, 3) each hypothesis' points, ``emission`` (2, 4),
+        ``switch`` (2 groups, 2 views) the cost of a label exchange per view, ``live``
+        (2,) the groups checked this frame. Returns the costs (2, 4).
+
+        A slow foot on the floor is planted (the stance foot of a step): its track expects
+        little acceleration (``planted_accel``), so a walk's stance foot pins the feet's
+        labels through a merge far better than a constant-velocity guess."""
+        cfg = self.config
+        self.age += dt
+        self.alive &= self.age <= cfg.hypothesis_gap
+        if not live.any():
+            return self.cost
+        T = switch[:, 0, None, None] * _FLIP_L + switch[:, 1, None, None] * _FLIP_R
+        a = self.age[:, None, None]  # (2, 1, 1)
+        v = self.v
+        planted = (self.x[:, :, :, 2] < self.planted_z) & \
+            (v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] < cfg.planted_speed**2)
+        q2 = np.where(planted, self._q2_planted, self._q2)
+        q2[0] = self._q2  # hands are never planted
+        pxx, pxv, pvv = self.p  # (2, 4, 2) each
+        var = pxx + (2 * a) * pxv + a * a * pvv + q2 * a**4 / 4  # predicted
+        pxv_p = pxv + a * pvv + q2 * a**3 / 2
+        pvv_p = pvv + q2 * a * a
+        pred = self.x + self.v * a[..., None]
+        d = pts[:, None] - pred[:, :, None]  # (2, h', h, 2, 3)
+        d2 = (d * d).sum(-1) / (var + self._r2)[:, :, None]
+        jump = np.minimum(d2, cfg.motion_cap).sum(-1)  # (2, h', h)
+        total = self.cost[:, :, None] + T + jump
+        prev = total.argmin(axis=1)  # (2, h): each hypothesis' best predecessor
+        cost = np.take_along_axis(total, prev[:, None], 1)[:, 0] + emission
+        # each hypothesis' track: its predecessor's prediction updated with its points
+        g = np.arange(2)[:, None]
+        vp, cp, wp = var[g, prev], pxv_p[g, prev], pvv_p[g, prev]  # (2, 4, 2)
+        kx = vp / (vp + self._r2)
+        kv = cp / (vp + self._r2)
+        y = pts - pred[g, prev]
+        x = pred[g, prev] + kx[..., None] * y
+        v = self.v[g, prev] + kv[..., None] * y
+        new = np.stack([(1 - kx) * vp, (1 - kx) * cp, wp - kv * cp])
+        # hypotheses h and h ^ 3 pair the same points with their names exchanged: they
+        # share one track (the better one's, mirrored), so that continuity favours
+        # neither on frames where the labels stay put; only a label exchange (a jump
+        # under one naming and none under the other) and the layout tell them apart
+        src = np.where(cost <= cost[:, _MIRROR], np.arange(4), _MIRROR)  # (2, 4)
+        flip = (src != np.arange(4))[..., None, None]
+        x = np.where(flip, x[g, src][:, :, ::-1], x)
+        v = np.where(flip, v[g, src][:, :, ::-1], v)
+        new = np.where(flip[None, ..., 0], new[:, g, src][..., ::-1], new)
+        # a group checked for the first time (or after a long gap) starts from the given
+        # labels' prior: switching views costs as usual, no track to jump from
+        fresh = live & ~self.alive
+        if fresh.any():
+            f = fresh[:, None]
+            cost = np.where(f, T[:, 0] + emission, cost)
+            x = np.where(f[..., None, None], pts, x)
+            v = np.where(f[..., None, None], 0.0, v)
+            init = np.array([self._r2, 0.0, self._v0])[:, None, None, None]
+            new = np.where(f[None, ..., None], init, new)
+        m = live[:, None]
+        cost = np.where(m, cost, self.cost)
+        cost -= cost.min(axis=1, keepdims=True)
+        self.cost = cost
+        self.x = np.where(m[..., None, None], x, self.x)
+        self.v = np.where(m[..., None, None], v, self.v)
+        self.p = np.where(m[None, ..., None], new, self.p)
+        self.age = np.where(live, 0.0, self.age)
+        self.alive |= live
+        return cost
+
+    def adopt(self, group: int, k: int) -> None:
+        """The solver now uses hypothesis k's labels: rename h -> h ^ k."""
+        idx = _XOR[k]
+        self.cost[group] = self.cost[group, idx]
+        self.x[group] = self.x[group, idx]
+        self.v[group] = self.v[group, idx]
+        self.p[:, group] = self.p[:, group, idx]
+
+    def track(self, group: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Hypothesis 0's track of the group: positions (2, 3), velocities (2, 3) and
+        (pxx, pxv, pvv) (3, 2)."""
+        return self.x[group, 0].copy(), self.v[group, 0].copy(), self.p[:, group, 0].copy()
