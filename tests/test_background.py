@@ -86,6 +86,34 @@ def test_normalised_chroma_catches_a_dark_object_on_the_dark_region(model):
     assert (both & (mask == 0)).sum() <= 3
 
 
+def jpeg(img: np.ndarray, quality: int) -> np.ndarray:
+    """Through OpenCV's JPEG codec (4:2:0 chroma, as MJPG webcams)."""
+    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, quality])
+    assert ok
+    return cv2.imdecode(buf, cv2.IMREAD_COLOR)
+
+
+@pytest.mark.parametrize("quality", [95, 75])
+def test_jpeg_chroma_smear_and_specks_are_not_foreground(quality):
+    # Learned and tested on JPEG frames: a saturated blue object smears its chroma into the
+    # background around it (a halo the plain eq. (2) test takes for foreground); the smear
+    # test and the hysteresis drop it and keep the objects.
+    model = BackgroundModel.learn([jpeg(noisy(scene(), i), quality) for i in range(8)])
+    img = noisy(scene(), 50)
+    truth = np.zeros((H, W), np.uint8)
+    for m, colour in ((img, (200, 60, 30)), (truth, 1)):
+        cv2.ellipse(m, (80, 50), (14, 22), 0, 0, 360, colour, -1)
+    for m, colour in ((img, (0, 200, 0)), (truth, 1)):
+        cv2.circle(m, (30, 30), 5, colour, -1)
+    img = jpeg(img, quality)
+    obj = truth > 0
+    plain = model.foreground(img, ForegroundConfig(smear_radius=0, strong_factor=0))
+    assert (plain & obj).sum() == obj.sum() and (plain & ~obj).sum() > 150  # the halo
+    fg = model.foreground(img)
+    assert (fg & obj).sum() >= 0.98 * obj.sum()
+    assert (fg & ~obj).sum() <= 25  # a rim where the codec blurred the border
+
+
 def test_thresholds_follow_the_spread_and_stay_adjustable(model):
     th = model.thresholds()
     # theta = max(min, sigmas * max(sY, 4 sU, 4 sV)); U and V limits are theta / 4.

@@ -5,11 +5,13 @@ checked against the real face, hand, shoe, shirt and pants pixels; its colour se
 the performers that learning must refuse.
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from golem_addon.errors import LearningError
-from golem_addon.studio import DEFAULT_COLOURS, LABELS, StudioConfig, render_take
+from golem_addon.studio import DEFAULT_COLOURS, LABELS, StudioConfig, render_take, write_take
 from golem_addon.tracking.background import BackgroundModel, to_yuv
 from golem_addon.tracking.colour import (
     CLASS_CODE,
@@ -21,6 +23,7 @@ from golem_addon.tracking.colour import (
     PerformerModel,
     learn_performer,
 )
+from golem_addon.tracking.sources import open_stereo
 
 SMALL = dict(size=(320, 240), background_frames=6, reference_frames=6, transition_frames=4)
 
@@ -28,6 +31,15 @@ SMALL = dict(size=(320, 240), background_frames=6, reference_frames=6, transitio
 @pytest.fixture(scope="module")
 def take():
     return render_take("hands_cross", 2.0, StudioConfig(**SMALL))
+
+
+def as_mjpg(take, folder):
+    """The take written by the studio as MJPG videos and read back (``open_stereo``)."""
+    paths = write_take(take, folder, codec="mjpg")
+    with open_stereo(paths["left"], paths["right"]) as src:
+        pairs = list(src)
+    return dataclasses.replace(take, left=np.stack([p.left for p in pairs]),
+                               right=np.stack([p.right for p in pairs]))
 
 
 @pytest.fixture(scope="module")
@@ -68,6 +80,34 @@ def test_classes_accept_their_parts_and_reject_the_others(take, models):
     assert m[1] < skin.threshold  # eq. (3) alone would take it...
     assert mc[1] > skin.chroma_threshold  # ... the normalised metric does not
     assert skin.accepts(np.array([shaded])).all() and not skin.accepts(np.array([other])).any()
+
+
+def test_learns_from_mjpg_video_at_320x240(take, tmp_path):
+    # At 320x240 a hand is ~25 px and a shoe ~20: JPEG's chroma blocks smear them with the
+    # sleeves, pants and floor, and fill the gap between the feet. Learning still finds the
+    # five parts and separable classes; the classes are wider, so looser floors (the shoe
+    # class also takes the smeared hems of the pants).
+    mj = as_mjpg(take, tmp_path)
+    b0, b1 = take.ranges["background"]
+    r0, r1 = take.ranges["reference"]
+    frame = take.ranges["motion"][0] + 20
+    groups = {SKIN: ["head", "l_hand", "r_hand"], SHOES: ["l_foot", "r_foot"],
+              PANTS: ["l_thigh", "r_thigh", "l_shank", "r_shank"]}
+    purity = {SKIN: 0.85, SHOES: 0.5, PANTS: 0.7}
+    for side, frames in ((0, mj.left), (1, mj.right)):
+        bg = BackgroundModel.learn(frames[b0:b1], side=("left", "right")[side])
+        perf = learn_performer(frames[r0:r1], bg)
+        ref = perf.reference
+        assert np.nanmax(np.abs(ref.centroids - take.truth.centroid[r0, side])) < 1.5
+        ratio = np.abs(np.log(ref.areas / take.truth.visible[r0, side]))
+        assert (ratio[:3] < 0.5).all() and (ratio[3:] < 0.8).all()
+        lab = take.labels[side, frame]
+        codes = perf.classify(to_yuv(frames[frame]))
+        for code, names in groups.items():
+            mine = np.isin(lab, [LABELS.index(n) for n in names])
+            assert (codes[mine] == code).mean() > 0.75, (side, CLASS_NAMES[code - 1])
+            # What a class takes on the body is mostly its parts'.
+            assert mine[(codes == code) & (lab > 0)].mean() > purity[code]
 
 
 def test_lookup_table_matches_the_exact_test(take, models):
@@ -128,13 +168,16 @@ def test_refuses_an_empty_view(take, models):
         learn_performer(take.left[:4], bg)
 
 
+@pytest.mark.parametrize("codec", ["lossless", "mjpg"])
 @pytest.mark.parametrize("part, colour, message", [
     ("shirt", DEFAULT_COLOURS["skin"], "skin-coloured clothing: the shirt"),
     ("pants", DEFAULT_COLOURS["skin"], "skin-coloured clothing: the pants"),
     ("shoes", DEFAULT_COLOURS["pants"], "the shoes are the colour of the pants"),
 ])
-def test_refuses_clashing_colours(part, colour, message):
+def test_refuses_clashing_colours(part, colour, message, codec, tmp_path):
     take = render_take("hands_cross", 0.2, StudioConfig(**SMALL, colours={part: colour}))
+    if codec == "mjpg":  # the classes widen with the codec's smear: still refused
+        take = as_mjpg(take, tmp_path)
     b0, b1 = take.ranges["background"]
     r0, r1 = take.ranges["reference"]
     bg = BackgroundModel.learn(take.right[b0:b1], side="right")

@@ -4,18 +4,21 @@ Accuracy floors here are looser than the benchmark's targets (``bench/bench_trac
 carries those) and are measured with ``golem_addon.tracking.score2d`` (definitions there).
 """
 
+import dataclasses
+
 import cv2
 import numpy as np
 import pytest
 
 from golem_addon.errors import LearningError, SourceError
-from golem_addon.studio import StudioConfig, render_take
+from golem_addon.studio import StudioConfig, render_take, write_take
 from golem_addon.tracking import score2d
 from golem_addon.tracking.background import BackgroundModel
 from golem_addon.tracking.colour import SKIN, learn_performer
 from golem_addon.tracking.contour import hot_spots
 from golem_addon.tracking.overlay import draw_overlay, figure4
 from golem_addon.tracking.segment import SegmentConfig, auto_step
+from golem_addon.tracking.sources import open_stereo
 from golem_addon.tracking.tracker2d import Tracker2D, TrackerConfig
 from golem_addon.tracking.types import N_PARTS, PartState, ViewObservation
 
@@ -53,6 +56,21 @@ def walk():
     return render_take("mocap_07_01", 2.5, StudioConfig(**VGA))
 
 
+def as_mjpg(take, folder):
+    """The take written by the studio as MJPG videos and read back as the tracker reads
+    webcam videos (``open_stereo``)."""
+    paths = write_take(take, folder, codec="mjpg")
+    with open_stereo(paths["left"], paths["right"]) as src:
+        pairs = list(src)
+    return dataclasses.replace(take, left=np.stack([p.left for p in pairs]),
+                               right=np.stack([p.right for p in pairs]))
+
+
+@pytest.fixture(scope="module")
+def cross_mjpg(cross, tmp_path_factory):
+    return as_mjpg(cross, tmp_path_factory.mktemp("cross_mjpg"))
+
+
 @pytest.fixture(scope="module")
 def cross_scores(cross):
     return [run_and_score(cross, side) for side in (0, 1)]
@@ -67,6 +85,20 @@ def test_hands_crossing_centroids_labels_and_recovery(cross_scores):
     assert scored >= 2 and rec == scored  # the hands cross and come out right
     assert s.coverage.min() > 0.97
     assert s.fraction_max < 0.05  # most pixels are never read
+
+
+def test_learns_and_tracks_on_mjpg_video(cross, cross_mjpg):
+    # Lossy: JPEG's chroma, coded at half resolution in quantised blocks, smears the
+    # colours' edges; the background, the performer and the tracking all read these frames.
+    err = np.abs(cross_mjpg.left.astype(np.int16) - cross.left).mean()
+    assert len(cross_mjpg.left) == len(cross.left) and err > 1.0
+    s = score2d.summarise([run_and_score(cross_mjpg, side)[1] for side in (0, 1)])
+    assert s.clear > 400
+    assert s.median_error < 1.0 and s.p90_error < 1.5  # lossless: < 1.0 and < 2.0
+    assert s.label_rate > 0.97
+    rec, scored, _ = s.events["hand-hand"]
+    assert scored >= 2 and rec == scored
+    assert s.coverage.min() > 0.97 and s.fraction_max < 0.05
 
 
 def test_hand_in_front_of_the_face(face):
