@@ -84,6 +84,7 @@ class StereoConfig:
     # negative log-likelihood).
     motion_cap: float = 25.0  # cap of one part's squared jump from its hypothesis track
     motion_sigma: float = 0.02  # m, std of a triangulated part about its track's prediction
+    hypothesis_accel: float = 8.0  # m/s^2, acceleration noise of a hypothesis' track
     planted_margin: float = 0.03  # m above its standing height a foot counts as planted
     planted_accel: float = 1.0  # m/s^2, acceleration noise of a foot on the floor ...
     planted_speed: float = 0.4  # m/s ... moving slower than this (a stance foot)
@@ -434,7 +435,7 @@ class LabelHypotheses:
 
     def __init__(self, config: StereoConfig, filter_config: FilterConfig):
         self.config = config
-        self._q2 = filter_config.accel_sigma**2
+        self._q2 = config.hypothesis_accel**2
         self._q2_planted = config.planted_accel**2
         self._r2 = config.motion_sigma**2
         self._v0 = filter_config.init_speed_sigma**2
