@@ -22,6 +22,14 @@ the transition and motion frames against the studio's exact truth, with the defi
 * **coverage**: the fraction of in-view frames in which a part has a position (not LOST),
   worst part; **read**: median fraction of the image's pixels read per frame (paper fig. 5).
 
+**MJPG tables.** Real webcams deliver MJPG, and ``golem track`` reads MJPG videos (FFV1
+decodes too slowly for 100 pairs/s). Each take is also written by the studio's MJPG writer
+(``studio.take.write_video(..., codec="mjpg")``, OpenCV's MJPG at quality 95: 4:2:0 chroma
+in quantised blocks, ~2.5 grey levels of mean error) and decoded back by OpenCV; learning
+(background and performer) and tracking then read only the decoded frames, and are scored
+against the same exact truth. A take whose learning fails is listed with the message and
+not scored.
+
 Timing: per-frame seconds of ``Tracker2D.track`` and of its stages on one core
 (``cv2.setNumThreads(1)``), at 640x480 and at 160x120 (the paper's resolution). Each frame
 is tracked in three passes over the take (tracker reset between passes) and its time is the
@@ -179,12 +187,15 @@ def accuracy_tables(quick: bool) -> list[Table]:
                            "targets", all_j)]
 
 
-def time_take(take, passes: int = 3) -> tuple[np.ndarray, dict[str, np.ndarray], float]:
-    """Per-frame best-of-``passes`` seconds (total and per stage), left view."""
+def time_take(take, passes: int = 3) -> tuple[np.ndarray, dict[str, np.ndarray], float,
+                                               np.ndarray]:
+    """Per-frame best-of-``passes`` seconds (total and per stage), left view; the median
+    single-pass time; per-frame best-of-``passes`` seconds with ``debug=True``."""
     tracker, frames = trackers_for(take, 0)
     r0 = take.ranges["reference"][0]
     idx = list(range(r0, len(frames)))
     best = np.full(len(idx), np.inf)
+    best_debug = np.full(len(idx), np.inf)
     stages = {k: np.zeros(len(idx)) for k in STAGES}
     wall = []
     for _ in range(passes):
@@ -199,8 +210,14 @@ def time_take(take, passes: int = 3) -> tuple[np.ndarray, dict[str, np.ndarray],
                 best[k] = dt
                 for st in STAGES:
                     stages[st][k] = tracker.times.get(st, 0.0)
+        tracker.times = None
+        tracker.reset()
+        for k, i in enumerate(idx):
+            t0 = time.perf_counter()
+            obs = tracker.track(frames[i], i, debug=True)
+            best_debug[k] = min(best_debug[k], time.perf_counter() - t0)
     del obs
-    return best, stages, float(np.median(wall))
+    return best, stages, float(np.median(wall)), best_debug
 
 
 def timing_table(quick: bool) -> Table:
@@ -208,18 +225,21 @@ def timing_table(quick: bool) -> Table:
     t = Table("2D tracker time per frame and view, one core (median over frames of the "
               "best of 3 passes)",
               ["size", "frames", "total ms", "p90 ms", "single-pass median ms",
-               *[f"{s} ms" for s in STAGES], "target ms"])
+               *[f"{s} ms" for s in STAGES], "debug=True ms", "target ms"])
     seconds = 3.0 if quick else 6.0
     for size, target in (((640, 480), 2.0), ((160, 120), 0.3)):
         take = render_take("mocap_143_33", seconds, StudioConfig(size=size))
-        best, stages, wall = time_take(take)
+        best, stages, wall, debug = time_take(take)
         t.add(f"{size[0]}x{size[1]}", len(best), 1e3 * np.median(best),
               1e3 * np.percentile(best, 90), 1e3 * wall,
-              *[1e3 * float(np.median(stages[s])) for s in STAGES], target)
+              *[1e3 * float(np.median(stages[s])) for s in STAGES],
+              1e3 * float(np.median(debug)), target)
         del take
     t.notes.append("take: mocap_143_33 (peek-a-boo), tracked from the reference frames. "
                    "Stage medians do not add up to the total median (different frames). "
-                   "Measured on a machine shared with other jobs: re-measure on an idle one.")
+                   "debug=True: the same with the overlay's layers kept (the add-on's "
+                   "preview). Measured on a machine shared with other jobs: re-measure on an "
+                   "idle one.")
     return t
 
 

@@ -29,11 +29,13 @@ levels, enough for ``4|dU|`` to pass theta (a JPEG background's learned chroma s
 about 0: its noise is quantised away). The full-frame test (``foreground``, used by the
 learning) removes it with two rules:
 
-* the **smear test** (``ForegroundConfig.smear_radius``, ``smear_sources``, ``smear_kept``): a pixel whose Y
-  matches the background's is smear when its chroma lies on the way from its background's
-  chroma to that of the most different pixel within the radius (its source), nearer the
-  background. An object's own pixels are as far from their background as their source,
-  or of another colour altogether (not on that way), and stay.
+* the **smear test** (``ForegroundConfig.smear_radius``; ``smear_sources``, ``smear_kept``):
+  a pixel whose Y matches the background's is smear when its chroma lies on the way from
+  its background's chroma to that of the most different pixel within the radius (its
+  source), nearer the background. An object's own pixels are as far from their background
+  as their source, or of another colour altogether (not on that way), and stay. (It also
+  drops a weak chroma-only foreground near a strong source, e.g. a face in front of a
+  poster of nearly its colour: the learning classifies parts on the plain test.)
 * **hysteresis** (``strong_factor``, ``speck_area``): a small blob (a codec block or two)
   must hold a pixel beyond ``strong_factor`` times its threshold; the specks JPEG leaves
   away from the body never reach 3 theta, the body's pieces (a hand cut off at a wrist whose

@@ -20,14 +20,17 @@ plausible areas) takes a fast path. Lost parts (no usable history) are recovered
 unexplained regions with the paper's cues: heuristics about relative positions (the head is
 the top skin region, the performer's left hand and foot are on its left, i.e. on the
 image's right while the performer faces the cameras), areas, and the contour's hot spots
-(large clusters of remaining pixels near a hot spot are preferred).
+(large clusters of remaining pixels near a hot spot are preferred); two feet recovered at
+once (no track says which is which) take the regions in their facing order.
 
 **Merges and occlusions (section 3.1).** When parts share a region (hand over face, hands
 together) both are kept, marked with one ``merged`` group id and state PREDICTED, and
 followed inside the merged region by a size-aware hard EM (each part a blob of its own
 typical size, started from its prediction). A part whose lobe is resolved (apart from the
 others, and the region large enough to show it) is corrected towards it; a hidden one keeps
-moving as predicted (hands crossing keep their velocity), kept inside the region. Same-size
+moving as predicted (hands crossing keep their velocity), kept inside the region (a hidden
+foot within its own half-size of it: it overlaps the one in front, and is not dragged along
+by it). Same-size
 twins (the hands, the feet) take the lobes in the order closest to their predictions. When
 the region splits again, parts are matched to the new regions by the same cost: position
 (current and predicted), velocity (through the prediction) and area statistics.
