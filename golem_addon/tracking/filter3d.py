@@ -180,6 +180,7 @@ _ROW_GROUP = np.array([0, 0, 1, 1, 0, 0, 1, 1])
 _ROW_FOOT = _ROW_GROUP.astype(np.float64)
 _CAND_ROWS_8 = np.array([[[1, 2], [5, 6], [6, 5], [2, 1]],
                          [[3, 4], [7, 8], [8, 7], [4, 3]]]) - 1
+_CAND_L, _CAND_R = _CAND_ROWS_8[..., 0], _CAND_ROWS_8[..., 1]
 
 
 @dataclass(frozen=True)
@@ -281,6 +282,12 @@ class BodyModel:
         self._side_margin = np.array([[c.hands_side_margin], [c.feet_side_margin]])
         self._floor_z = d.foot_z - c.floor_margin
 
+    @staticmethod
+    def _anchor_dz(sh_z: float, hip_z: float, head_z: float) -> np.ndarray:
+        """Per row of ``cost_groups``: head height minus its anchor's (shoulders for the
+        hands, hips for the feet)."""
+        return np.where(_ROW_GROUP == 0, head_z - sh_z, head_z - hip_z)
+
     def anchors(self, head: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Estimated shoulder centre and hip centre (3,) from the head position."""
         d = self.dims
@@ -297,24 +304,26 @@ class BodyModel:
         if not (head[0] == head[0] and head[2] == head[2]):  # NaN head: nothing to judge
             return np.zeros((2, 4))
         d = self.dims
-        sh_z = head[2] - d.head_to_shoulders
-        hip_z = d.hip_z * max(0.3, head[2] / d.head_z)
-        anchors = np.array([[head[0], head[1], sh_z], [head[0], head[1], hip_z]])
+        hz = float(head[2])
+        sh_z = hz - d.head_to_shoulders
+        hip_z = d.hip_z * max(0.3, hz / d.head_z)
         P = X[1:9]
-        diff = P - anchors[_ROW_GROUP]
+        diff = P - head
+        diff[:, 2] += self._anchor_dz(sh_z, hip_z, hz)
         excess = np.maximum(np.sqrt((diff * diff).sum(-1)) - self._row_reach, 0.0)
-        above = np.maximum(P[:, 2] - (hip_z + c.foot_above_hip * d.height), 0.0) * _ROW_FOOT
-        below = np.maximum(self._floor_z - P[:, 2], 0.0) * (c.scale / c.floor_scale)
+        z = P[:, 2]
+        above = np.maximum(z - (hip_z + c.foot_above_hip * d.height), 0.0) * _ROW_FOOT
+        below = np.maximum(self._floor_z - z, 0.0) * (c.scale / c.floor_scale)
         row = excess * excess + above * above + below * below  # (8,)
-        out = row[_CAND_ROWS_8].sum(-1)  # (2, 4)
-        lat = P @ self.lateral  # (8,) along the performer's left
-        fwd = P @ np.array([-self.lateral[1], self.lateral[0], 0.0])  # (8,) fore-aft
-        fore_aft = np.abs(fwd[_CAND_ROWS_8[:, :, 1]] - fwd[_CAND_ROWS_8[:, :, 0]])
+        lx, ly = float(self.lateral[0]), float(self.lateral[1])
+        lat = P[:, 0] * lx + P[:, 1] * ly  # (8,) along the performer's left
+        fwd = P[:, 1] * lx - P[:, 0] * ly  # (8,) fore-aft
+        fore_aft = np.abs(fwd[_CAND_R] - fwd[_CAND_L])
         # left part on the right, beyond the margin; a stride (fore-aft span) widens the
         # margin in proportion, so a heading error cannot turn a stride into a crossing
-        crossed = np.maximum(lat[_CAND_ROWS_8[:, :, 1]] - lat[_CAND_ROWS_8[:, :, 0]]
-                             - self._side_margin - c.side_stride_slack * fore_aft, 0.0)
-        out += crossed * crossed
+        crossed = np.maximum(lat[_CAND_R] - lat[_CAND_L] - self._side_margin
+                             - c.side_stride_slack * fore_aft, 0.0)
+        out = row[_CAND_L] + row[_CAND_R] + crossed * crossed
         out *= 1.0 / c.scale**2
         return np.where(out == out, out, 0.0)
 

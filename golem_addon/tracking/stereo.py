@@ -410,6 +410,8 @@ _XOR = np.arange(4)[:, None] ^ np.arange(4)[None, :]
 _FLIP_L = (_XOR & 1).astype(np.float64)
 _FLIP_R = (_XOR >> 1).astype(np.float64)
 _MIRROR = np.array([3, 2, 1, 0])  # the same points with the two names exchanged
+_G, _H = np.arange(2)[:, None], np.arange(4)[None, :]
+_FEET_ROWS = np.array([False, True])[:, None, None]  # hands are never planted
 
 
 class LabelHypotheses:
@@ -466,58 +468,68 @@ class LabelHypotheses:
             return self.cost
         T = switch[:, 0, None, None] * _FLIP_L + switch[:, 1, None, None] * _FLIP_R
         a = self.age[:, None, None]  # (2, 1, 1)
-        v = self.v
-        planted = (self.x[:, :, :, 2] < self.planted_z) & \
-            (v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] < cfg.planted_speed**2)
+        x, v = self.x, self.v
+        vxy = v[..., :2]
+        planted = (x[..., 2] < self.planted_z) & \
+            ((vxy * vxy).sum(-1) < cfg.planted_speed**2) & _FEET_ROWS
         q2 = np.where(planted, self._q2_planted, self._q2)
-        q2[0] = self._q2  # hands are never planted
         pxx, pxv, pvv = self.p  # (2, 4, 2) each
-        var = pxx + (2 * a) * pxv + a * a * pvv + q2 * a**4 / 4  # predicted
-        pxv_p = pxv + a * pvv + q2 * a**3 / 2
-        pvv_p = pvv + q2 * a * a
-        pred = self.x + self.v * a[..., None]
+        a2 = a * a
+        qa2 = q2 * a2
+        var = pxx + (2 * a) * pxv + a2 * pvv + qa2 * a2 * 0.25  # predicted
+        pred = x + v * a[..., None]
         d = pts[:, None] - pred[:, :, None]  # (2, h', h, 2, 3)
         d2 = (d * d).sum(-1) / (var + self._r2)[:, :, None]
-        jump = np.minimum(d2, cfg.motion_cap).sum(-1)  # (2, h', h)
-        total = self.cost[:, :, None] + T + jump
+        total = np.minimum(d2, cfg.motion_cap).sum(-1)  # (2, h', h): the jumps
+        total += T
+        total += self.cost[:, :, None]
         prev = total.argmin(axis=1)  # (2, h): each hypothesis' best predecessor
-        cost = np.take_along_axis(total, prev[:, None], 1)[:, 0] + emission
-        # each hypothesis' track: its predecessor's prediction updated with its points
-        g = np.arange(2)[:, None]
-        vp, cp, wp = var[g, prev], pxv_p[g, prev], pvv_p[g, prev]  # (2, 4, 2)
-        kx = vp / (vp + self._r2)
-        kv = cp / (vp + self._r2)
-        y = pts - pred[g, prev]
-        x = pred[g, prev] + kx[..., None] * y
-        v = self.v[g, prev] + kv[..., None] * y
-        new = np.stack([(1 - kx) * vp, (1 - kx) * cp, wp - kv * cp])
+        cost = total[_G, prev, _H] + emission
         # hypotheses h and h ^ 3 pair the same points with their names exchanged: they
         # share one track (the better one's, mirrored), so that continuity favours
         # neither on frames where the labels stay put; only a label exchange (a jump
         # under one naming and none under the other) and the layout tell them apart
-        src = np.where(cost <= cost[:, _MIRROR], np.arange(4), _MIRROR)  # (2, 4)
-        flip = (src != np.arange(4))[..., None, None]
-        x = np.where(flip, x[g, src][:, :, ::-1], x)
-        v = np.where(flip, v[g, src][:, :, ::-1], v)
-        new = np.where(flip[None, ..., 0], new[:, g, src][..., ::-1], new)
+        src = np.where(cost <= cost[:, _MIRROR], _H, _MIRROR)  # (2, 4)
+        flip = src != _H
+        # each hypothesis' track: its predecessor's prediction updated with its points
+        # (for a mirrored one: its mirror's, parts exchanged)
+        ps = prev[_G, src]
+        vp = var[_G, ps]
+        cp = (pxv + a * pvv + qa2 * a * 0.5)[_G, ps]
+        wp = (pvv + qa2)[_G, ps]
+        kx = vp / (vp + self._r2)
+        kv = cp / (vp + self._r2)
+        pp = pred[_G, ps]
+        y = pts[_G, src] - pp
+        nx = pp + kx[..., None] * y
+        nv = v[_G, ps] + kv[..., None] * y
+        new = np.stack([(1 - kx) * vp, (1 - kx) * cp, wp - kv * cp])
+        if flip.any():
+            f = flip[..., None, None]
+            nx = np.where(f, nx[:, :, ::-1], nx)
+            nv = np.where(f, nv[:, :, ::-1], nv)
+            new = np.where(f[None, ..., 0], new[..., ::-1], new)
         # a group checked for the first time (or after a long gap) starts from the given
         # labels' prior: switching views costs as usual, no track to jump from
         fresh = live & ~self.alive
         if fresh.any():
             f = fresh[:, None]
             cost = np.where(f, T[:, 0] + emission, cost)
-            x = np.where(f[..., None, None], pts, x)
-            v = np.where(f[..., None, None], 0.0, v)
+            nx = np.where(f[..., None, None], pts, nx)
+            nv = np.where(f[..., None, None], 0.0, nv)
             init = np.array([self._r2, 0.0, self._v0])[:, None, None, None]
             new = np.where(f[None, ..., None], init, new)
-        m = live[:, None]
-        cost = np.where(m, cost, self.cost)
+        if not live.all():
+            m = live[:, None]
+            cost = np.where(m, cost, self.cost)
+            nx = np.where(m[..., None, None], nx, x)
+            nv = np.where(m[..., None, None], nv, v)
+            new = np.where(m[None, ..., None], new, self.p)
+            self.age = np.where(live, 0.0, self.age)
+        else:
+            self.age = np.zeros(2)
         cost -= cost.min(axis=1, keepdims=True)
-        self.cost = cost
-        self.x = np.where(m[..., None, None], x, self.x)
-        self.v = np.where(m[..., None, None], v, self.v)
-        self.p = np.where(m[None, ..., None], new, self.p)
-        self.age = np.where(live, 0.0, self.age)
+        self.cost, self.x, self.v, self.p = cost, nx, nv, new
         self.alive |= live
         return cost
 
