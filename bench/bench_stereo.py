@@ -86,10 +86,15 @@ def _calibrations(config: StudioConfig, cams, local_box=None) -> dict:
     return out
 
 
-def _local_affine(cams, box):
-    """The affine model calibrated from the markers of a 3x3x3 grid over ``box`` (lo, hi)
-    that both cameras see (a marker outside an image could not be measured)."""
+def _local_affine(cams, box, min_extent: float = 1.0):
+    """The affine model calibrated from the markers of a 3x3x3 grid over ``box`` (lo, hi),
+    widened to at least ``min_extent`` m along each axis, that both cameras see (a marker
+    outside an image could not be measured). Without the widening a take at constant depth
+    gets a grid a few cm deep: the fit then barely sees depth and triangulates it badly
+    (side_steps: 35 cm instead of 32, wave 7.3 cm instead of 4.2)."""
     lo, hi = box
+    mid, half = 0.5 * (lo + hi), np.maximum(0.5 * (hi - lo), 0.5 * min_extent)
+    lo, hi = mid - half, mid + half
     g = np.stack(np.meshgrid(*[np.linspace(lo[k], hi[k], 3) for k in range(3)],
                              indexing="ij"), -1).reshape(-1, 3)
     uv = [c.project(g) for c in cams]
@@ -214,8 +219,9 @@ def run(quick: bool = False) -> list:
     acc.notes += ["paper Table 2 (affine): 3.3-3.6 cm at constant depth, 10.3-11.0 cm at "
                   "varying depth", "targets: projective <= 2 cm constant / <= 3 cm varying "
                   "depth; affine <= 3.5 cm constant depth",
-                  "affine (local): markers on a 3x3x3 grid over the take's working volume "
-                  "(those both cameras see)",
+                  "affine (local): markers on a 3x3x3 grid over the take's working volume, at "
+                  "least 1 m along each axis (those both cameras see); the affine camera's "
+                  "error grows with the volume's width: side_steps crosses 3 m",
                   "each take starts with the studio's 1 s reference pose and transition; "
                   "errors over the motion frames",
                   "truth-derived: exact part centres projected, 0.5 px noise, overlapping "
