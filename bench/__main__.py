@@ -4,10 +4,16 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 import time
 from pathlib import Path
+
+# One BLAS thread, set before numpy loads: the per-frame work is tiny arrays, for which
+# OpenBLAS's threads only spin (they doubled the stereo stage's CPU time, all threads
+# counted), and the targets are per core. Blender's own numpy is used the same way.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 def available() -> list[str]:
