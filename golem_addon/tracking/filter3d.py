@@ -43,6 +43,12 @@ class PartFilter:
     measurement noise are isotropic, so the three axes of a part share one 2x2 covariance:
     ``pxx``, ``pxv``, ``pvv`` are (5,). ``gap`` is the time since the last measurement of
     each part, s; ``alive`` marks the parts with a track.
+
+    Storage: ``x`` and ``v`` are views of one (2, 5, 3) array and ``pxx``, ``pxv``, ``pvv``
+    of one (3, 5) array (``gap`` and ``coast`` of one (2, 5) array), so that a frame's
+    prediction and update are a handful of whole-array operations (the arrays are tiny: the
+    cost is the number of numpy calls, not the arithmetic). Write into them in place
+    (``f.x[i] = ...``); assigning an attribute copies into the storage.
     """
 
     def __init__(self, config: FilterConfig | None = None):
@@ -50,15 +56,26 @@ class PartFilter:
         q = np.full(N_PARTS, self.config.accel_sigma)
         q[HEAD] = self.config.accel_sigma_head
         self._q2 = q**2
+        self._dt_cache: tuple[float, np.ndarray, np.ndarray] | None = None
         self.reset()
 
     def reset(self) -> None:
-        self.x, self.v = np.full((N_PARTS, 3), np.nan), np.zeros((N_PARTS, 3))
-        self.pxx, self.pxv, self.pvv = np.zeros(N_PARTS), np.zeros(N_PARTS), np.zeros(N_PARTS)
+        self._xv = np.zeros((2, N_PARTS, 3))  # x, v
+        self._xv[0] = np.nan
+        self._p = np.zeros((3, N_PARTS))  # pxx, pxv, pvv
+        self._gc = np.zeros((2, N_PARTS))  # gap, coast
         self.alive = np.zeros(N_PARTS, dtype=bool)
-        self.gap = np.zeros(N_PARTS)
-        self.coast = np.zeros(N_PARTS)  # s since the last full (stereo) measurement
         self.t: float | None = None
+
+    # views of the storage (see the class doc)
+    x = property(lambda self: self._xv[0], lambda self, a: self._xv.__setitem__(0, a))
+    v = property(lambda self: self._xv[1], lambda self, a: self._xv.__setitem__(1, a))
+    pxx = property(lambda self: self._p[0], lambda self, a: self._p.__setitem__(0, a))
+    pxv = property(lambda self: self._p[1], lambda self, a: self._p.__setitem__(1, a))
+    pvv = property(lambda self: self._p[2], lambda self, a: self._p.__setitem__(2, a))
+    gap = property(lambda self: self._gc[0], lambda self, a: self._gc.__setitem__(0, a))
+    # s since the last full (stereo) measurement
+    coast = property(lambda self: self._gc[1], lambda self, a: self._gc.__setitem__(1, a))
 
     def step_dt(self, t: float) -> float:
         """Seconds since the last frame (``dt_default`` when time does not advance)."""
@@ -68,21 +85,29 @@ class PartFilter:
         self.t = t
         return dt
 
+    def _transition(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """The covariance prediction ``P' = F @ P + Q`` for a step of dt (P = pxx, pxv, pvv
+        rows): F (3, 3) and Q (3, 5), kept for the next frame (dt rarely changes)."""
+        c = self._dt_cache
+        if c is not None and c[0] == dt:
+            return c[1], c[2]
+        dt2 = dt * dt
+        F = np.array([[1.0, 2 * dt, dt2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+        Q = np.multiply.outer(np.array([dt2 * dt2 / 4, dt2 * dt / 2, dt2]), self._q2)
+        self._dt_cache = (dt, F, Q)
+        return F, Q
+
     def predict(self, dt: float) -> None:
         """Advance the state by dt seconds (in place)."""
-        coast = self.coast > self.config.decay_after  # no stereo fix lately: damp the velocity
-        if coast.any():
-            self.v = np.where(coast[:, None], self.v * np.exp(-self.config.velocity_decay * dt),
-                              self.v)
-        self.x = self.x + self.v * dt
-        q2 = self._q2
-        dt2 = dt * dt
-        pvv = self.pvv
-        self.pxx = self.pxx + (2 * dt) * self.pxv + dt2 * pvv + q2 * (dt2 * dt2 / 4)
-        self.pxv = self.pxv + dt * pvv + q2 * (dt2 * dt / 2)
-        self.pvv = pvv + q2 * dt2
-        self.gap = self.gap + dt
-        self.coast = self.coast + dt
+        xv, gc = self._xv, self._gc
+        if gc[1].max() > self.config.decay_after:  # no stereo fix lately: damp the velocity
+            coast = gc[1] > self.config.decay_after
+            xv[1] = np.where(coast[:, None], xv[1] * np.exp(-self.config.velocity_decay * dt),
+                             xv[1])
+        xv[0] += xv[1] * dt
+        F, Q = self._transition(dt)
+        self._p = F @ self._p + Q
+        gc += dt
 
     def update(self, z: np.ndarray, sigma: np.ndarray, mask: np.ndarray,
                full: np.ndarray | None = None) -> None:
@@ -91,6 +116,14 @@ class PartFilter:
         ``full`` marks the measurements that fix all three coordinates (a stereo pair);
         after ``decay_after`` seconds of only the others (one view's ray) the velocity is
         damped as in a gap."""
+        if mask.all() and self.alive.all():  # the common case: every track measured
+            self._fuse(z, sigma * sigma, None)
+            if full is None or full.all():
+                self._gc[:] = 0.0
+            else:
+                self._gc[0] = 0.0
+                self._gc[1] = np.where(full, 0.0, self._gc[1])
+            return
         if not mask.any():
             return
         r2 = sigma * sigma
@@ -106,17 +139,30 @@ class PartFilter:
             old = mask & ~new
         else:
             old = mask
-        s = self.pxx + r2
-        kx = np.where(old, self.pxx / s, 0.0)
-        kv = np.where(old, self.pxv / s, 0.0)
-        y = np.where(old[:, None], z - self.x, 0.0)
-        self.x = self.x + kx[:, None] * y
-        self.v = self.v + kv[:, None] * y
-        self.pvv = self.pvv - kv * self.pxv
-        self.pxv = (1 - kx) * self.pxv
-        self.pxx = (1 - kx) * self.pxx
-        self.gap = np.where(mask, 0.0, self.gap)
-        self.coast = np.where(mask if full is None else full, 0.0, self.coast)
+        self._fuse(z, r2, old)
+        gc = self._gc
+        gc[0] = np.where(mask, 0.0, gc[0])
+        gc[1] = np.where(mask if full is None else full, 0.0, gc[1])
+
+    def update_all(self, z: np.ndarray, r2: np.ndarray, y: np.ndarray) -> None:
+        """``update`` of every track (all alive) by a stereo pair: z (5, 3) with variance
+        r2 (5,), ``y = z - x`` already computed (the solver's gate needs it too)."""
+        self._fuse(z, r2, None, y)
+        self._gc[:] = 0.0
+
+    def _fuse(self, z: np.ndarray, r2: np.ndarray, old: np.ndarray | None,
+              y: np.ndarray | None = None) -> None:
+        """The Kalman update of the tracks ``old`` (None: all) with z (5, 3), variance r2."""
+        p, xv = self._p, self._xv
+        k = p[:2] / (p[0] + r2)  # (2, 5): position and velocity gains
+        if y is None:
+            y = z - xv[0]
+        if old is not None:
+            k = np.where(old, k, 0.0)
+            y = np.where(old[:, None], y, 0.0)
+        xv += k[:, :, None] * y
+        p[2] -= k[1] * p[1]
+        p[:2] *= 1 - k[0]
 
     def unobserved(self, dirs: np.ndarray, dt: float) -> None:
         """Damp the velocity component along unit directions ``dirs`` (5, 3) (zero rows
@@ -128,6 +174,8 @@ class PartFilter:
 
     def expire(self) -> np.ndarray:
         """Drop the tracks unmeasured for longer than ``max_gap``; returns the lost mask."""
+        if self.alive.all() and self._gc[0].max() <= self.config.max_gap:
+            return np.zeros(N_PARTS, dtype=bool)  # the common case: every track fresh
         lost = ~self.alive | (self.gap > self.config.max_gap)
         if lost.any():
             drop = lost & self.alive
@@ -139,8 +187,8 @@ class PartFilter:
 
     def swap(self, i: int, j: int) -> None:
         """Exchange the tracks of parts i and j (a 3D relabelling)."""
-        for name in ("x", "v", "pxx", "pxv", "pvv", "alive", "gap", "coast"):
-            a = getattr(self, name)
+        for a in (self._xv[0], self._xv[1], self._p[0], self._p[1], self._p[2], self.alive,
+                  self._gc[0], self._gc[1]):
             a[[i, j]] = a[[j, i]]
 
 
@@ -176,11 +224,9 @@ class BodyDims:
 # The 8 triangulated rows 1-8 of ``stereo`` (own pairs of l_hand, r_hand, l_foot, r_foot,
 # then the cross pairs of the hands and of the feet): their group (0 hands, 1 feet), and per
 # group and candidate labelling the rows (minus 1) measuring its (left, right) parts.
-_ROW_GROUP = np.array([0, 0, 1, 1, 0, 0, 1, 1])
-_ROW_FOOT = _ROW_GROUP.astype(np.float64)
-_CAND_ROWS_8 = np.array([[[1, 2], [5, 6], [6, 5], [2, 1]],
-                         [[3, 4], [7, 8], [8, 7], [4, 3]]]) - 1
-_CAND_L, _CAND_R = _CAND_ROWS_8[..., 0], _CAND_ROWS_8[..., 1]
+_ROW_GROUP = (0, 0, 1, 1, 0, 0, 1, 1)
+_CAND_ROWS_8 = ((((1, 2), (5, 6), (6, 5), (2, 1)), ((3, 4), (7, 8), (8, 7), (4, 3))))
+_CAND_LR = tuple(tuple((a - 1, b - 1) for a, b in g) for g in _CAND_ROWS_8)
 
 
 @dataclass(frozen=True)
@@ -227,7 +273,8 @@ class BodyModel:
 
     def reset(self) -> None:
         self.lateral = np.array([1.0, 0.0, 0.0])
-        self._span = self.lateral * (2 * self.dims.hip_half)
+        w = 2 * self.dims.hip_half
+        self._span = (1.0 * w, 0.0 * w)  # the running mean of the votes (x, y), m
 
     def observe(self, l_foot: np.ndarray, r_foot: np.ndarray, dt: float) -> None:
         """Follow the heading from a trusted frame's feet (see ``observe_body``)."""
@@ -249,13 +296,13 @@ class BodyModel:
         for pair, w in ((feet, 1.0), (hands, c.hands_weight)):
             if pair is None:
                 continue
-            dx, dy = float(pair[0][0] - pair[1][0]), float(pair[0][1] - pair[1][1])
+            dx, dy = (np.subtract(pair[0][:2], pair[1][:2])).tolist()
             if dx == dx and dy == dy:
                 tx += w * dx
                 ty += w * dy
                 n += 1
         if velocity is not None:
-            vx, vy = float(velocity[0]), float(velocity[1])
+            vx, vy = np.asarray(velocity, dtype=np.float64)[:2].tolist()
             speed = math.hypot(vx, vy)
             if speed > c.walk_speed:
                 lx, ly = -vy / speed, vx / speed
@@ -266,9 +313,9 @@ class BodyModel:
         if n == 0:
             return
         a = 1.0 - math.exp(-dt / c.heading_tau)
-        sx = (1.0 - a) * float(self._span[0]) + a * tx
-        sy = (1.0 - a) * float(self._span[1]) + a * ty
-        self._span = np.array([sx, sy, 0.0])
+        sx = (1.0 - a) * self._span[0] + a * tx
+        sy = (1.0 - a) * self._span[1] + a * ty
+        self._span = (sx, sy)
         norm = math.hypot(sx, sy)
         if norm > c.heading_min_span:
             self.lateral = np.array([sx / norm, sy / norm, 0.0])
@@ -278,15 +325,9 @@ class BodyModel:
         d, c = self.dims, self.config
         self._hand_reach = (d.arm_reach + d.shoulder_half) * (1 + c.reach_margin)
         self._foot_reach = (d.leg_reach + d.hip_half) * (1 + c.reach_margin)
-        self._row_reach = np.where(_ROW_GROUP == 0, self._hand_reach, self._foot_reach)
-        self._side_margin = np.array([[c.hands_side_margin], [c.feet_side_margin]])
+        self._reach = (self._hand_reach, self._foot_reach)
+        self._side_margin = (c.hands_side_margin, c.feet_side_margin)
         self._floor_z = d.foot_z - c.floor_margin
-
-    @staticmethod
-    def _anchor_dz(sh_z: float, hip_z: float, head_z: float) -> np.ndarray:
-        """Per row of ``cost_groups``: head height minus its anchor's (shoulders for the
-        hands, hips for the feet)."""
-        return np.where(_ROW_GROUP == 0, head_z - sh_z, head_z - hip_z)
 
     def anchors(self, head: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Estimated shoulder centre and hip centre (3,) from the head position."""
@@ -299,31 +340,52 @@ class BodyModel:
         """Implausibility (2, 4) of the candidate labellings of the hands (row 0) and the
         feet (row 1), from the triangulated points ``X`` (9, 3) of ``stereo``'s pair rows
         (rows 1-4 the five parts' own pairs, 5-8 the cross pairs); ``stereo._CAND_ROWS``
-        gives each candidate's (left, right) rows. One vectorised pass over the 8 rows."""
-        c = self.config
-        if not (head[0] == head[0] and head[2] == head[2]):  # NaN head: nothing to judge
-            return np.zeros((2, 4))
-        d = self.dims
-        hz = float(head[2])
+        gives each candidate's (left, right) rows."""
+        hx, hy, hz = np.asarray(head, dtype=np.float64).tolist()
+        return np.array(self.cost_lists(hx, hy, hz, np.asarray(X)[1:9].tolist()))
+
+    def cost_lists(self, hx: float, hy: float, hz: float, P: list) -> list[list[float]]:
+        """``cost_groups`` on plain floats: the head (hx, hy, hz) and the 8 rows ``P`` (rows
+        1-8 of ``X`` as lists). Eight points are far too few for numpy: per-call overhead
+        would dominate; plain float arithmetic in the same order gives the same numbers.
+        A row with a NaN (a pair not triangulated) makes its candidates cost 0."""
+        if not (hx == hx and hz == hz):  # NaN head: nothing to judge
+            return [[0.0] * 4, [0.0] * 4]
+        c, d = self.config, self.dims
         sh_z = hz - d.head_to_shoulders
         hip_z = d.hip_z * max(0.3, hz / d.head_z)
-        P = X[1:9]
-        diff = P - head
-        diff[:, 2] += self._anchor_dz(sh_z, hip_z, hz)
-        excess = np.maximum(np.sqrt((diff * diff).sum(-1)) - self._row_reach, 0.0)
-        z = P[:, 2]
-        above = np.maximum(z - (hip_z + c.foot_above_hip * d.height), 0.0) * _ROW_FOOT
-        below = np.maximum(self._floor_z - z, 0.0) * (c.scale / c.floor_scale)
-        row = excess * excess + above * above + below * below  # (8,)
-        lx, ly = float(self.lateral[0]), float(self.lateral[1])
-        lat = P[:, 0] * lx + P[:, 1] * ly  # (8,) along the performer's left
-        fwd = P[:, 1] * lx - P[:, 0] * ly  # (8,) fore-aft
-        fore_aft = np.abs(fwd[_CAND_R] - fwd[_CAND_L])
-        # left part on the right, beyond the margin; a stride (fore-aft span) widens the
-        # margin in proportion, so a heading error cannot turn a stride into a crossing
-        crossed = np.maximum(lat[_CAND_R] - lat[_CAND_L] - self._side_margin
-                             - c.side_stride_slack * fore_aft, 0.0)
-        out = row[_CAND_L] + row[_CAND_R] + crossed * crossed
-        out *= 1.0 / c.scale**2
-        return np.where(out == out, out, 0.0)
-
+        # per group: head height minus its anchor's (shoulders for the hands, hips for the
+        # feet), and the reach from the anchor's centre
+        dzs = (hz - sh_z, hz - hip_z)
+        reach = self._reach
+        top = hip_z + c.foot_above_hip * d.height  # a foot above this is above the hips
+        floor = self._floor_z
+        below_w = c.scale / c.floor_scale
+        lx, ly = self.lateral.tolist()[:2]
+        row, lat, fwd = [], [], []
+        for (x, y, z), g in zip(P, _ROW_GROUP, strict=True):
+            ex, ey, ez = x - hx, y - hy, z - hz + dzs[g]
+            e = max(math.sqrt(ex * ex + ey * ey + ez * ez) - reach[g], 0.0)  # NaN stays
+            b = max(floor - z, 0.0) * below_w  # below the floor
+            if g:  # a foot above the hips
+                a = max(z - top, 0.0)
+                row.append(e * e + a * a + b * b)
+            else:
+                row.append(e * e + b * b)
+            lat.append(x * lx + y * ly)  # along the performer's left
+            fwd.append(y * lx - x * ly)  # fore-aft
+        inv = 1.0 / c.scale**2
+        slack = c.side_stride_slack
+        out = []
+        for g in (0, 1):
+            margin = self._side_margin[g]
+            og = []
+            for li, ri in _CAND_LR[g]:
+                # left part on the right, beyond the margin; a stride (fore-aft span) widens
+                # the margin in proportion, so a heading error cannot turn a stride into a
+                # crossing
+                cr = max(lat[ri] - lat[li] - margin - slack * abs(fwd[ri] - fwd[li]), 0.0)
+                o = (row[li] + row[ri] + cr * cr) * inv
+                og.append(o if o == o else 0.0)
+            out.append(og)
+        return out

@@ -59,6 +59,8 @@ _PAIR_ROWS = np.stack([_LI, _RI + N_PARTS], axis=1)  # into concatenate((left, r
 _CAND_ROWS = np.array([[[1, 2], [5, 6], [6, 5], [2, 1]],
                        [[3, 4], [7, 8], [8, 7], [4, 3]]])
 _GROUP_PARTS = np.array([HANDS, FEET])  # (2, 2)
+# the same per group and candidate, as the rows 1-8 (minus 1) of (left part, right part)
+_CAND_LR = tuple(tuple((i - 1, j - 1) for i, j in g) for g in _CAND_ROWS.tolist())
 
 TRACKED, PREDICTED, LOST = (int(PartState.TRACKED), int(PartState.PREDICTED),
                             int(PartState.LOST))
@@ -116,11 +118,20 @@ class StereoResult:
 _QUALITY = np.array([1.0, 0.25, 0.0, 0.5, 0.25, 0.0])
 
 
+_ONES = np.ones(N_PARTS)  # the quality of a clean view (never written to)
+_ONES.flags.writeable = False
+
+
 def _quality(obs: ViewObservation) -> np.ndarray:
     """Per part: 1 clean measurement, 0.5 merged region, 0.25 2D prediction, 0 nothing."""
     q = _QUALITY[obs.states + 3 * (obs.merged >= 0)]
     c = obs.centroids[:, 0]
     return np.where(c == c, q, 0.0)
+
+
+def _all_tracked(obs: ViewObservation) -> bool:
+    """Every part tracked on its own region (quality 1, if its centroid is a number)."""
+    return not obs.states.any() and obs.merged.max() < 0
 
 
 class StereoSolver:
@@ -142,6 +153,7 @@ class StereoSolver:
         self._max_res = cfg.max_residual_px + 3.0 * rms
         self._merged_res = cfg.merged_residual_px + 3.0 * rms
         self._sigma_clean = np.full(N_PARTS, cfg.sigma_tracked)
+        self._r2_clean = self._sigma_clean * self._sigma_clean
         self.labels = LabelHypotheses(cfg, self.filter.config)
         self.labels.planted_z = self.body.dims.foot_z + cfg.planted_margin
         self.reset()
@@ -152,10 +164,12 @@ class StereoSolver:
         self.labels.reset()
         self.perm = [np.arange(N_PARTS), np.arange(N_PARTS)]
         self._doubt = [0, 0]  # per group: consecutive frames held in doubt
-        self._calm = np.zeros((2, 2))  # per group and view: frames since it was not clean
-        self._fresh = np.zeros((2, 2), dtype=bool)  # per group and view: labels not proven
+        # per group and view (lists: 2 x 2 numbers are cheaper as floats than as arrays):
+        self._calm = [[0.0, 0.0], [0.0, 0.0]]  # frames since the group was not clean
+        self._fresh = [[False, False], [False, False]]  # labels not proven
         self._outliers = np.zeros(N_PARTS, dtype=np.int64)  # consecutive gated frames
-        self._plaus = np.zeros((2, 4))
+        self._any_outliers = False  # _outliers.any()
+        self._plaus = [[0.0] * 4, [0.0] * 4]  # the last implausibilities (2 x 4)
         self.body.reset()
 
     def set_height(self, height: float) -> None:
@@ -164,37 +178,68 @@ class StereoSolver:
 
     # --- the frame -------------------------------------------------------------------
     def solve(self, left: ViewObservation, right: ViewObservation) -> StereoResult:
+        """One frame pair (see the module doc).
+
+        The arrays are tiny (5 parts, 9 pairs), so the cost is the number of numpy calls:
+        the common frame (every part tracked on its own region in both views, no label
+        change, every pair within its residual limit) takes a short path through the same
+        arithmetic; anything else (merges, 2D predictions, one-view parts, doubt, label
+        changes, gating, lost tracks) takes the general one. Both give the same numbers."""
         cfg = self.config
         f = self.filter
-        ql, qr = _quality(left), _quality(right)
         if self.own_labels:
             pl, pr = self.perm
-            cl, cr, ql, qr = left.centroids[pl], right.centroids[pr], ql[pl], qr[pr]
+            cl, cr = left.centroids[pl], right.centroids[pr]
         else:
             cl, cr = left.centroids, right.centroids
-        X, res = self.calibration.triangulate_pairs(np.concatenate((cl, cr))[_PAIR_ROWS])
+        cc = np.concatenate((cl, cr))
+        total = cc.sum()
+        # every part clean in both views (and no NaN centroid): all qualities are 1
+        all_clean = total == total and _all_tracked(left) and _all_tracked(right)
+        if all_clean:
+            ql = qr = _ONES
+        else:
+            ql, qr = _quality(left), _quality(right)
+            if self.own_labels:
+                ql, qr = ql[pl], qr[pr]
+        X, res = self.calibration.triangulate_pairs(cc[_PAIR_ROWS])
         t = 0.5 * (left.timestamp + right.timestamp)
         dt = f.step_dt(t)
         f.predict(dt)
 
-        qq = ql * qr  # 1: clean in both views
-        clean = qq == 1
-        checkable = clean[_GROUP_PARTS].all(axis=1)  # (2,)
-        # A 2D tracker mislabels right after a merge or an occlusion of the group in its view:
-        # count, per group and view, the frames since that last happened.
-        qg = np.stack([ql[_GROUP_PARTS], qr[_GROUP_PARTS]], axis=1).min(axis=-1)  # (2, 2)
-        self._calm = np.where(qg == 1, self._calm + 1, 0.0)
-        # a view that lost a part of the group starts its labels afresh: nothing is known
-        # of them until the group is checked against the other view
-        self._fresh |= qg == 0
+        calm, fresh = self._calm, self._fresh
+        if all_clean:
+            clean = None  # all
+            checkable = (True, True)
+            for row in calm:
+                row[0] += 1.0
+                row[1] += 1.0
+            head = X[HEAD]
+        else:
+            qq = ql * qr  # 1: clean in both views
+            clean = qq == 1
+            checkable = tuple(clean[_GROUP_PARTS].all(axis=1).tolist())  # per group
+            # A 2D tracker mislabels right after a merge or an occlusion of the group in
+            # its view: count, per group and view, the frames since that last happened.
+            qg = np.stack([ql[_GROUP_PARTS], qr[_GROUP_PARTS]], axis=1).min(axis=-1).tolist()
+            for gi in (0, 1):
+                for side in (0, 1):
+                    q = qg[gi][side]
+                    calm[gi][side] = calm[gi][side] + 1.0 if q == 1 else 0.0
+                    # a view that lost a part of the group starts its labels afresh:
+                    # nothing is known of them until the group is checked against the
+                    # other view
+                    fresh[gi][side] = fresh[gi][side] or q == 0
+            head = X[HEAD] if qq[HEAD] > 0 else f.x[HEAD]
+        choices, held = self._check(X, res, head, checkable, dt)
+        for gi in (0, 1):
+            if checkable[gi]:
+                fresh[gi] = [False, False]
         swaps: list[tuple[int, int, int]] = []
         relabelled: list[str] = []
         events: list[str] = []
         doubt = None
         rows = use_l = use_r = None
-        head = X[HEAD] if qq[HEAD] > 0 else f.x[HEAD]
-        choices, held = self._check(X, res, head, checkable, dt)
-        self._fresh &= ~checkable[:, None]
         for gi in (0, 1):
             g, a, b = GROUPS[gi]
             choice = choices[gi]
@@ -236,14 +281,20 @@ class StereoSolver:
             z, r, qa, qb = X[:N_PARTS], res[:N_PARTS], ql, qr
         else:
             z, r, qa, qb = X[rows], res[rows], ql[use_l], qr[use_r]
-            clean = (qa * qb) == 1
-        if doubt is None and clean.all():  # the common case: five clean pairs
+            clean = None if all_clean else (qa * qb) == 1
+        if doubt is None and clean is None:  # five clean pairs
             paired = r <= self._max_res
+            if paired.all() and f.alive.all():
+                # the common frame: every track measured by its pair
+                return self._solve_clean(left.index, t, dt, z, r, swaps, relabelled, events)
+            clean = _ALL
             sigma = self._sigma_clean
             single = None
             if not paired.all():
                 single = ~paired & f.alive
         else:
+            if clean is None:
+                clean = _ALL
             paired, sigma, single = self._classify(qa, qb, r, clean, doubt)
         mask = paired
         if single is not None and single.any():
@@ -282,22 +333,95 @@ class StereoSolver:
             pos[lost] = np.nan
             conf[lost] = 0.0
         # follow the heading from the parts tracked cleanly whose labels are trusted
-        trusted = checkable & (self._plaus[:, 0] < cfg.plausible) & \
-            (self.labels.cost[:, 0] == 0.0)
+        cost0 = self.labels.cost[:, 0].tolist()
+        trusted = [checkable[gi] and self._plaus[gi][0] < cfg.plausible and cost0[gi] == 0.0
+                   for gi in (0, 1)]
         for sw in swaps:
             trusted[0 if sw[1] in HANDS else 1] = False
+        st = states.tolist()
         hands = feet = vel = None
-        if trusted[0] and states[1] == TRACKED and states[2] == TRACKED:
+        if trusted[0] and st[1] == TRACKED and st[2] == TRACKED:
             hands = (pos[1], pos[2])
-        if trusted[1] and states[3] == TRACKED and states[4] == TRACKED:
+        if trusted[1] and st[3] == TRACKED and st[4] == TRACKED:
             feet = (pos[3], pos[4])
-        if states[HEAD] == TRACKED:
+        if st[HEAD] == TRACKED:
             vel = f.v[HEAD]
         if hands is not None or feet is not None or vel is not None:
             self.body.observe_body(dt, hands=hands, feet=feet, velocity=vel)
         body = BodyPoints(index=left.index, timestamp=t, positions=pos, states=states,
                           residuals=np.where(paired, r, np.nan))
         raw = np.where(mask[:, None], z, np.nan)
+        return StereoResult(body=body, raw=raw, confidence=conf, swaps=tuple(swaps),
+                            relabelled=tuple(relabelled), events=events)
+
+    def _solve_clean(self, index, t, dt, z, r, swaps, relabelled, events) -> StereoResult:
+        """The rest of ``solve`` for the common frame: five clean pairs within the residual
+        limit, every track alive, no part in doubt. The general path's arithmetic with its
+        masks all true: gate, fuse with ``sigma_tracked``, nothing lost, all tracked."""
+        cfg = self.config
+        f = self.filter
+        # innovation gating (``_gate``)
+        y = z - f.x
+        d2 = (y * y).sum(axis=1)
+        out = d2 > np.maximum(cfg.gate_sigmas**2 * (f.pxx + self._r2_clean),
+                              cfg.gate_min**2)
+        if out.any():
+            self._outliers = np.where(out, self._outliers + 1, 0)
+            restart = out & (self._outliers >= cfg.gate_frames)
+            if restart.any():
+                f.alive[restart] = False  # update() starts these tracks at the measurement
+                self._outliers[restart] = 0
+            self._any_outliers = bool(self._outliers.any())
+            mask = ~(out & ~restart)  # the rejected ones are not fused
+            f.update(z, self._sigma_clean, mask, mask)
+            return self._finish_clean(index, t, dt, z, r, mask, f.expire(), swaps,
+                                      relabelled, events)
+        if self._any_outliers:
+            self._outliers[:] = 0
+            self._any_outliers = False
+        f.update_all(z, self._r2_clean, y)
+        return self._finish_clean(index, t, dt, z, r, None, None, swaps, relabelled, events)
+
+    def _finish_clean(self, index, t, dt, z, r, mask, lost, swaps, relabelled, events
+                      ) -> StereoResult:
+        """Outputs of a frame with five clean pairs; ``mask`` the fused ones (None: all),
+        ``lost`` the lost tracks (None: none)."""
+        cfg = self.config
+        f = self.filter
+        conf = np.minimum(np.maximum(1.2 - r / self._max_res, 0.0), 1.0)
+        if mask is None:
+            states = np.zeros(N_PARTS, dtype=np.int8)  # all TRACKED
+            pos = f.x.copy() if cfg.smooth else z.copy()
+            residuals = r.copy()
+            raw = z.copy()
+        else:
+            states = np.where(mask, TRACKED, PREDICTED).astype(np.int8)
+            pos = f.x.copy() if cfg.smooth else np.where(mask[:, None], z, f.x)
+            conf = np.where(mask, conf, 0.1)
+            residuals = np.where(mask, r, np.nan)
+            raw = np.where(mask[:, None], z, np.nan)
+            if lost.any():
+                states[lost] = LOST
+                pos[lost] = np.nan
+                conf[lost] = 0.0
+        # follow the heading from the parts tracked cleanly whose labels are trusted
+        # (both groups were checked: every part is clean)
+        st = states.tolist()
+        cost0 = self.labels.cost[:, 0].tolist()
+        trusted = [self._plaus[gi][0] < cfg.plausible and cost0[gi] == 0.0 for gi in (0, 1)]
+        for sw in swaps:
+            trusted[0 if sw[1] in HANDS else 1] = False
+        hands = feet = vel = None
+        if trusted[0] and st[1] == TRACKED and st[2] == TRACKED:
+            hands = (pos[1], pos[2])
+        if trusted[1] and st[3] == TRACKED and st[4] == TRACKED:
+            feet = (pos[3], pos[4])
+        if st[HEAD] == TRACKED:
+            vel = f.v[HEAD]
+        if hands is not None or feet is not None or vel is not None:
+            self.body.observe_body(dt, hands=hands, feet=feet, velocity=vel)
+        body = BodyPoints(index=index, timestamp=t, positions=pos, states=states,
+                          residuals=residuals)
         return StereoResult(body=body, raw=raw, confidence=conf, swaps=tuple(swaps),
                             relabelled=tuple(relabelled), events=events)
 
@@ -311,13 +435,16 @@ class StereoSolver:
         limit = np.maximum(cfg.gate_sigmas**2 * (f.pxx + sigma * sigma), cfg.gate_min**2)
         out = mask & f.alive & (d2 > limit)
         if not out.any():
-            self._outliers[:] = 0
+            if self._any_outliers:
+                self._outliers[:] = 0
+                self._any_outliers = False
             return mask, paired
         self._outliers = np.where(out, self._outliers + 1, 0)
         restart = out & (self._outliers >= cfg.gate_frames)
         if restart.any():
             f.alive[restart] = False  # update() starts these tracks at the measurement
             self._outliers[restart] = 0
+        self._any_outliers = bool(self._outliers.any())
         reject = out & ~restart
         return mask & ~reject, paired & ~reject
 
@@ -349,34 +476,57 @@ class StereoSolver:
         """Per-frame costs (2 groups, 4 candidates) of the labellings of the hands and the
         feet: (total, residual term, implausibility); the pair residuals of each candidate
         are ``res[_CAND_ROWS]``. Continuity is judged by ``LabelHypotheses``."""
+        total, rs, plaus = self._scores(X, res, head)
+        return np.array(total), np.array(rs), np.array(plaus)
+
+    def _scores(self, X, res, head) -> tuple[list, list, list]:
+        """``scores`` as nested lists of floats (2 x 4): eight pairs are far too few for
+        numpy calls to pay; the float arithmetic is the same."""
         cfg = self.config
-        rr = res[_CAND_ROWS]  # (2, 4, 2)
-        rs = np.minimum((rr * (1.0 / self._sigma_px)) ** 2, cfg.residual_cap).sum(-1)
-        rs = np.where(rs == rs, rs, 2 * cfg.residual_cap)  # NaN: a pair not triangulated
-        plaus = self.body.cost_groups(head, X)
+        inv = 1.0 / self._sigma_px
+        cap = cfg.residual_cap
+        rr = []
+        for v in res[1:9].tolist():  # rows 1-8: the pairs of the candidates
+            v *= inv
+            rr.append(min(v * v, cap))  # NaN stays NaN
+        rs = []
+        for cand in _CAND_LR:
+            row = []
+            for i, j in cand:
+                v = rr[i] + rr[j]
+                row.append(v if v == v else 2 * cap)  # NaN: a pair not triangulated
+            rs.append(row)
+        hx, hy, hz = head.tolist()
+        plaus = self.body.cost_lists(hx, hy, hz, X[1:9].tolist())
         self._plaus = plaus
-        return rs + plaus, rs, plaus
+        total = [[a + b for a, b in zip(ra, pa, strict=True)]
+                 for ra, pa in zip(rs, plaus, strict=True)]
+        return total, rs, plaus
 
     def _check(self, X, res, head, checkable, dt) -> tuple[list[int], list[bool]]:
         """Per group: the labelling to adopt now (index into CANDIDATES, 0 = keep) and
         whether the given labels are in doubt (another hypothesis is ahead)."""
         cfg = self.config
-        emission = self.scores(X, res, head)[0]
+        emission = self._scores(X, res, head)[0]
         # prior cost of a view's 2D tracker exchanging the group's labels this frame
-        calm = np.minimum(self._calm, cfg.calm_frames) * (1.0 / cfg.calm_frames)
-        switch = np.where(self._fresh, cfg.fresh_switch_cost,
-                          cfg.switch_cost + (cfg.calm_switch_cost - cfg.switch_cost) * calm)
-        cost = self.labels.step(X[_CAND_ROWS], emission, switch, checkable, dt)
+        k = 1.0 / cfg.calm_frames
+        sc, dc = cfg.switch_cost, cfg.calm_switch_cost - cfg.switch_cost
+        switch = tuple(cfg.fresh_switch_cost if fr else sc + dc * (min(c, cfg.calm_frames) * k)
+                       for cg, fg in zip(self._calm, self._fresh, strict=True)
+                       for c, fr in zip(cg, fg, strict=True))
+        cost = self.labels.step(X[_CAND_ROWS], emission, switch, checkable, dt).tolist()
         choices, held = [0, 0], [False, False]
         for gi in (0, 1):
             if not checkable[gi]:
                 continue
-            best = int(np.argmin(cost[gi]))
-            if best != 0 and cost[gi, 0] - cost[gi, best] > cfg.adopt_margin:
+            c = cost[gi]
+            n = c[0] + c[1] + c[2] + c[3]  # NaN if one is: then numpy's argmin rule
+            best = c.index(min(c)) if n == n else int(np.argmin(c))
+            if best != 0 and c[0] - c[best] > cfg.adopt_margin:
                 choices[gi] = best
                 self.labels.adopt(gi, best)
             else:
-                held[gi] = cost[gi, 0] - cost[gi, best] > cfg.doubt_margin
+                held[gi] = c[0] - c[best] > cfg.doubt_margin
         return choices, held
 
     def _single_view(self, single, va, vb, cl, cr, anchor) -> np.ndarray:
@@ -411,7 +561,11 @@ _FLIP_L = (_XOR & 1).astype(np.float64)
 _FLIP_R = (_XOR >> 1).astype(np.float64)
 _MIRROR = np.array([3, 2, 1, 0])  # the same points with the two names exchanged
 _G, _H = np.arange(2)[:, None], np.arange(4)[None, :]
+_G3 = np.arange(2)[:, None, None]
+_PARTS2 = np.array([[0, 1], [1, 0]])  # the parts of a track, as is and exchanged
 _FEET_ROWS = np.array([False, True])[:, None, None]  # hands are never planted
+_ALL = np.ones(N_PARTS, dtype=bool)  # every part (never written to)
+_ALL.flags.writeable = False
 
 
 class LabelHypotheses:
@@ -441,19 +595,36 @@ class LabelHypotheses:
         self._q2_planted = config.planted_accel**2
         self._r2 = config.motion_sigma**2
         self._v0 = filter_config.init_speed_sigma**2
+        self._init = np.array([0.0] * 3 + [self._r2, 0.0, self._v0])  # v, pxx, pxv, pvv
+        self._switch: tuple | None = None  # the last switch costs and their table T
+        self._T = np.zeros((2, 4, 4))
         self.planted_z = 0.07  # m: a foot centre lower than this is planted (set_height)
         self.reset()
 
     def reset(self) -> None:
         self.cost = np.zeros((2, 4))
-        self.x = np.zeros((2, 4, 2, 3))
-        self.v = np.zeros((2, 4, 2, 3))
-        self.p = np.zeros((3, 2, 4, 2))  # pxx, pxv, pvv per group, hypothesis and part
+        # per group, hypothesis and part, one track: x (3), v (3), pxx, pxv, pvv
+        self._z = np.zeros((2, 4, 2, 9))
         self.alive = np.zeros(2, dtype=bool)
         self.age = np.zeros(2)  # s since the group's last check
 
-    def step(self, pts: np.ndarray, emission: np.ndarray, switch: np.ndarray,
-             live: np.ndarray, dt: float) -> np.ndarray:
+    # the tracks' parts (views of the storage): positions, velocities (2, 4, 2, 3) and
+    # (pxx, pxv, pvv) (3, 2, 4, 2)
+    x = property(lambda self: self._z[..., 0:3])
+    v = property(lambda self: self._z[..., 3:6])
+    p = property(lambda self: np.moveaxis(self._z[..., 6:9], -1, 0))
+
+    def _switch_table(self, switch) -> np.ndarray:
+        """T (2, h', h): the switch cost of going from h' to h, from ``switch`` (the cost of
+        a label exchange per group and view, 4 numbers); kept while they do not change."""
+        key = tuple(np.asarray(switch, dtype=np.float64).ravel().tolist())
+        if key != self._switch:
+            sw = np.array(key).reshape(2, 2)
+            self._T = sw[:, 0, None, None] * _FLIP_L + sw[:, 1, None, None] * _FLIP_R
+            self._switch = key
+        return self._T
+
+    def step(self, pts: np.ndarray, emission, switch, live, dt: float) -> np.ndarray:
         """One frame: ``pts`` (2, 4, 2, 3) each hypothesis' points, ``emission`` (2, 4),
         ``switch`` (2 groups, 2 views) the cost of a label exchange per view, ``live``
         (2,) the groups checked this frame. Returns the costs (2, 4).
@@ -464,19 +635,23 @@ class LabelHypotheses:
         cfg = self.config
         self.age += dt
         self.alive &= self.age <= cfg.hypothesis_gap
-        if not live.any():
+        live = (bool(live[0]), bool(live[1]))
+        if not (live[0] or live[1]):
             return self.cost
-        T = switch[:, 0, None, None] * _FLIP_L + switch[:, 1, None, None] * _FLIP_R
+        T = self._switch_table(switch)
         a = self.age[:, None, None]  # (2, 1, 1)
-        x, v = self.x, self.v
-        vxy = v[..., :2]
-        planted = (x[..., 2] < self.planted_z) & \
+        Z = self._z
+        x, v = Z[..., 0:3], Z[..., 3:6]
+        pxx, pxv, pvv = Z[..., 6], Z[..., 7], Z[..., 8]
+        vxy = Z[..., 3:5]
+        planted = (Z[..., 2] < self.planted_z) & \
             ((vxy * vxy).sum(-1) < cfg.planted_speed**2) & _FEET_ROWS
         q2 = np.where(planted, self._q2_planted, self._q2)
-        pxx, pxv, pvv = self.p  # (2, 4, 2) each
+        # every track predicted by the group's age: position, variance, covariance and
+        # velocity variance (2, 4, 2)
         a2 = a * a
         qa2 = q2 * a2
-        var = pxx + (2 * a) * pxv + a2 * pvv + qa2 * a2 * 0.25  # predicted
+        var = pxx + (2 * a) * pxv + a2 * pvv + qa2 * a2 * 0.25
         pred = x + v * a[..., None]
         d = pts[:, None] - pred[:, :, None]  # (2, h', h, 2, 3)
         d2 = (d * d).sum(-1) / (var + self._r2)[:, :, None]
@@ -490,46 +665,36 @@ class LabelHypotheses:
         # neither on frames where the labels stay put; only a label exchange (a jump
         # under one naming and none under the other) and the layout tell them apart
         src = np.where(cost <= cost[:, _MIRROR], _H, _MIRROR)  # (2, 4)
-        flip = src != _H
-        # each hypothesis' track: its predecessor's prediction updated with its points
-        # (for a mirrored one: its mirror's, parts exchanged)
-        ps = prev[_G, src]
-        vp = var[_G, ps]
-        cp = (pxv + a * pvv + qa2 * a * 0.5)[_G, ps]
-        wp = (pvv + qa2)[_G, ps]
-        kx = vp / (vp + self._r2)
-        kv = cp / (vp + self._r2)
-        pp = pred[_G, ps]
-        y = pts[_G, src] - pp
-        nx = pp + kx[..., None] * y
-        nv = v[_G, ps] + kv[..., None] * y
-        new = np.stack([(1 - kx) * vp, (1 - kx) * cp, wp - kv * cp])
-        if flip.any():
-            f = flip[..., None, None]
-            nx = np.where(f, nx[:, :, ::-1], nx)
-            nv = np.where(f, nv[:, :, ::-1], nv)
-            new = np.where(f[None, ..., 0], new[..., ::-1], new)
+        # each hypothesis' track: its source's predecessor's prediction (parts exchanged
+        # when the source is the mirror) updated with its points (the mirror's points,
+        # exchanged, are its own)
+        pz = np.concatenate((pred, v, var[..., None], (pxv + a * pvv + qa2 * a * 0.5)[..., None],
+                             (pvv + qa2)[..., None]), axis=-1)
+        zg = pz[_G3, prev[_G, src][..., None], _PARTS2[(src != _H).view(np.int8)]]
+        vp = zg[..., 6]
+        k = zg[..., 6:8] / (vp + self._r2)[..., None]  # position and velocity gains
+        kx, kv = k[..., 0], k[..., 1]
+        y = pts - zg[..., 0:3]
+        new = np.concatenate((zg[..., 0:3] + kx[..., None] * y, zg[..., 3:6] + kv[..., None] * y,
+                              zg[..., 6:8] * (1 - kx)[..., None],
+                              (zg[..., 8] - kv * zg[..., 7])[..., None]), axis=-1)
         # a group checked for the first time (or after a long gap) starts from the given
         # labels' prior: switching views costs as usual, no track to jump from
-        fresh = live & ~self.alive
-        if fresh.any():
-            f = fresh[:, None]
+        fresh = [live[g] and not self.alive[g] for g in (0, 1)]
+        if fresh[0] or fresh[1]:
+            f = np.array(fresh)[:, None]
             cost = np.where(f, T[:, 0] + emission, cost)
-            nx = np.where(f[..., None, None], pts, nx)
-            nv = np.where(f[..., None, None], 0.0, nv)
-            init = np.array([self._r2, 0.0, self._v0])[:, None, None, None]
-            new = np.where(f[None, ..., None], init, new)
-        if not live.all():
-            m = live[:, None]
+            init = np.concatenate((pts, np.broadcast_to(self._init, pts.shape[:-1] + (6,))), -1)
+            new = np.where(f[..., None, None], init, new)
+        if not (live[0] and live[1]):
+            m = np.array(live)[:, None]
             cost = np.where(m, cost, self.cost)
-            nx = np.where(m[..., None, None], nx, x)
-            nv = np.where(m[..., None, None], nv, v)
-            new = np.where(m[None, ..., None], new, self.p)
-            self.age = np.where(live, 0.0, self.age)
+            new = np.where(m[..., None, None], new, Z)
+            self.age = np.where(m[:, 0], 0.0, self.age)
         else:
             self.age = np.zeros(2)
         cost -= cost.min(axis=1, keepdims=True)
-        self.cost, self.x, self.v, self.p = cost, nx, nv, new
+        self.cost, self._z = cost, new
         self.alive |= live
         return cost
 
@@ -537,11 +702,10 @@ class LabelHypotheses:
         """The solver now uses hypothesis k's labels: rename h -> h ^ k."""
         idx = _XOR[k]
         self.cost[group] = self.cost[group, idx]
-        self.x[group] = self.x[group, idx]
-        self.v[group] = self.v[group, idx]
-        self.p[:, group] = self.p[:, group, idx]
+        self._z[group] = self._z[group, idx]
 
     def track(self, group: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Hypothesis 0's track of the group: positions (2, 3), velocities (2, 3) and
         (pxx, pxv, pvv) (3, 2)."""
-        return self.x[group, 0].copy(), self.v[group, 0].copy(), self.p[:, group, 0].copy()
+        z = self._z[group, 0]
+        return z[:, 0:3].copy(), z[:, 3:6].copy(), z[:, 6:9].T.copy()
