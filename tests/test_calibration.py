@@ -149,6 +149,18 @@ def test_board_corners_are_found_and_sub_pixel(board_views):
             assert d.mean() < (0.6 if k == 0 else 0.25)
     blank = np.full_like(left[0], 128)
     assert detect_board(blank, (9, 6)) is None
+    assert detect_board(blank, (9, 6), stretch=False) is None
+
+
+def test_only_the_floor_view_needs_the_stretched_search(board_views):
+    # The stretched copies (slow) are searched only for the floor view: every other view
+    # of the board is found in the image itself, at the same corners.
+    left, right, _ = board_views
+    for imgs in (left, right):
+        for k in range(1, len(imgs)):
+            quick = detect_board(imgs[k], (9, 6), stretch=False)
+            assert quick is not None, f"view {k}"
+            assert np.abs(quick - detect_board(imgs[k], (9, 6))).max() < 1e-9
 
 
 def test_board_calibration_recovers_the_studio_cameras(board_views, cams):

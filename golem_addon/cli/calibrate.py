@@ -114,8 +114,9 @@ def _board(args) -> int:
                     continue
                 if pair.index == args.floor_frame:
                     floor_pos = len(left)
-                left.append(detect_board(pair.left, board))
-                right.append(detect_board(pair.right, board))
+                floor = pair.index == args.floor_frame  # only it lies at a grazing angle
+                left.append(detect_board(pair.left, board, stretch=floor))
+                right.append(detect_board(pair.right, board, stretch=floor))
                 p.update(1)
         size = src.size
     if floor_pos is None:

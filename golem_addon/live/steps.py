@@ -195,8 +195,11 @@ def board_job(open_source: SourceOpener, board: tuple[int, int], square: float,
                 if live and pair.timestamp - last_t < interval:
                     ctl.check()
                     continue
-                cl = detect_board(pair.left, board)
-                cr = detect_board(pair.right, board) if cl is not None else None
+                # the first view is the floor's (seen at a grazing angle: stretched
+                # copies too); the others are found in the image itself, ~15x faster
+                cl = detect_board(pair.left, board, stretch=not views)
+                cr = detect_board(pair.right, board, stretch=not views) \
+                    if cl is not None else None
                 if cl is not None and cr is not None:
                     views.append((cl, cr))
                     last_t, last_kept = pair.timestamp, clock()

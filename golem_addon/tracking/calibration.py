@@ -536,20 +536,25 @@ def board_points(board: tuple[int, int], square: float) -> np.ndarray:
 _DETECT_SCALES = ((1, 1), (1, 2), (1, 3), (2, 4), (2, 6))
 
 
-def detect_board(image: np.ndarray, board: tuple[int, int]) -> np.ndarray | None:
+def detect_board(image: np.ndarray, board: tuple[int, int], stretch: bool = True
+                 ) -> np.ndarray | None:
     """Sub-pixel inner corners (N, 2) of a chessboard in an image, or None if not found.
 
     OpenCV's ``findChessboardCorners`` (then ``findChessboardCornersSB``), on the image and,
-    failing that, on vertically stretched copies of it; ``cornerSubPix`` with a window
-    scaled to the squares' size. The corners are returned in a canonical order: rows of
-    ``board[0]`` corners running left to right in the image, rows ordered top to bottom,
-    so that two cameras looking at the same board from the same side label it alike.
+    with ``stretch``, failing that, on vertically stretched copies of it (for the board
+    lying on the floor, seen at a grazing angle); ``cornerSubPix`` with a window scaled to
+    the squares' size. An image without a board costs about 0.2 s at 640x480 without
+    ``stretch`` and about 3 s with it (the stretched copies are up to 1280x2880), so
+    callers stretch only where the floor view is expected. The corners are returned in a
+    canonical order: rows of ``board[0]`` corners running left to right in the image, rows
+    ordered top to bottom, so that two cameras looking at the same board from the same side
+    label it alike.
     """
     gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
     cols, rows = int(board[0]), int(board[1])
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
     c = None
-    for fx, fy in _DETECT_SCALES:
+    for fx, fy in _DETECT_SCALES if stretch else _DETECT_SCALES[:1]:
         g = gray if (fx, fy) == (1, 1) else cv2.resize(gray, None, fx=fx, fy=fy,
                                                         interpolation=cv2.INTER_CUBIC)
         ok, corners = cv2.findChessboardCorners(g, (cols, rows), flags=flags)
@@ -706,15 +711,19 @@ def calibrate_board(left_views: Sequence[np.ndarray | None],
     return Calibration(model="projective", cameras=cams, rms=tuple(rmss), method=method)
 
 
-def detect_board_views(pairs: Iterable, board: tuple[int, int]
+def detect_board_views(pairs: Iterable, board: tuple[int, int], floor_view: int | None = 0
                        ) -> tuple[list, list, tuple | None]:
-    """Detect the board in each (left, right) image pair; returns corner lists and sizes."""
+    """Detect the board in each (left, right) image pair; returns corner lists and sizes.
+
+    Only view ``floor_view`` (the board on the floor, ``calibrate_board``'s world) is also
+    searched in stretched copies (``detect_board``); None stretches every view."""
     left, right, sizes = [], [], None
-    for pl, pr in pairs:
+    for i, (pl, pr) in enumerate(pairs):
         if sizes is None:
             sizes = ((pl.shape[1], pl.shape[0]), (pr.shape[1], pr.shape[0]))
-        left.append(detect_board(pl, board))
-        right.append(detect_board(pr, board))
+        stretch = floor_view is None or i == floor_view
+        left.append(detect_board(pl, board, stretch))
+        right.append(detect_board(pr, board, stretch))
     return left, right, sizes
 
 
