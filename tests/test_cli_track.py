@@ -97,10 +97,16 @@ def test_track_finds_the_ranges_itself(take, calib_file, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("extra, message", [
-    (["--background", "10:5", "--reference", "20:50"], "frame range 10:5 is not valid"),
-    (["--background", "0:20", "--reference", "20:999"], "frame range 20:999 is not valid"),
+    (["--background", "10:5", "--reference", "20:50"],
+     "--background 10:5: the frame range 10:5 is not valid"),
+    (["--background", "0:20", "--reference", "20:999"],
+     "--reference 20:999: the frame range 20:999 is not valid"),
     (["--background", "0:30", "--reference", "20:50"], "ranges overlap"),
-    (["--background", "0-20", "--reference", "20:50"], "cannot read the frame range"),
+    (["--background", "0-20", "--reference", "20:50"], "--background 0-20: cannot read"),
+    # the ranges exchanged: learning fails, and the message points at the flags
+    (["--background", "20:40", "--reference", "0:20"],
+     "Also check --background 20:40 and --reference 0:20: the background range must show "
+     "only the empty scene"),
 ])
 def test_track_refuses_bad_ranges(take, calib_file, tmp_path, capsys, extra, message):
     assert _track(take, calib_file, tmp_path, *extra) != 0

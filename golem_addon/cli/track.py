@@ -38,7 +38,7 @@ from pathlib import Path
 from time import perf_counter
 
 from ..body.stage import BodySettings, BodyStage
-from ..errors import GolemError, SourceError
+from ..errors import GolemError, LearningError, SourceError
 from ..takefiles import write_joints, write_positions
 from .progress import Progress
 
@@ -121,7 +121,10 @@ def _range(text, source, what):
 
     if text is None:
         return None
-    a, b = parse_frame_range(text, source.frame_count)
+    try:
+        a, b = parse_frame_range(text, source.frame_count)
+    except SourceError as err:  # name the flag the range came from
+        raise SourceError(f"--{what} {text}: {err.problem}", err.fix) from None
     if b is None or b - a < 1:
         raise SourceError(f"the --{what} range {text!r} is empty or open-ended.",
                           f"give --{what} START:STOP with STOP > START")
@@ -161,6 +164,16 @@ def _run(args) -> int:
             fps = src.fps
             tr = track_source(src, calib, bg, ref, stop=end, progress=bar.update, body=body,
                               on_start=bar.start)
+        except LearningError as err:
+            if bg is None and ref is None:
+                raise
+            # learning failed on ranges the user chose: they are the first suspects
+            given = " and ".join(f"--{w} {r[0]}:{r[1]}" for w, r in
+                                 (("background", bg), ("reference", ref)) if r is not None)
+            raise LearningError(err.problem, f"{err.fix} Also check {given}: the background "
+                                "range must show only the empty scene, the reference range "
+                                "the performer standing in the reference pose.",
+                                side=err.side) from None
         finally:
             bar.finish()
     files = [write_positions(out / "positions.csv", [r.body for r in tr.results]),
