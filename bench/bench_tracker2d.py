@@ -35,11 +35,17 @@ Timing: per-frame seconds of ``Tracker2D.track`` and of its stages on one core
 is tracked in three passes over the take (tracker reset between passes) and its time is the
 minimum of the three, which removes other processes' interference on a shared machine; the
 table gives the median over frames. The targets: median 2 ms at 640x480, 0.3 ms at 160x120.
+
+Subsets while iterating: ``GOLEM_BENCH_MOTIONS`` (comma-separated motion names of ``FULL``,
+each at its ``FULL`` length) and ``GOLEM_BENCH_TRACKER2D`` (comma-separated sections among
+``accuracy`` and ``timing``), e.g. ``GOLEM_BENCH_TRACKER2D=accuracy
+GOLEM_BENCH_MOTIONS=wave,mocap_16_18 .venv/bin/python -m bench tracker2d``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -149,9 +155,34 @@ def _totals(title: str, all_scores) -> Table:
     return tot
 
 
+def _motions(quick: bool) -> list[tuple[str, float | None]]:
+    motions = QUICK if quick else FULL
+    names = [m.strip() for m in os.environ.get("GOLEM_BENCH_MOTIONS", "").split(",")
+             if m.strip()]
+    if names:
+        known = dict(FULL)
+        unknown = [m for m in names if m not in known]
+        if unknown:
+            raise SystemExit(f"GOLEM_BENCH_MOTIONS: unknown motion(s) {unknown}; choose among "
+                             f"{', '.join(known)}")
+        motions = [(m, known[m]) for m in names]
+    return motions
+
+
+def _sections() -> set[str]:
+    sections = {"accuracy", "timing"}
+    if os.environ.get("GOLEM_BENCH_TRACKER2D"):
+        chosen = {x.strip() for x in os.environ["GOLEM_BENCH_TRACKER2D"].split(",")}
+        if chosen - sections:
+            raise SystemExit(f"GOLEM_BENCH_TRACKER2D: unknown section(s) "
+                             f"{sorted(chosen - sections)}; choose among accuracy, timing")
+        sections = chosen
+    return sections
+
+
 def accuracy_tables(quick: bool) -> list[Table]:
     """Per-take and total tables on the lossless takes, then the same on their MJPG copies."""
-    motions = QUICK if quick else FULL
+    motions = _motions(quick)
     per = _per_take_table("2D tracker accuracy per take (640x480, both views, lossless)")
     per_j = _per_take_table("2D tracker accuracy per take on MJPG (640x480, both views, "
                             "the studio's MJPG writer, quality 95, decoded by OpenCV)")
@@ -244,4 +275,6 @@ def timing_table(quick: bool) -> Table:
 
 
 def run(quick: bool) -> list[Table]:
-    return [*accuracy_tables(quick), timing_table(quick)]
+    sections = _sections()
+    return [*(accuracy_tables(quick) if "accuracy" in sections else []),
+            *([timing_table(quick)] if "timing" in sections else [])]

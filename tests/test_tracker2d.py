@@ -243,3 +243,37 @@ def test_hot_spots_are_the_tips_of_a_star():
     dist = np.linalg.norm(spots[:, None] - tips[None], axis=2)
     assert (dist.min(axis=1) < 3).all() and len(set(dist.argmin(axis=1))) == 5
     assert ((sharp > 0.5) & (sharp <= 1)).all()
+
+
+def test_a_thin_strip_of_shoe_colour_does_not_join_the_feet(cross):
+    # Lossy video smears the gap between two feet side by side into a strip of shoe colour
+    # one or two pixels thick; the feet stay two regions. A real contact (a wide join) stays
+    # one region.
+    from golem_addon.tracking.colour import SHOES
+
+    r0, r1 = cross.ranges["reference"]
+    frame = cross.left[r1 - 1].copy()
+
+    def shoes(img, **cfg):  # the sizeable shoe regions, (centroid x, y, area), left to right
+        tracker = tracker_for(cross, 0, TrackerConfig(segment=SegmentConfig(**cfg)))
+        regs = tracker.segmenter.segment(img).regions[SHOES]
+        return sorted((*regs.centroids[k], regs.areas[k]) for k in range(len(regs))
+                      if regs.areas[k] > 20)
+
+    feet = shoes(frame)
+    assert len(feet) == 2
+    (xa, ya, _), (xb, yb, _) = feet
+    y = int(round(0.5 * (ya + yb)))
+    bgr = frame[int(round(ya)), int(round(xa))].tolist()
+    for thick, joined in ((1, False), (2, False), (7, True)):
+        img = frame.copy()
+        cv2.rectangle(img, (int(xa), y), (int(xb), y + thick - 1), bgr, -1)
+        got = shoes(img)
+        if joined:
+            assert len(got) == 1
+            continue
+        assert len(got) == 2
+        for (x, yy, a), (x0, y0, a0) in zip(got, feet, strict=True):
+            assert np.hypot(x - x0, yy - y0) < 2.0 and abs(a - a0) < 0.25 * a0
+        # Without the cut the strip joins them.
+        assert len(shoes(img, shoe_open_area=np.inf)) == 1

@@ -22,7 +22,8 @@ array operations instead of the recursion, and reads only a small fraction of th
    full-resolution areas and centroids without building a full-resolution mask. Regions are
    the 8-connected components of the class pixels; the shoes' are 4-connected, so that two
    feet side by side do not merge through one diagonal pixel (lossy video smears the gap
-   between them into the shoes' colour).
+   between them into the shoes' colour); a frame's single shoe region is also cut where it
+   is only a strip one or two pixels thick (``SegmentConfig.shoe_open_area``).
 
 ``step`` defaults to ``round(width / 160)``: 1 at 160x120 (every pixel of the region of
 interest, as the paper), 4 at 640x480 (a 160x120 grid). ``Segmentation.pixels_read`` counts
@@ -45,6 +46,7 @@ from .background import (
     foreground_yuv,
 )
 from .colour import _LUT_SHIFT, CLASS_CODE, INTEREST, LUT_BITS, SHOES, PerformerModel
+from .types import L_FOOT, R_FOOT
 
 _EMPTY2 = np.zeros((0, 2), np.float32)
 
@@ -62,6 +64,13 @@ class SegmentConfig:
     min_region_px: int = 2
     roi_margin: float = 0.15  # region of interest around the silhouette, x its height
     roi_margin_cells: int = 3
+    # Two feet side by side in one shoe region: lossy video smears the gap between them into
+    # a strip of shoe colour one or two pixels thick. When the shoes are at least
+    # ``shoe_open_area`` px at their resolution and a frame has a single shoe region, it is
+    # opened with a 3x3 cross; if that cuts it into pieces of at least ``shoe_piece`` of its
+    # area each, the pieces are the regions (the strip is dropped).
+    shoe_open_area: float = 40.0
+    shoe_piece: float = 0.2
     foreground: ForegroundConfig = field(default_factory=ForegroundConfig)
 
 
@@ -189,6 +198,11 @@ class Segmenter:
                     blocks(th.chroma_limit).reshape(-1, m * m)))
         self.min_cells = max(4, int(self.config.min_silhouette * self.gw * self.gh))
         self.min_region = max(self.config.min_region_px, self.config.min_region * w * h)
+        areas = performer.reference.areas
+        shoe = min(float(areas[L_FOOT]), float(areas[R_FOOT]))
+        r_shoes = steps[self.codes.index(SHOES)] if SHOES in self.codes else 1
+        self._open_shoes = (s > 1 and shoe / (r_shoes * r_shoes) >= self.config.shoe_open_area)
+        self._cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
         self._search = self._search_grids(th)
         self.roi: tuple[int, int, int, int] | None = None
         self._kernel = np.ones((3, 3), np.uint8)
@@ -427,6 +441,11 @@ class Segmenter:
         conn = 4 if code == SHOES else 8
         n, lab, stats, cents = cv2.connectedComponentsWithStatsWithAlgorithm(
             mask, conn, cv2.CV_32S, cv2.CCL_BBDT if conn == 8 else cv2.CCL_SAUF)
+        if code == SHOES and self._open_shoes and n > 1:
+            big = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] * unit >= self.min_region)
+            if len(big) == 1:
+                lab, n, stats, cents = self._split_strip(mask, lab, n, stats, cents,
+                                                         int(big[0]) + 1)
         ox, oy = origin
         areas, cs, boxes, labels = [], [], [], []
         min_area = self.min_region
@@ -442,6 +461,36 @@ class Segmenter:
                           oy + scale * (y + h - 1)))
             labels.append(k)
         return ClassRegions(code, areas, cs, boxes, lab, labels, (ox, oy), scale)
+
+
+    def _split_strip(self, mask, lab, n, stats, cents, k):
+        """Shoe component k cut at thin strips (see ``SegmentConfig.shoe_open_area``).
+
+        The component is eroded with a 3x3 cross; when that leaves two or more sizeable
+        cores, each core takes back the pixels next to it that no other core claims (the
+        strip's pixels between two cores are dropped), and the components are found again.
+        """
+        x, y, w, h, a = (int(v) for v in stats[k])
+        x0, y0 = max(0, x - 1), max(0, y - 1)
+        x1, y1 = min(mask.shape[1], x + w + 1), min(mask.shape[0], y + h + 1)
+        sub = (lab[y0:y1, x0:x1] == k).view(np.uint8)
+        core = cv2.erode(sub, self._cross, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        m, clab, cst, _ = cv2.connectedComponentsWithStatsWithAlgorithm(
+            core, 4, cv2.CV_16U, cv2.CCL_SAUF)
+        if m < 3:
+            return lab, n, stats, cents
+        sizes = cst[1:, cv2.CC_STAT_AREA]
+        if (sizes >= self.config.shoe_piece * sizes.sum()).sum() < 2:
+            return lab, n, stats, cents
+        hi = cv2.dilate(clab, self._cross, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        clab[clab == 0] = 0xFFFF
+        lo = cv2.erode(clab, self._cross, borderType=cv2.BORDER_CONSTANT, borderValue=0xFFFF)
+        drop = (sub > 0) & ((hi == 0) | (hi != lo))
+        out = mask.copy()
+        out[y0:y1, x0:x1][drop] = 0
+        n, lab, stats, cents = cv2.connectedComponentsWithStatsWithAlgorithm(
+            out, 4, cv2.CV_32S, cv2.CCL_SAUF)
+        return lab, n, stats, cents
 
 
 # Foreground masks are 0/255 from foreground_yuv; this maps any non-zero to 0xFF.
