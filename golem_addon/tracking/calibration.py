@@ -299,6 +299,7 @@ class Calibration:
             self._pinv = np.linalg.pinv(M)
         else:
             self._P = np.stack([L.P, R.P])  # (2, 3, 4)
+            self._tri = _TriangulationTerms(self._P)
         self._distorted = bool(L.has_distortion or R.has_distortion)
 
     # --- geometry ---------------------------------------------------------------------
@@ -337,7 +338,7 @@ class Calibration:
         if self._distorted:
             uv = np.stack([self.cameras[0].undistort(uv[:, 0]),
                            self.cameras[1].undistort(uv[:, 1])], axis=1)
-        return _triangulate_uv(self._P, uv, 1)
+        return _triangulate_uv(self._P, uv, 1, self._tri)
 
     def ray(self, side: int, uv) -> tuple[np.ndarray, np.ndarray]:
         """Origins (N, 3) and unit directions (N, 3) of the rays through pixels (N, 2)."""
@@ -406,30 +407,84 @@ def triangulate_projective(P: np.ndarray, ul: np.ndarray, ur: np.ndarray,
     return _triangulate_uv(P, np.stack([ul, ur], axis=1), iterations)
 
 
-def _triangulate_uv(P: np.ndarray, uv: np.ndarray, iterations: int
+class _TriangulationTerms:
+    """Constant arrays of ``_triangulate_uv`` for cameras P (2, 3, 4), computed once.
+
+    ``basis`` (7, 16) gives the DLT's 4x4 Gram matrix (normal equations with the right-hand
+    side) of a pixel pair as ``[u0^2 + v0^2, u1^2 + v1^2, u0, v0, u1, v1, 1] @ basis``: the
+    rows ``u p3 - p1`` and ``v p3 - p2`` of view k contribute
+    ``(u^2 + v^2) p3 p3' - u (p3 p1' + p1 p3') - v (p3 p2' + p2 p3') + p1 p1' + p2 p2'``.
+    """
+
+    def __init__(self, P: np.ndarray):
+        P = np.asarray(P, dtype=np.float64)
+        basis = np.zeros((7, 4, 4))
+        for k in (0, 1):
+            p1, p2, p3 = P[k]
+            basis[k] = np.outer(p3, p3)
+            basis[2 + 2 * k] = -(np.outer(p3, p1) + np.outer(p1, p3))
+            basis[3 + 2 * k] = -(np.outer(p3, p2) + np.outer(p2, p3))
+            basis[6] += np.outer(p1, p1) + np.outer(p2, p2)
+        self.basis = basis.reshape(7, 16)
+        self.R3 = P[:, :, :3].reshape(6, 3).T.copy()  # projection: X @ R3 + t3 -> (N, 6)
+        self.t3 = P[:, :, 3].reshape(6).copy()
+        self.p12 = P[:, :2, :3].copy()  # (2, 2, 3)
+        self.p3 = P[:, 2:3, :3].copy()  # (2, 1, 3)
+        self._ones: dict[int, np.ndarray] = {}
+
+    def ones(self, n: int) -> np.ndarray:
+        o = self._ones.get(n)
+        if o is None:
+            o = self._ones[n] = np.ones((n, 1))
+        return o
+
+
+# Flat indices into a row-major 4x4 Gram matrix G of the factors of the adjugate of its
+# 3x3 block (symmetric): adj[i, j] = G[i+1, j+1] G[i+2, j+2] - G[i+1, j+2] G[i+2, j+1]
+# (indices mod 3; the rows of adj are cross products of the block's rows), and of the
+# right-hand side G[:3, 3] and the block's first row (adj @ row 0 = det at index 0).
+_I3 = np.arange(3)
+_ADJ_IDX = np.stack([4 * ((_I3[:, None] + di) % 3) + (_I3[None, :] + dj) % 3
+                     for di, dj in ((1, 1), (2, 2), (1, 2), (2, 1))])  # (4, 3, 3)
+_RHS_ROW0 = np.array([[3, 7, 11], [0, 1, 2]])
+
+
+def _solve_gram(G: np.ndarray) -> np.ndarray:
+    """x (N, 3) solving G[:3, :3] x = G[:3, 3] for Gram matrices G (N, 16) (row-major
+    4x4, symmetric positive definite block), in closed form: adj(G3) G[:3, 3] / det(G3).
+    A handful of whole-array operations, where ``numpy.linalg.solve`` costs several
+    microseconds of call overhead (and LAPACK) for a batch of tiny systems."""
+    T = G[:, _ADJ_IDX]  # (N, 4, 3, 3)
+    adj = T[:, 0] * T[:, 1] - T[:, 2] * T[:, 3]  # (N, 3, 3)
+    out = (adj[:, None] * G[:, _RHS_ROW0][:, :, None, :]).sum(-1)  # (N, 2, 3)
+    return out[:, 0] / out[:, 1, :1]  # adj @ rhs / det
+
+
+def _triangulate_uv(P: np.ndarray, uv: np.ndarray, iterations: int,
+                    terms: _TriangulationTerms | None = None
                     ) -> tuple[np.ndarray, np.ndarray]:
     n = len(uv)
+    tt = terms if terms is not None else _TriangulationTerms(P)
     bad = None
-    if np.isnan(uv).any():
+    s = uv.sum()
+    if s != s:  # a NaN pixel
         bad = np.isnan(uv).any(axis=(1, 2))
         uv = np.where(bad[:, None, None], 0.0, uv)
-    # rows u * p3 - p1, v * p3 - p2 of each view: (N, 4, 4)
-    A = (uv[..., None] * P[:, 2:3, :] - P[:, :2, :]).reshape(n, 4, 4)
-    Mt = A[..., :3].transpose(0, 2, 1)
-    X = -np.linalg.solve(Mt @ A[..., :3], Mt @ A[..., 3:])[..., 0]
-    R3 = P[:, :, :3].reshape(6, 3).T
-    t3 = P[:, :, 3].reshape(6)
+    # DLT: the normal equations of the rows u * p3 - p1, v * p3 - p2 of each view (X_h[3] = 1)
+    c = np.concatenate(((uv * uv).sum(-1), uv.reshape(n, 4), tt.ones(n)), axis=1)  # (N, 7)
+    X = -_solve_gram(c @ tt.basis)
     for it in range(iterations + 1):
-        h = (X @ R3 + t3).reshape(n, 2, 3)
+        h = (X @ tt.R3 + tt.t3).reshape(n, 2, 3)
         w = h[..., 2:3]
         proj = h[..., :2] / w
         e = proj - uv
         if it == iterations:
             break
-        # d proj / dX = (R3[:2] - proj * R3[2]) / w, per view: (N, 4, 3)
-        J = ((P[:, :2, :3] - proj[..., None] * P[:, 2:3, :3]) / w[..., None]).reshape(n, 4, 3)
-        Jt = J.transpose(0, 2, 1)
-        X = X - np.linalg.solve(Jt @ J, Jt @ e.reshape(n, 4, 1))[..., 0]
+        # Gauss-Newton: d proj / dX = (R3[:2] - proj * R3[2]) / w per view, with the
+        # residual as a fourth column: one Gram matrix holds J'J and J'e
+        J = (tt.p12 - proj[..., None] * tt.p3) / w[..., None]  # (N, 2, 2, 3)
+        Je = np.concatenate((J, e[..., None]), axis=-1).reshape(n, 4, 4)
+        X = X - _solve_gram((Je.transpose(0, 2, 1) @ Je).reshape(n, 16))
     res = np.sqrt(0.5 * (e * e).sum(axis=(1, 2)))
     if bad is not None:
         X[bad] = np.nan
