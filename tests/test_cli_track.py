@@ -59,6 +59,9 @@ def test_track_writes_positions_that_match_the_truth(take, calib_file, tmp_path,
                   "20:50", *[a for k, v in exports.items() for a in (f"--{k}", str(v))]) == 0
     out = capsys.readouterr()
     assert "tracked" in out.out and "pairs/s" in out.out
+    # the height measured in the reference pose (head and feet) is the performer's
+    measured = float(out.out.split("performer height ")[1].split(" m")[0])
+    assert abs(measured - tk.height) < 0.03 and "warning" not in out.err
     # joints.csv: the solved H-Anim joints for the same frames, near the truth joints
     jframes, joints = read_joints(tmp_path / "joints.csv")
     assert jframes.tolist() == list(range(50, len(tk)))

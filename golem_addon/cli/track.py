@@ -57,6 +57,7 @@ class TrackRun:
     wall: float = 0.0  # seconds for the tracked frames (decoding included)
     learn: float = 0.0  # seconds for learning and the reference warm-up
     events: str = ""  # the source's summary of dropped frames, skew, ...
+    height_problem: str = ""  # why the height could not be measured (then body.height)
 
     @property
     def fps(self) -> float:
@@ -91,7 +92,8 @@ def track_source(source, calibration, background: tuple[int, int] | None = None,
     t2 = perf_counter()
     return TrackRun(results=results, ranges=dict(pipe.ranges), height=pipe.height, body=body,
                     times=dict(pipe.times), wall=t2 - t1, learn=t1 - t0,
-                    events=source.events.summary() if len(source.events) else "")
+                    events=source.events.summary() if len(source.events) else "",
+                    height_problem=str(pipe.height_problem or ""))
 
 
 class _LazyProgress:
@@ -188,6 +190,9 @@ def _run(args) -> int:
     print(msg)
     if tr.events:
         print(f"golem track: warning: {tr.events}", file=sys.stderr)
+    if tr.height_problem and tr.body is not None:
+        print(f"golem track: warning: {tr.height_problem} The poses use a "
+              f"{tr.body.height:.2f} m performer.", file=sys.stderr)
     for f in files:
         print(f"wrote {f}")
     return 0

@@ -24,24 +24,21 @@ enters, the reference the still stretch right after the performer appears.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from time import perf_counter
 
 import cv2
 import numpy as np
 
+from ..body.height import measure_height
 from ..errors import LearningError, SourceError
 from .calibration import Calibration
 from .filter3d import FilterConfig
 from .stereo import StereoConfig, StereoResult, StereoSolver
-from .types import HEAD, SIDES, BodyPoints, FramePair, PartState, ViewObservation
+from .types import SIDES, BodyPoints, FramePair, ViewObservation
 
 PoseSolver = Callable[[BodyPoints], object]
-
-# Standing, the head part centre is this fraction of the performer's height above the floor
-# (golem_addon.body.skeleton.part_centres on the rest skeleton).
-HEAD_HEIGHT_RATIO = 0.935
 
 
 @dataclass(slots=True)
@@ -85,6 +82,7 @@ class Pipeline:
         self.frames = 0
         self.ranges: dict[str, tuple[int, int]] = {}
         self.height: float | None = None  # measured from the reference pose, if known
+        self.height_problem: LearningError | None = None  # why it could not be measured
 
     def reset(self) -> None:
         for t in self.trackers:
@@ -166,15 +164,6 @@ def make_trackers(models: Models, config=None) -> tuple:
                                          strict=True))
 
 
-def estimate_height(bodies: Iterable[BodyPoints]) -> float | None:
-    """Performer height from reference-pose frames: the head's median height / 0.935."""
-    z = [b.positions[HEAD, 2] for b in bodies if b.states[HEAD] == PartState.TRACKED]
-    if len(z) < 3:
-        return None
-    h = float(np.median(z)) / HEAD_HEIGHT_RATIO
-    return h if 1.0 < h < 2.4 else None
-
-
 def build_pipeline(source, calibration: Calibration, background: tuple[int, int] | None = None,
                    reference: tuple[int, int] | None = None, *, tracker_config=None,
                    stereo_config: StereoConfig | None = None,
@@ -192,7 +181,11 @@ def build_pipeline(source, calibration: Calibration, background: tuple[int, int]
                     stereo_config=stereo_config, pose_solver=pose_solver)
     pipe.ranges = models.ranges
     warm = [pipe.process(p).body for p in source.frames(*reference)]
-    h = estimate_height(warm)
+    try:
+        h = measure_height(warm).height
+    except LearningError as err:  # tracking goes on with the default proportions
+        h = None
+        pipe.height_problem = err
     if h is not None:
         pipe.set_height(h)
     pipe.height = h
