@@ -19,7 +19,8 @@
    truth centres (the tracker measures the *visible* region's centroid, which biases 3D a
    little; the table also gives the error of triangulating the truth visible centroids),
    label errors, and the frame rate with its breakdown (decoding measured separately).
-4. **Speed** of stereo + label check + 3D filter per frame pair (CPU time).
+4. **Speed** of stereo + label check + 3D filter per frame pair (CPU time of the solver's
+   thread, independent of OpenBLAS's thread count).
 
 Subsets while iterating (the full run takes about ten minutes): ``GOLEM_BENCH_MOTIONS``
 (comma-separated motion names) and ``GOLEM_BENCH_STEREO`` (comma-separated sections among
@@ -118,9 +119,9 @@ def _solve(calib, height, trackers, n, timing=None):
     cpu = 0.0
     for i in range(n):
         obs = trackers[0].track(i), trackers[1].track(i)
-        t0 = time.process_time()
+        t0 = time.thread_time()
         r = solver.solve(*obs)
-        cpu += time.process_time() - t0
+        cpu += time.thread_time() - t0
         for side, a, b in r.swaps:
             trackers[side].swap_labels(a, b)
         out[i], st[i] = r.body.positions, r.body.states
@@ -237,19 +238,23 @@ def run(quick: bool = False) -> list:
     speed = Table("Speed: stereo + label check + 3D filter per frame pair",
                   ["frames", "CPU us/frame", "numpy add (5,) us", "target us"])
     speed.add(frames, 1e6 * cpu / frames, _numpy_add_us(), 200)
-    speed.notes.append("CPU time (time.process_time) of StereoSolver.solve; the 'numpy add' "
-                       "column is the cost of one tiny numpy operation at the same time, a "
-                       "yardstick for the machine's load (about 0.5 us on an idle core)")
+    speed.notes += ["CPU time of StereoSolver.solve in its own thread (time.thread_time): "
+                    "the solver's few BLAS calls (matrix products of a dozen rows) run in the "
+                    "calling thread whatever OPENBLAS_NUM_THREADS says, while process CPU time "
+                    "would also count OpenBLAS helper threads spinning after other code's large "
+                    "products (it doubled the figure with 2 BLAS threads)",
+                    "the 'numpy add' column is the cost of one tiny numpy operation at the same "
+                    "time, a yardstick for the machine's load (about 0.5 us on an idle core)"]
     tables.append(speed)
     return tables
 
 
 def _numpy_add_us(n: int = 20000) -> float:
     a = np.zeros(5)
-    t0 = time.process_time()
+    t0 = time.thread_time()
     for _ in range(n):
         a + 1.0
-    return 1e6 * (time.process_time() - t0) / n
+    return 1e6 * (time.thread_time() - t0) / n
 
 
 def _end_to_end(config: StudioConfig, motions, seconds: float) -> Table:

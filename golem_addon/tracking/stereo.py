@@ -563,7 +563,15 @@ _MIRROR = np.array([3, 2, 1, 0])  # the same points with the two names exchanged
 _G, _H = np.arange(2)[:, None], np.arange(4)[None, :]
 _G3 = np.arange(2)[:, None, None]
 _PARTS2 = np.array([[0, 1], [1, 0]])  # the parts of a track, as is and exchanged
-_FEET_ROWS = np.array([False, True])[:, None, None]  # hands are never planted
+# The prediction of a track's 9 numbers (x, v, pxx, pxv, pvv) by an age a, written so that
+# each number comes out exactly as its own formula (x + v a, v, pxx + 2a pxv + a^2 pvv +
+# q a^4 / 4, pxv + a pvv + q a^3 / 2, pvv + q a^2, with q a^2 = qa2) gives it:
+# z + z[_SH1] * C1 + z[8] * C2 + qa2 * C3, where the coefficients are a * _K1 + a^2 * _K2 +
+# _K0 (the zero terms add exact zeros).
+_SH1 = np.array([3, 4, 5, 3, 4, 5, 7, 8, 8])
+_K1 = np.array([[1, 1, 1, 0, 0, 0, 2, 1, 0], [0] * 9, [0, 0, 0, 0, 0, 0, 0, 0.5, 0]], float)
+_K2 = np.array([[0] * 9, [0, 0, 0, 0, 0, 0, 1, 0, 0], [0, 0, 0, 0, 0, 0, 0.25, 0, 0]], float)
+_K0 = np.array([[0] * 9, [0] * 9, [0, 0, 0, 0, 0, 0, 0, 0, 1]], float)
 _ALL = np.ones(N_PARTS, dtype=bool)  # every part (never written to)
 _ALL.flags.writeable = False
 
@@ -598,15 +606,26 @@ class LabelHypotheses:
         self._init = np.array([0.0] * 3 + [self._r2, 0.0, self._v0])  # v, pxx, pxv, pvv
         self._switch: tuple | None = None  # the last switch costs and their table T
         self._T = np.zeros((2, 4, 4))
+        self._coef: dict = {}  # prediction coefficients per (age of the hands, of the feet)
         self.planted_z = 0.07  # m: a foot centre lower than this is planted (set_height)
         self.reset()
+
+    @property
+    def planted_z(self) -> float:
+        return self._planted_z
+
+    @planted_z.setter
+    def planted_z(self, z: float) -> None:
+        self._planted_z = float(z)
+        # per group: hands are never planted
+        self._planted_lim = np.array([-np.inf, self._planted_z])[:, None, None]
 
     def reset(self) -> None:
         self.cost = np.zeros((2, 4))
         # per group, hypothesis and part, one track: x (3), v (3), pxx, pxv, pvv
         self._z = np.zeros((2, 4, 2, 9))
-        self.alive = np.zeros(2, dtype=bool)
-        self.age = np.zeros(2)  # s since the group's last check
+        self.alive = [False, False]
+        self.age = [0.0, 0.0]  # s since the group's last check
 
     # the tracks' parts (views of the storage): positions, velocities (2, 4, 2, 3) and
     # (pxx, pxv, pvv) (3, 2, 4, 2)
@@ -624,6 +643,22 @@ class LabelHypotheses:
             self._switch = key
         return self._T
 
+    def _coefficients(self, age: tuple[float, float]):
+        """The prediction coefficients C1, C2, C3 (2, 1, 1, 9) for the groups' ages and the
+        process terms q a^2 (2, 1, 1) of a free and of a planted track. Frame intervals take
+        few distinct values: kept per pair of ages."""
+        c = self._coef.get(age)
+        if c is None:
+            if len(self._coef) > 256:
+                self._coef.clear()
+            a = np.array(age).reshape(2, 1, 1, 1, 1)
+            a2 = a * a
+            C = a * _K1[:, None, None] + a2 * _K2[:, None, None] + _K0[:, None, None]
+            a2 = a2.reshape(2, 1, 1)
+            c = self._coef[age] = (C[:, 0], C[:, 1], C[:, 2], self._q2 * a2,
+                                   self._q2_planted * a2)
+        return c
+
     def step(self, pts: np.ndarray, emission, switch, live, dt: float) -> np.ndarray:
         """One frame: ``pts`` (2, 4, 2, 3) each hypothesis' points, ``emission`` (2, 4),
         ``switch`` (2 groups, 2 views) the cost of a label exchange per view, ``live``
@@ -633,33 +668,30 @@ class LabelHypotheses:
         little acceleration (``planted_accel``), so a walk's stance foot pins the feet's
         labels through a merge far better than a constant-velocity guess."""
         cfg = self.config
-        self.age += dt
-        self.alive &= self.age <= cfg.hypothesis_gap
+        age = (self.age[0] + dt, self.age[1] + dt)
+        self.age = list(age)
+        alive = [self.alive[g] and age[g] <= cfg.hypothesis_gap for g in (0, 1)]
+        self.alive = alive
         live = (bool(live[0]), bool(live[1]))
         if not (live[0] or live[1]):
             return self.cost
         T = self._switch_table(switch)
-        a = self.age[:, None, None]  # (2, 1, 1)
+        C1, C2, C3, qa2_free, qa2_planted = self._coefficients(age)
         Z = self._z
-        x, v = Z[..., 0:3], Z[..., 3:6]
-        pxx, pxv, pvv = Z[..., 6], Z[..., 7], Z[..., 8]
         vxy = Z[..., 3:5]
-        planted = (Z[..., 2] < self.planted_z) & \
-            ((vxy * vxy).sum(-1) < cfg.planted_speed**2) & _FEET_ROWS
-        q2 = np.where(planted, self._q2_planted, self._q2)
-        # every track predicted by the group's age: position, variance, covariance and
-        # velocity variance (2, 4, 2)
-        a2 = a * a
-        qa2 = q2 * a2
-        var = pxx + (2 * a) * pxv + a2 * pvv + qa2 * a2 * 0.25
-        pred = x + v * a[..., None]
-        d = pts[:, None] - pred[:, :, None]  # (2, h', h, 2, 3)
-        d2 = (d * d).sum(-1) / (var + self._r2)[:, :, None]
+        planted = (Z[..., 2] < self._planted_lim) & ((vxy * vxy).sum(-1) < cfg.planted_speed**2)
+        qa2 = np.where(planted, qa2_planted, qa2_free)  # (2, 4, 2): q a^2
+        # every track predicted by its group's age (see _SH1): x, v, var, pxv, pvv
+        pz = Z + Z[..., _SH1] * C1
+        pz += Z[..., 8:9] * C2
+        pz += qa2[..., None] * C3
+        d = pts[:, None] - pz[:, :, None, :, 0:3]  # (2, h', h, 2, 3)
+        d2 = (d * d).sum(-1) / (pz[..., 6] + self._r2)[:, :, None]
         total = np.minimum(d2, cfg.motion_cap).sum(-1)  # (2, h', h): the jumps
         total += T
         total += self.cost[:, :, None]
         prev = total.argmin(axis=1)  # (2, h): each hypothesis' best predecessor
-        cost = total[_G, prev, _H] + emission
+        cost = total.min(axis=1) + emission
         # hypotheses h and h ^ 3 pair the same points with their names exchanged: they
         # share one track (the better one's, mirrored), so that continuity favours
         # neither on frames where the labels stay put; only a label exchange (a jump
@@ -668,19 +700,15 @@ class LabelHypotheses:
         # each hypothesis' track: its source's predecessor's prediction (parts exchanged
         # when the source is the mirror) updated with its points (the mirror's points,
         # exchanged, are its own)
-        pz = np.concatenate((pred, v, var[..., None], (pxv + a * pvv + qa2 * a * 0.5)[..., None],
-                             (pvv + qa2)[..., None]), axis=-1)
         zg = pz[_G3, prev[_G, src][..., None], _PARTS2[(src != _H).view(np.int8)]]
-        vp = zg[..., 6]
-        k = zg[..., 6:8] / (vp + self._r2)[..., None]  # position and velocity gains
-        kx, kv = k[..., 0], k[..., 1]
+        k = zg[..., 6:8] / (zg[..., 6] + self._r2)[..., None]  # position and velocity gains
         y = pts - zg[..., 0:3]
-        new = np.concatenate((zg[..., 0:3] + kx[..., None] * y, zg[..., 3:6] + kv[..., None] * y,
-                              zg[..., 6:8] * (1 - kx)[..., None],
-                              (zg[..., 8] - kv * zg[..., 7])[..., None]), axis=-1)
+        new = np.concatenate((zg[..., 0:6] + (k[..., :, None] * y[..., None, :]).reshape(
+            2, 4, 2, 6), zg[..., 6:8] * (1 - k[..., 0])[..., None],
+            (zg[..., 8] - k[..., 1] * zg[..., 7])[..., None]), axis=-1)
         # a group checked for the first time (or after a long gap) starts from the given
         # labels' prior: switching views costs as usual, no track to jump from
-        fresh = [live[g] and not self.alive[g] for g in (0, 1)]
+        fresh = [live[g] and not alive[g] for g in (0, 1)]
         if fresh[0] or fresh[1]:
             f = np.array(fresh)[:, None]
             cost = np.where(f, T[:, 0] + emission, cost)
@@ -690,12 +718,12 @@ class LabelHypotheses:
             m = np.array(live)[:, None]
             cost = np.where(m, cost, self.cost)
             new = np.where(m[..., None, None], new, Z)
-            self.age = np.where(m[:, 0], 0.0, self.age)
+            self.age = [0.0 if live[g] else age[g] for g in (0, 1)]
         else:
-            self.age = np.zeros(2)
+            self.age = [0.0, 0.0]
         cost -= cost.min(axis=1, keepdims=True)
         self.cost, self._z = cost, new
-        self.alive |= live
+        self.alive = [alive[g] or live[g] for g in (0, 1)]
         return cost
 
     def adopt(self, group: int, k: int) -> None:
