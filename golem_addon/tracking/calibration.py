@@ -410,22 +410,22 @@ def triangulate_projective(P: np.ndarray, ul: np.ndarray, ur: np.ndarray,
 class _TriangulationTerms:
     """Constant arrays of ``_triangulate_uv`` for cameras P (2, 3, 4), computed once.
 
-    ``basis`` (7, 16) gives the DLT's 4x4 Gram matrix (normal equations with the right-hand
-    side) of a pixel pair as ``[u0^2 + v0^2, u1^2 + v1^2, u0, v0, u1, v1, 1] @ basis``: the
+    ``basis`` (9, 16) gives the DLT's 4x4 Gram matrix (normal equations with the right-hand
+    side) of a pixel pair as ``[u0^2, v0^2, u1^2, v1^2, u0, v0, u1, v1, 1] @ basis``: the
     rows ``u p3 - p1`` and ``v p3 - p2`` of view k contribute
     ``(u^2 + v^2) p3 p3' - u (p3 p1' + p1 p3') - v (p3 p2' + p2 p3') + p1 p1' + p2 p2'``.
     """
 
     def __init__(self, P: np.ndarray):
         P = np.asarray(P, dtype=np.float64)
-        basis = np.zeros((7, 4, 4))
+        basis = np.zeros((9, 4, 4))  # coefficients u0^2, v0^2, u1^2, v1^2, u0, v0, u1, v1, 1
         for k in (0, 1):
             p1, p2, p3 = P[k]
-            basis[k] = np.outer(p3, p3)
-            basis[2 + 2 * k] = -(np.outer(p3, p1) + np.outer(p1, p3))
-            basis[3 + 2 * k] = -(np.outer(p3, p2) + np.outer(p2, p3))
-            basis[6] += np.outer(p1, p1) + np.outer(p2, p2)
-        self.basis = basis.reshape(7, 16)
+            basis[2 * k] = basis[2 * k + 1] = np.outer(p3, p3)
+            basis[4 + 2 * k] = -(np.outer(p3, p1) + np.outer(p1, p3))
+            basis[5 + 2 * k] = -(np.outer(p3, p2) + np.outer(p2, p3))
+            basis[8] += np.outer(p1, p1) + np.outer(p2, p2)
+        self.basis = basis.reshape(9, 16)
         self.R3 = P[:, :, :3].reshape(6, 3).T.copy()  # projection: X @ R3 + t3 -> (N, 6)
         self.t3 = P[:, :, 3].reshape(6).copy()
         self.p12 = P[:, :2, :3].copy()  # (2, 2, 3)
@@ -455,9 +455,9 @@ def _solve_gram(G: np.ndarray) -> np.ndarray:
     A handful of whole-array operations, where ``numpy.linalg.solve`` costs several
     microseconds of call overhead (and LAPACK) for a batch of tiny systems."""
     T = G[:, _ADJ_IDX]  # (N, 4, 3, 3)
-    adj = T[:, 0] * T[:, 1] - T[:, 2] * T[:, 3]  # (N, 3, 3)
-    out = (adj[:, None] * G[:, _RHS_ROW0][:, :, None, :]).sum(-1)  # (N, 2, 3)
-    return out[:, 0] / out[:, 1, :1]  # adj @ rhs / det
+    adj = T[:, 0] * T[:, 1] - T[:, 2] * T[:, 3]  # (N, 3, 3), symmetric
+    out = G[:, _RHS_ROW0] @ adj  # (N, 2, 3): rhs' adj, and row 0' adj (det at index 0)
+    return out[:, 0] / out[:, 1, :1]
 
 
 def _triangulate_uv(P: np.ndarray, uv: np.ndarray, iterations: int,
@@ -471,7 +471,7 @@ def _triangulate_uv(P: np.ndarray, uv: np.ndarray, iterations: int,
         bad = np.isnan(uv).any(axis=(1, 2))
         uv = np.where(bad[:, None, None], 0.0, uv)
     # DLT: the normal equations of the rows u * p3 - p1, v * p3 - p2 of each view (X_h[3] = 1)
-    c = np.concatenate(((uv * uv).sum(-1), uv.reshape(n, 4), tt.ones(n)), axis=1)  # (N, 7)
+    c = np.concatenate(((uv * uv).reshape(n, 4), uv.reshape(n, 4), tt.ones(n)), axis=1)
     X = -_solve_gram(c @ tt.basis)
     for it in range(iterations + 1):
         h = (X @ tt.R3 + tt.t3).reshape(n, 2, 3)

@@ -56,7 +56,7 @@ class PartFilter:
         q = np.full(N_PARTS, self.config.accel_sigma)
         q[HEAD] = self.config.accel_sigma_head
         self._q2 = q**2
-        self._dt_cache: tuple[float, np.ndarray, np.ndarray] | None = None
+        self._dt_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self.reset()
 
     def reset(self) -> None:
@@ -66,6 +66,7 @@ class PartFilter:
         self._gc = np.zeros((2, N_PARTS))  # gap, coast
         self.alive = np.zeros(N_PARTS, dtype=bool)
         self.t: float | None = None
+        self._coast_max: float | None = 0.0  # coast.max(), None when not known
 
     # views of the storage (see the class doc)
     x = property(lambda self: self._xv[0], lambda self, a: self._xv.__setitem__(0, a))
@@ -75,7 +76,11 @@ class PartFilter:
     pvv = property(lambda self: self._p[2], lambda self, a: self._p.__setitem__(2, a))
     gap = property(lambda self: self._gc[0], lambda self, a: self._gc.__setitem__(0, a))
     # s since the last full (stereo) measurement
-    coast = property(lambda self: self._gc[1], lambda self, a: self._gc.__setitem__(1, a))
+    coast = property(lambda self: self._gc[1], lambda self, a: self._set_coast(a))
+
+    def _set_coast(self, a) -> None:
+        self._gc[1] = a
+        self._coast_max = None
 
     def step_dt(self, t: float) -> float:
         """Seconds since the last frame (``dt_default`` when time does not advance)."""
@@ -87,20 +92,26 @@ class PartFilter:
 
     def _transition(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """The covariance prediction ``P' = F @ P + Q`` for a step of dt (P = pxx, pxv, pvv
-        rows): F (3, 3) and Q (3, 5), kept for the next frame (dt rarely changes)."""
-        c = self._dt_cache
-        if c is not None and c[0] == dt:
-            return c[1], c[2]
-        dt2 = dt * dt
-        F = np.array([[1.0, 2 * dt, dt2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
-        Q = np.multiply.outer(np.array([dt2 * dt2 / 4, dt2 * dt / 2, dt2]), self._q2)
-        self._dt_cache = (dt, F, Q)
-        return F, Q
+        rows): F (3, 3) and Q (3, 5), kept per dt (frame intervals take few values)."""
+        c = self._dt_cache.get(dt)
+        if c is None:
+            if len(self._dt_cache) > 256:
+                self._dt_cache.clear()
+            dt2 = dt * dt
+            F = np.array([[1.0, 2 * dt, dt2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+            Q = np.multiply.outer(np.array([dt2 * dt2 / 4, dt2 * dt / 2, dt2]), self._q2)
+            c = self._dt_cache[dt] = (F, Q)
+        return c
 
     def predict(self, dt: float) -> None:
         """Advance the state by dt seconds (in place)."""
         xv, gc = self._xv, self._gc
-        if gc[1].max() > self.config.decay_after:  # no stereo fix lately: damp the velocity
+        cmax = self._coast_max
+        if cmax is None:
+            cmax = float(gc[1].max())
+        # max(coast + dt) is max(coast) + dt exactly (rounding is monotonic)
+        self._coast_max = cmax + dt
+        if cmax > self.config.decay_after:  # no stereo fix lately: damp the velocity
             coast = gc[1] > self.config.decay_after
             xv[1] = np.where(coast[:, None], xv[1] * np.exp(-self.config.velocity_decay * dt),
                              xv[1])
@@ -116,6 +127,7 @@ class PartFilter:
         ``full`` marks the measurements that fix all three coordinates (a stereo pair);
         after ``decay_after`` seconds of only the others (one view's ray) the velocity is
         damped as in a gap."""
+        self._coast_max = None  # coast changes below: recomputed by the next predict
         if mask.all() and self.alive.all():  # the common case: every track measured
             self._fuse(z, sigma * sigma, None)
             if full is None or full.all():
@@ -149,6 +161,7 @@ class PartFilter:
         r2 (5,), ``y = z - x`` already computed (the solver's gate needs it too)."""
         self._fuse(z, r2, None, y)
         self._gc[:] = 0.0
+        self._coast_max = 0.0
 
     def _fuse(self, z: np.ndarray, r2: np.ndarray, old: np.ndarray | None,
               y: np.ndarray | None = None) -> None:
@@ -190,6 +203,7 @@ class PartFilter:
         for a in (self._xv[0], self._xv[1], self._p[0], self._p[1], self._p[2], self.alive,
                   self._gc[0], self._gc[1]):
             a[[i, j]] = a[[j, i]]
+        self._coast_max = None
 
 
 # --- body plausibility -------------------------------------------------------------------
@@ -296,7 +310,9 @@ class BodyModel:
         for pair, w in ((feet, 1.0), (hands, c.hands_weight)):
             if pair is None:
                 continue
-            dx, dy = (np.subtract(pair[0][:2], pair[1][:2])).tolist()
+            lx, ly = np.asarray(pair[0], dtype=np.float64)[:2].tolist()
+            rx, ry = np.asarray(pair[1], dtype=np.float64)[:2].tolist()
+            dx, dy = lx - rx, ly - ry
             if dx == dx and dy == dy:
                 tx += w * dx
                 ty += w * dy
@@ -363,15 +379,23 @@ class BodyModel:
         below_w = c.scale / c.floor_scale
         lx, ly = self.lateral.tolist()[:2]
         row, lat, fwd = [], [], []
+        # (max(v, 0) squared is written ``v * v if v > 0.0 else 0.0``: the same number for
+        # finite v; a NaN row stays NaN through ``e`` and makes its candidates cost 0)
         for (x, y, z), g in zip(P, _ROW_GROUP, strict=True):
             ex, ey, ez = x - hx, y - hy, z - hz + dzs[g]
-            e = max(math.sqrt(ex * ex + ey * ey + ez * ez) - reach[g], 0.0)  # NaN stays
-            b = max(floor - z, 0.0) * below_w  # below the floor
-            if g:  # a foot above the hips
-                a = max(z - top, 0.0)
-                row.append(e * e + a * a + b * b)
+            e = math.sqrt(ex * ex + ey * ey + ez * ez) - reach[g]  # excess over the reach
+            e2 = e * e if e > 0.0 else (0.0 if e == e else e)
+            b = floor - z  # below the floor
+            if b > 0.0:
+                b *= below_w
+                b2 = b * b
             else:
-                row.append(e * e + b * b)
+                b2 = 0.0
+            if g:  # a foot above the hips
+                a = z - top
+                row.append(e2 + (a * a if a > 0.0 else 0.0) + b2)
+            else:
+                row.append(e2 + b2)
             lat.append(x * lx + y * ly)  # along the performer's left
             fwd.append(y * lx - x * ly)  # fore-aft
         inv = 1.0 / c.scale**2
@@ -384,8 +408,8 @@ class BodyModel:
                 # left part on the right, beyond the margin; a stride (fore-aft span) widens
                 # the margin in proportion, so a heading error cannot turn a stride into a
                 # crossing
-                cr = max(lat[ri] - lat[li] - margin - slack * abs(fwd[ri] - fwd[li]), 0.0)
-                o = (row[li] + row[ri] + cr * cr) * inv
+                cr = lat[ri] - lat[li] - margin - slack * abs(fwd[ri] - fwd[li])
+                o = (row[li] + row[ri] + (cr * cr if cr > 0.0 else 0.0)) * inv
                 og.append(o if o == o else 0.0)
             out.append(og)
         return out

@@ -129,9 +129,19 @@ def _quality(obs: ViewObservation) -> np.ndarray:
     return np.where(c == c, q, 0.0)
 
 
+_NO_MERGE_INT8 = np.full(N_PARTS, -1, dtype=np.int8).tobytes()
+_clip = np.core.umath.clip  # the ufunc (np.clip adds a Python wrapper's overhead)
+
+
 def _all_tracked(obs: ViewObservation) -> bool:
-    """Every part tracked on its own region (quality 1, if its centroid is a number)."""
-    return not obs.states.any() and obs.merged.max() < 0
+    """Every part tracked on its own region (quality 1, if its centroid is a number).
+    Compared as bytes: far cheaper than two array reductions on five numbers."""
+    s, m = obs.states, obs.merged
+    if s.tobytes() != bytes(s.nbytes):  # not all TRACKED (0)
+        return False
+    if m.dtype == np.int8:
+        return m.tobytes() == _NO_MERGE_INT8  # all -1
+    return bool(m.max() < 0)
 
 
 class StereoSolver:
@@ -193,9 +203,11 @@ class StereoSolver:
         else:
             cl, cr = left.centroids, right.centroids
         cc = np.concatenate((cl, cr))
-        total = cc.sum()
         # every part clean in both views (and no NaN centroid): all qualities are 1
-        all_clean = total == total and _all_tracked(left) and _all_tracked(right)
+        all_clean = _all_tracked(left) and _all_tracked(right)
+        if all_clean:
+            total = cc.sum()
+            all_clean = total == total
         if all_clean:
             ql = qr = _ONES
         else:
@@ -333,7 +345,7 @@ class StereoSolver:
             pos[lost] = np.nan
             conf[lost] = 0.0
         # follow the heading from the parts tracked cleanly whose labels are trusted
-        cost0 = self.labels.cost[:, 0].tolist()
+        cost0 = self._cost0
         trusted = [checkable[gi] and self._plaus[gi][0] < cfg.plausible and cost0[gi] == 0.0
                    for gi in (0, 1)]
         for sw in swaps:
@@ -385,15 +397,16 @@ class StereoSolver:
     def _finish_clean(self, index, t, dt, z, r, mask, lost, swaps, relabelled, events
                       ) -> StereoResult:
         """Outputs of a frame with five clean pairs; ``mask`` the fused ones (None: all),
-        ``lost`` the lost tracks (None: none)."""
+        ``lost`` the lost tracks (None: none). ``z`` and ``r`` are this frame's own arrays
+        (rows of the triangulation): they are returned as they are."""
         cfg = self.config
         f = self.filter
-        conf = np.minimum(np.maximum(1.2 - r / self._max_res, 0.0), 1.0)
+        conf = _clip(1.2 - r / self._max_res, 0.0, 1.0)
         if mask is None:
             states = np.zeros(N_PARTS, dtype=np.int8)  # all TRACKED
             pos = f.x.copy() if cfg.smooth else z.copy()
-            residuals = r.copy()
-            raw = z.copy()
+            residuals, raw = r, z
+            tracked = (True,) * N_PARTS
         else:
             states = np.where(mask, TRACKED, PREDICTED).astype(np.int8)
             pos = f.x.copy() if cfg.smooth else np.where(mask[:, None], z, f.x)
@@ -404,19 +417,19 @@ class StereoSolver:
                 states[lost] = LOST
                 pos[lost] = np.nan
                 conf[lost] = 0.0
+            tracked = tuple(v == TRACKED for v in states.tolist())
         # follow the heading from the parts tracked cleanly whose labels are trusted
         # (both groups were checked: every part is clean)
-        st = states.tolist()
-        cost0 = self.labels.cost[:, 0].tolist()
-        trusted = [self._plaus[gi][0] < cfg.plausible and cost0[gi] == 0.0 for gi in (0, 1)]
+        plaus, cost0 = self._plaus, self._cost0
+        trusted = [plaus[gi][0] < cfg.plausible and cost0[gi] == 0.0 for gi in (0, 1)]
         for sw in swaps:
             trusted[0 if sw[1] in HANDS else 1] = False
         hands = feet = vel = None
-        if trusted[0] and st[1] == TRACKED and st[2] == TRACKED:
+        if trusted[0] and tracked[1] and tracked[2]:
             hands = (pos[1], pos[2])
-        if trusted[1] and st[3] == TRACKED and st[4] == TRACKED:
+        if trusted[1] and tracked[3] and tracked[4]:
             feet = (pos[3], pos[4])
-        if st[HEAD] == TRACKED:
+        if tracked[HEAD]:
             vel = f.v[HEAD]
         if hands is not None or feet is not None or vel is not None:
             self.body.observe_body(dt, hands=hands, feet=feet, velocity=vel)
@@ -488,7 +501,8 @@ class StereoSolver:
         rr = []
         for v in res[1:9].tolist():  # rows 1-8: the pairs of the candidates
             v *= inv
-            rr.append(min(v * v, cap))  # NaN stays NaN
+            v *= v
+            rr.append(v if v < cap or v != v else cap)  # capped; NaN stays NaN
         rs = []
         for cand in _CAND_LR:
             row = []
@@ -507,7 +521,7 @@ class StereoSolver:
         """Per group: the labelling to adopt now (index into CANDIDATES, 0 = keep) and
         whether the given labels are in doubt (another hypothesis is ahead)."""
         cfg = self.config
-        emission = self._scores(X, res, head)[0]
+        emission = np.array(self._scores(X, res, head)[0])
         # prior cost of a view's 2D tracker exchanging the group's labels this frame
         k = 1.0 / cfg.calm_frames
         sc, dc = cfg.switch_cost, cfg.calm_switch_cost - cfg.switch_cost
@@ -525,8 +539,10 @@ class StereoSolver:
             if best != 0 and c[0] - c[best] > cfg.adopt_margin:
                 choices[gi] = best
                 self.labels.adopt(gi, best)
+                c[0] = c[best]  # the adopted hypothesis is now number 0
             else:
                 held[gi] = c[0] - c[best] > cfg.doubt_margin
+        self._cost0 = (cost[0][0], cost[1][0])  # = labels.cost[:, 0]
         return choices, held
 
     def _single_view(self, single, va, vb, cl, cr, anchor) -> np.ndarray:
@@ -636,7 +652,8 @@ class LabelHypotheses:
     def _switch_table(self, switch) -> np.ndarray:
         """T (2, h', h): the switch cost of going from h' to h, from ``switch`` (the cost of
         a label exchange per group and view, 4 numbers); kept while they do not change."""
-        key = tuple(np.asarray(switch, dtype=np.float64).ravel().tolist())
+        key = switch if type(switch) is tuple else \
+            tuple(np.asarray(switch, dtype=np.float64).ravel().tolist())
         if key != self._switch:
             sw = np.array(key).reshape(2, 2)
             self._T = sw[:, 0, None, None] * _FLIP_L + sw[:, 1, None, None] * _FLIP_R
