@@ -277,3 +277,15 @@ def test_a_thin_strip_of_shoe_colour_does_not_join_the_feet(cross):
             assert np.hypot(x - x0, yy - y0) < 2.0 and abs(a - a0) < 0.25 * a0
         # Without the cut the strip joins them.
         assert len(shoes(img, shoe_open_area=np.inf)) == 1
+
+
+def test_a_foot_swinging_behind_the_other_on_mjpg(tmp_path):
+    # CMU 16_18: a step in which the swinging foot passes behind the planted one; hidden, its
+    # prediction goes stale, so when the two lobes show again the planted foot says which
+    # is whose. On MJPG the merged shoe region is smeared larger, the lobes are seen apart
+    # later and the stale prediction is far from both.
+    take = as_mjpg(render_take("mocap_16_18", None, StudioConfig(**VGA)), tmp_path)
+    s = score2d.summarise([run_and_score(take, side)[1] for side in (0, 1)])
+    rec, scored, _ = s.events["foot-foot"]
+    assert scored >= 10 and rec >= 0.8 * scored
+    assert s.label_rate > 0.95 and s.coverage.min() > 0.95

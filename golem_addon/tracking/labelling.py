@@ -31,7 +31,10 @@ others, and the region large enough to show it) is corrected towards it; a hidde
 moving as predicted (hands crossing keep their velocity), kept inside the region (a hidden
 foot within its own half-size of it: it overlaps the one in front, and is not dragged along
 by it). Same-size
-twins (the hands, the feet) take the lobes in the order closest to their predictions. When
+twins (the hands, the feet) take the lobes in the order closest to their predictions, a
+prediction farther from a lobe than the two lobes are apart counting as that far (a twin
+that moved while hidden is far from both: its stale prediction does not outvote the
+other's). When
 the region splits again, parts are matched to the new regions by the same cost: position
 (current and predicted), velocity (through the prediction) and area statistics.
 """
@@ -587,12 +590,18 @@ class Labeller:
         cfg = self.config
         si, sj = sigma[p] ** 2, sigma[TWIN[p]] ** 2
 
+        # A prediction farther from a lobe than the two lobes are apart says nothing more
+        # about which is its own: a twin that moved while hidden behind the other (a foot
+        # swinging behind the planted one, a hand behind the other) is far from both, its
+        # prediction stale; then the other twin decides.
+        cap = float(((mu[i] - mu[j]) ** 2).sum())
+
         def cost(a: int, b: int) -> float:  # twin p takes lobe a, its twin lobe b
             c = 0.0
             if resolved[a]:
-                c += ((mu[a] - p_hat[i]) ** 2).sum() / si
+                c += min(cap, float(((mu[a] - p_hat[i]) ** 2).sum())) / si
             if resolved[b]:
-                c += ((mu[b] - p_hat[j]) ** 2).sum() / sj
+                c += min(cap, float(((mu[b] - p_hat[j]) ** 2).sum())) / sj
             if p == L_HAND:  # the own-side prior, as strong as the tracks are stale
                 xa = mu[a, 0] if resolved[a] else p_hat[i, 0]
                 xb = mu[b, 0] if resolved[b] else p_hat[j, 0]
