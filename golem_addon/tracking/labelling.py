@@ -36,7 +36,9 @@ prediction farther from a lobe than the two lobes are apart counting as that far
 that moved while hidden is far from both: its stale prediction does not outvote the
 other's). When
 the region splits again, parts are matched to the new regions by the same cost: position
-(current and predicted), velocity (through the prediction) and area statistics.
+(current and predicted), velocity (through the prediction) and area statistics; a hand
+coming out from behind something (unseen last frame) may take a region smaller than its
+usual area at no area cost (it shows only some of itself).
 """
 
 from __future__ import annotations
@@ -304,6 +306,14 @@ class Labeller:
         biggest = w.max(1)
         a = a_reg[None, :]
         lr1 = np.log(a / np.maximum(total, 1e-9))
+        hidden = np.array([p < L_FOOT and self.alive[p] and self.miss[p] > 0
+                           for p in parts_l])
+        if hidden.any():
+            # A hand coming out from behind something (unseen last frame) shows only some of
+            # itself: a region smaller than its usual area is no evidence against it. (Not
+            # the feet: a foot behind the other would take the smeared slivers beside it.)
+            emerging = (onehot & hidden[None, :, None]).any(1)
+            lr1 = np.where(emerging & (lr1 < 0), 0.0, lr1)
         lo, hi = 0.6 * biggest, 1.15 * total
         lrm = np.where(a > hi, np.log(a / np.maximum(hi, 1e-9)),
                        np.where(a < lo, np.log(np.maximum(lo, 1e-9) / a), 0.0))
