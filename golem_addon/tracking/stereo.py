@@ -528,7 +528,7 @@ class StereoSolver:
         switch = tuple(cfg.fresh_switch_cost if fr else sc + dc * (min(c, cfg.calm_frames) * k)
                        for cg, fg in zip(self._calm, self._fresh, strict=True)
                        for c, fr in zip(cg, fg, strict=True))
-        cost = self.labels.step(X[_CAND_ROWS], emission, switch, checkable, dt).tolist()
+        cost = self.labels.step(X.T[:, _PTS_ROWS], emission, switch, checkable, dt).tolist()
         choices, held = [0, 0], [False, False]
         for gi in (0, 1):
             if not checkable[gi]:
@@ -579,15 +579,11 @@ _MIRROR = np.array([3, 2, 1, 0])  # the same points with the two names exchanged
 _G, _H = np.arange(2)[:, None], np.arange(4)[None, :]
 _G3 = np.arange(2)[:, None, None]
 _PARTS2 = np.array([[0, 1], [1, 0]])  # the parts of a track, as is and exchanged
-# The prediction of a track's 9 numbers (x, v, pxx, pxv, pvv) by an age a, written so that
-# each number comes out exactly as its own formula (x + v a, v, pxx + 2a pxv + a^2 pvv +
-# q a^4 / 4, pxv + a pvv + q a^3 / 2, pvv + q a^2, with q a^2 = qa2) gives it:
-# z + z[_SH1] * C1 + z[8] * C2 + qa2 * C3, where the coefficients are a * _K1 + a^2 * _K2 +
-# _K0 (the zero terms add exact zeros).
-_SH1 = np.array([3, 4, 5, 3, 4, 5, 7, 8, 8])
-_K1 = np.array([[1, 1, 1, 0, 0, 0, 2, 1, 0], [0] * 9, [0, 0, 0, 0, 0, 0, 0, 0.5, 0]], float)
-_K2 = np.array([[0] * 9, [0, 0, 0, 0, 0, 0, 1, 0, 0], [0, 0, 0, 0, 0, 0, 0.25, 0, 0]], float)
-_K0 = np.array([[0] * 9, [0] * 9, [0, 0, 0, 0, 0, 0, 0, 0, 1]], float)
+# The tracks' points of each hypothesis as rows of the 9 triangulated pairs, in the layout of
+# LabelHypotheses (part, group, hypothesis): X.T[:, _PTS_ROWS] is (3, 2, 2, 4).
+_PTS_ROWS = _CAND_ROWS.transpose(2, 0, 1).copy()
+_P2 = np.arange(2)[:, None, None]  # the parts axis of that layout
+_G2 = np.arange(2)[None, :, None]  # its groups axis
 _ALL = np.ones(N_PARTS, dtype=bool)  # every part (never written to)
 _ALL.flags.writeable = False
 
@@ -619,10 +615,11 @@ class LabelHypotheses:
         self._q2_planted = config.planted_accel**2
         self._r2 = config.motion_sigma**2
         self._v0 = filter_config.init_speed_sigma**2
-        self._init = np.array([0.0] * 3 + [self._r2, 0.0, self._v0])  # v, pxx, pxv, pvv
+        self._init = np.array([0.0] * 3 + [self._r2, 0.0, self._v0])[:, None, None, None]
         self._switch: tuple | None = None  # the last switch costs and their table T
         self._T = np.zeros((2, 4, 4))
         self._coef: dict = {}  # prediction coefficients per (age of the hands, of the feet)
+        self._speed2 = np.full((2, 2, 4), config.planted_speed**2)
         self.planted_z = 0.07  # m: a foot centre lower than this is planted (set_height)
         self.reset()
 
@@ -633,21 +630,25 @@ class LabelHypotheses:
     @planted_z.setter
     def planted_z(self, z: float) -> None:
         self._planted_z = float(z)
-        # per group: hands are never planted
-        self._planted_lim = np.array([-np.inf, self._planted_z])[:, None, None]
+        # per part, group and hypothesis: hands are never planted
+        self._planted_lim = np.empty((2, 2, 4))
+        self._planted_lim[:, 0] = -np.inf
+        self._planted_lim[:, 1] = self._planted_z
 
     def reset(self) -> None:
         self.cost = np.zeros((2, 4))
-        # per group, hypothesis and part, one track: x (3), v (3), pxx, pxv, pvv
-        self._z = np.zeros((2, 4, 2, 9))
+        # the tracks, one per part, group and hypothesis: x (3), v (3), pxx, pxv, pvv as
+        # planes of one (9, 2 parts, 2 groups, 4 hypotheses) array, so that the step's
+        # arithmetic is on contiguous same-shape blocks (numpy's cheapest kind of call)
+        self._s = np.zeros((9, 2, 2, 4))
         self.alive = [False, False]
         self.age = [0.0, 0.0]  # s since the group's last check
 
-    # the tracks' parts (views of the storage): positions, velocities (2, 4, 2, 3) and
-    # (pxx, pxv, pvv) (3, 2, 4, 2)
-    x = property(lambda self: self._z[..., 0:3])
-    v = property(lambda self: self._z[..., 3:6])
-    p = property(lambda self: np.moveaxis(self._z[..., 6:9], -1, 0))
+    # the tracks (views of the storage): positions, velocities (2 groups, 4 hypotheses,
+    # 2 parts, 3) and (pxx, pxv, pvv) (3, 2, 4, 2)
+    x = property(lambda self: self._s[0:3].transpose(2, 3, 1, 0))
+    v = property(lambda self: self._s[3:6].transpose(2, 3, 1, 0))
+    p = property(lambda self: self._s[6:9].transpose(0, 2, 3, 1))
 
     def _switch_table(self, switch) -> np.ndarray:
         """T (2, h', h): the switch cost of going from h' to h, from ``switch`` (the cost of
@@ -661,25 +662,25 @@ class LabelHypotheses:
         return self._T
 
     def _coefficients(self, age: tuple[float, float]):
-        """The prediction coefficients C1, C2, C3 (2, 1, 1, 9) for the groups' ages and the
-        process terms q a^2 (2, 1, 1) of a free and of a planted track. Frame intervals take
-        few distinct values: kept per pair of ages."""
+        """Per group's age a, as full planes: a (3, 2, 2, 4), then (2, 2, 4): 2a, a^2,
+        a^2 / 4, a / 2, the process terms q a^2 of a free and of a planted track, and a.
+        Frame intervals take few distinct values: kept per pair of ages."""
         c = self._coef.get(age)
         if c is None:
             if len(self._coef) > 256:
                 self._coef.clear()
-            a = np.array(age).reshape(2, 1, 1, 1, 1)
+            a = np.broadcast_to(np.array(age)[None, :, None], (2, 2, 4))
             a2 = a * a
-            C = a * _K1[:, None, None] + a2 * _K2[:, None, None] + _K0[:, None, None]
-            a2 = a2.reshape(2, 1, 1)
-            c = self._coef[age] = (C[:, 0], C[:, 1], C[:, 2], self._q2 * a2,
-                                   self._q2_planted * a2)
+            c = self._coef[age] = tuple(np.ascontiguousarray(v) for v in (
+                np.broadcast_to(a, (3, 2, 2, 4)), 2 * a, a2, a2 * 0.25, a * 0.5,
+                self._q2 * a2, self._q2_planted * a2, a))
         return c
 
     def step(self, pts: np.ndarray, emission, switch, live, dt: float) -> np.ndarray:
-        """One frame: ``pts`` (2, 4, 2, 3) each hypothesis' points, ``emission`` (2, 4),
-        ``switch`` (2 groups, 2 views) the cost of a label exchange per view, ``live``
-        (2,) the groups checked this frame. Returns the costs (2, 4).
+        """One frame: ``pts`` (3, 2 parts, 2 groups, 4 hypotheses) each hypothesis' points
+        (``X.T[:, _PTS_ROWS]``), ``emission`` (2, 4), ``switch`` (2 groups, 2 views) the
+        cost of a label exchange per view, ``live`` (2,) the groups checked this frame.
+        Returns the costs (2, 4).
 
         A slow foot on the floor is planted (the stance foot of a step): its track expects
         little acceleration (``planted_accel``), so a walk's stance foot pins the feet's
@@ -693,18 +694,33 @@ class LabelHypotheses:
         if not (live[0] or live[1]):
             return self.cost
         T = self._switch_table(switch)
-        C1, C2, C3, qa2_free, qa2_planted = self._coefficients(age)
-        Z = self._z
-        vxy = Z[..., 3:5]
-        planted = (Z[..., 2] < self._planted_lim) & ((vxy * vxy).sum(-1) < cfg.planted_speed**2)
-        qa2 = np.where(planted, qa2_planted, qa2_free)  # (2, 4, 2): q a^2
-        # every track predicted by its group's age (see _SH1): x, v, var, pxv, pvv
-        pz = Z + Z[..., _SH1] * C1
-        pz += Z[..., 8:9] * C2
-        pz += qa2[..., None] * C3
-        d = pts[:, None] - pz[:, :, None, :, 0:3]  # (2, h', h, 2, 3)
-        d2 = (d * d).sum(-1) / (pz[..., 6] + self._r2)[:, :, None]
-        total = np.minimum(d2, cfg.motion_cap).sum(-1)  # (2, h', h): the jumps
+        a3, a_2, a2, a2_4, a_h, qa2_free, qa2_planted, a = self._coefficients(age)
+        S = self._s
+        planted = (S[2] < self._planted_lim) & (S[3] * S[3] + S[4] * S[4] < self._speed2)
+        qa2 = np.where(planted, qa2_planted, qa2_free)  # q a^2
+        # every track predicted by its group's age: x + v a, v, and pxx + 2a pxv + a^2 pvv
+        # + q a^4 / 4, pxv + a pvv + q a^3 / 2, pvv + q a^2 (each in its own formula's order)
+        # the predicted tracks, written plane by plane, and their variance + r2 (plane 9)
+        pz = np.empty((10, 2, 2, 4))
+        pred, var = pz[0:3], pz[6]
+        np.multiply(S[3:6], a3, out=pred)
+        pred += S[0:3]
+        pz[3:6] = S[3:6]
+        np.multiply(a_2, S[7], out=var)
+        var += S[6]
+        var += a2 * S[8]
+        var += qa2 * a2_4
+        np.multiply(a, S[8], out=pz[7])
+        pz[7] += S[7]
+        pz[7] += qa2 * a_h
+        np.add(S[8], qa2, out=pz[8])
+        np.add(var, self._r2, out=pz[9])
+        # the jumps: each hypothesis h's points against each track h' (3, 2, 2, h', h)
+        d = pts[:, :, :, None, :] - pred[:, :, :, :, None]
+        d *= d
+        d2 = (d[0] + d[1] + d[2]) / pz[9][..., None]
+        np.minimum(d2, cfg.motion_cap, out=d2)
+        total = d2[0] + d2[1]  # (2, h', h)
         total += T
         total += self.cost[:, :, None]
         prev = total.argmin(axis=1)  # (2, h): each hypothesis' best predecessor
@@ -713,33 +729,39 @@ class LabelHypotheses:
         # share one track (the better one's, mirrored), so that continuity favours
         # neither on frames where the labels stay put; only a label exchange (a jump
         # under one naming and none under the other) and the layout tell them apart
-        src = np.where(cost <= cost[:, _MIRROR], _H, _MIRROR)  # (2, 4)
+        flip = ~(cost <= cost[:, ::-1])  # the mirror h ^ 3 is the source
+        ps = np.where(flip, prev[:, ::-1], prev)  # the source's predecessor
         # each hypothesis' track: its source's predecessor's prediction (parts exchanged
         # when the source is the mirror) updated with its points (the mirror's points,
         # exchanged, are its own)
-        zg = pz[_G3, prev[_G, src][..., None], _PARTS2[(src != _H).view(np.int8)]]
-        k = zg[..., 6:8] / (zg[..., 6] + self._r2)[..., None]  # position and velocity gains
-        y = pts - zg[..., 0:3]
-        new = np.concatenate((zg[..., 0:6] + (k[..., :, None] * y[..., None, :]).reshape(
-            2, 4, 2, 6), zg[..., 6:8] * (1 - k[..., 0])[..., None],
-            (zg[..., 8] - k[..., 1] * zg[..., 7])[..., None]), axis=-1)
+        zg = np.ascontiguousarray(pz[:, _P2 ^ flip, _G2, ps])  # (10, 2, 2, 4)
+        kx = zg[6] / zg[9]  # position and velocity gains
+        kv = zg[7] / zg[9]
+        y = pts - zg[0:3]
+        new = np.empty_like(S)
+        np.multiply(y, kx, out=new[0:3])
+        new[0:3] += zg[0:3]
+        np.multiply(y, kv, out=new[3:6])
+        new[3:6] += zg[3:6]
+        np.multiply(zg[6:8], 1 - kx, out=new[6:8])
+        np.subtract(zg[8], kv * zg[7], out=new[8])
         # a group checked for the first time (or after a long gap) starts from the given
         # labels' prior: switching views costs as usual, no track to jump from
         fresh = [live[g] and not alive[g] for g in (0, 1)]
         if fresh[0] or fresh[1]:
-            f = np.array(fresh)[:, None]
-            cost = np.where(f, T[:, 0] + emission, cost)
-            init = np.concatenate((pts, np.broadcast_to(self._init, pts.shape[:-1] + (6,))), -1)
-            new = np.where(f[..., None, None], init, new)
+            f = np.array(fresh)
+            cost = np.where(f[:, None], T[:, 0] + emission, cost)
+            init = np.concatenate((pts, np.broadcast_to(self._init, (6,) + pts.shape[1:])))
+            new = np.where(f[:, None], init, new)
         if not (live[0] and live[1]):
-            m = np.array(live)[:, None]
-            cost = np.where(m, cost, self.cost)
-            new = np.where(m[..., None, None], new, Z)
+            m = np.array(live)
+            cost = np.where(m[:, None], cost, self.cost)
+            new = np.where(m[:, None], new, S)
             self.age = [0.0 if live[g] else age[g] for g in (0, 1)]
         else:
             self.age = [0.0, 0.0]
         cost -= cost.min(axis=1, keepdims=True)
-        self.cost, self._z = cost, new
+        self.cost, self._s = cost, new
         self.alive = [alive[g] or live[g] for g in (0, 1)]
         return cost
 
@@ -747,10 +769,10 @@ class LabelHypotheses:
         """The solver now uses hypothesis k's labels: rename h -> h ^ k."""
         idx = _XOR[k]
         self.cost[group] = self.cost[group, idx]
-        self._z[group] = self._z[group, idx]
+        self._s[:, :, group] = self._s[:, :, group, idx]
 
     def track(self, group: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Hypothesis 0's track of the group: positions (2, 3), velocities (2, 3) and
         (pxx, pxv, pvv) (3, 2)."""
-        z = self._z[group, 0]
-        return z[:, 0:3].copy(), z[:, 3:6].copy(), z[:, 6:9].T.copy()
+        z = self._s[:, :, group, 0]  # (9, 2)
+        return z[0:3].T.copy(), z[3:6].T.copy(), z[6:9].copy()
