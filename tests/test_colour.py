@@ -189,3 +189,27 @@ def test_refuses_clashing_colours(part, colour, message, codec, tmp_path):
 
 def test_class_codes_are_stable():
     assert CLASS_CODE == {"skin": 1, "shoes": 2, "shirt": 3, "pants": 4}
+
+
+def test_near_lookup_table_only_adds_colours_close_to_a_class_of_interest(take, models):
+    from golem_addon.tracking.colour import NEAR
+
+    _, perf = models
+    lut = perf.lut()
+    near = perf.near_lut((3.0, 1.0))
+    assert near is perf.near_lut((3.0, 1.0))  # cached
+    assert near.shape == lut.shape and near.dtype == np.uint8
+    added = near != lut
+    # Only colours no class accepts are added, only as skin | NEAR (relax 1: no shoes added).
+    assert added.any() and (lut[added] == 0).all() and (near[added] == SKIN | NEAR).all()
+    # What it adds is near the skin: between 1 and 3 times its score threshold at the bin
+    # centres; the colours of every other part stay far.
+    c = np.arange(64, dtype=np.float32) * 4 + 1.5
+    idx = np.argwhere(added)
+    score = perf.classes["skin"].score(c[idx])
+    assert (score >= 1.0).all() and (score < 3.0).all()
+    frame = take.ranges["motion"][0] + 20
+    for names in (["chest", "l_upper_arm", "r_upper_arm"], ["l_thigh", "r_thigh"]):
+        yuv = pixels_of(take, frame, names)
+        assert (near[yuv[:, 0] >> 2, yuv[:, 1] >> 2, yuv[:, 2] >> 2] == SKIN | NEAR).mean() < 0.05
+    assert (perf.near_lut((1.0, 1.0)) == lut).all()

@@ -36,12 +36,16 @@ Lossy video (MJPG webcams, 320x240 views) shapes the learning:
 * the thresholds follow the samples' spread, which JPEG's chroma quantisation widens a lot
   for small parts; classes are then compared as the tracker uses them (each pixel to the
   relatively closest class): a clash is a class taking many of another's samples, not
-  overlapping acceptance regions.
+  overlapping acceptance regions;
+* ``near_lut`` marks the colours a class of interest nearly accepts, for the tracker's
+  choice of blocks to look at closer (a small hand's one sampled pixel is often smeared
+  with the sleeve or the floor); pixels are still classified with ``lut``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -61,6 +65,7 @@ SKIN, SHOES, SHIRT, PANTS = (CLASS_CODE[n] for n in CLASS_NAMES)
 INTEREST: tuple[str, ...] = ("skin", "shoes")
 LUT_BITS = 6  # per channel
 _LUT_SHIFT = 8 - LUT_BITS
+NEAR = 0x80  # ``near_lut``: a colour close to a class of interest (code | NEAR)
 
 _FIX_POSE = ("stand upright in the middle of the view, facing the cameras, arms hanging about "
              "25 degrees away from the body (hands clear of the hips), feet hip-width apart, "
@@ -158,6 +163,7 @@ class PerformerModel:
         self.frames = int(frames)
         self.side = side
         self._lut: np.ndarray | None = None
+        self._near: dict[tuple, np.ndarray] = {}
 
     def __repr__(self) -> str:
         return f"PerformerModel({self.size[0]}x{self.size[1]}, {self.frames} frames)"
@@ -173,11 +179,29 @@ class PerformerModel:
     def lut(self) -> np.ndarray:
         """(64, 64, 64) uint8 class codes indexed by ``(Y >> 2, U >> 2, V >> 2)``."""
         if self._lut is None:
-            n = 1 << LUT_BITS
-            c = (np.arange(n, dtype=np.float32) * (1 << _LUT_SHIFT)) + ((1 << _LUT_SHIFT) - 1) / 2
-            grid = np.stack(np.meshgrid(c, c, c, indexing="ij"), axis=-1)
-            self._lut = self.classify(grid)
+            self._lut = self.classify(_lut_grid())
         return self._lut
+
+    def near_lut(self, relax: tuple[float, ...]) -> np.ndarray:
+        """``lut()`` where colours no class accepts but a class of ``INTEREST`` nearly
+        does (its score below that class's ``relax``, ``INTEREST`` order) get that class's
+        code plus ``NEAR``.
+
+        For choosing where to look closer, never for classifying: JPEG smears a small
+        part's chroma, so the one pixel sampled per block may miss the few that keep it.
+        """
+        key = tuple(float(r) for r in relax)
+        if key not in self._near:
+            grid = _lut_grid()
+            lut = self.lut().copy()
+            scores = np.stack([self.classes[n].score(grid) / r
+                               for n, r in zip(INTEREST, key, strict=True)])
+            best = scores.argmin(axis=0)
+            near = (lut == 0) & (np.take_along_axis(scores, best[None], 0)[0] < 1.0)
+            codes = np.array([CLASS_CODE[n] | NEAR for n in INTEREST], np.uint8)
+            lut[near] = codes[best[near]]
+            self._near[key] = lut
+        return self._near[key]
 
     # --- files ----------------------------------------------------------------------------
     def to_dict(self) -> dict:
@@ -239,6 +263,16 @@ class PerformerModel:
 
         _check_size(model.size, expected_size, f"performer model {path.name}", fix, side)
         return model
+
+
+@functools.lru_cache(maxsize=1)
+def _lut_grid() -> np.ndarray:
+    """(64, 64, 64, 3) float32 YUV bin centres of the look-up tables."""
+    n = 1 << LUT_BITS
+    c = (np.arange(n, dtype=np.float32) * (1 << _LUT_SHIFT)) + ((1 << _LUT_SHIFT) - 1) / 2
+    grid = np.stack(np.meshgrid(c, c, c, indexing="ij"), axis=-1)
+    grid.flags.writeable = False
+    return grid
 
 
 def _nan_list(v) -> list:

@@ -15,7 +15,9 @@ array operations instead of the recursion, and reads only a small fraction of th
    the sizeable ones beside it; specks of noise are dropped (the topological clean-up). If
    the silhouette touches the region's border the full grid is scanned again.
 3. **Colour classes**: the coarse silhouette samples are classified with the performer's
-   look-up table (eqs. (3)-(4)). The blocks holding skin or shoe samples, and their
+   look-up table (eqs. (3)-(4)). The blocks holding skin or shoe samples (or, for skin,
+   samples nearly skin: ``PerformerModel.near_lut``, since JPEG smears a small hand's
+   chroma and the one sampled pixel may miss the few that keep it), and their
    neighbours, are gathered at the class's own resolution (``refine_steps``: 1 = every
    pixel) straight from a ``(H/s, s, W/s, s, 3)`` strided view of the frame, converted to
    YUV, tested against the background and classified; per-block pixel counts and sums give
@@ -45,7 +47,7 @@ from .background import (
     foreground_chroma,
     foreground_yuv,
 )
-from .colour import _LUT_SHIFT, CLASS_CODE, INTEREST, LUT_BITS, SHOES, PerformerModel
+from .colour import _LUT_SHIFT, CLASS_CODE, INTEREST, LUT_BITS, NEAR, SHOES, PerformerModel
 from .types import L_FOOT, R_FOOT
 
 _EMPTY2 = np.zeros((0, 2), np.float32)
@@ -70,6 +72,11 @@ class SegmentConfig:
     # opened with a 3x3 cross; if that cuts it into pieces of at least ``shoe_piece`` of its
     # area each, the pieces are the regions (the strip is dropped).
     shoe_open_area: float = 40.0
+    # A block is refined when its sample's colour is near a class of interest (its score
+    # below this, per class in INTEREST; 1: only when the class accepts it): JPEG smears a
+    # small hand's chroma, and the one pixel sampled per block may miss the few that keep
+    # the skin's. (The shoes' class is wide already: more would gather the smeared floor.)
+    near_relax: tuple[float, ...] = (3.0, 1.0)
     shoe_piece: float = 0.2
     foreground: ForegroundConfig = field(default_factory=ForegroundConfig)
 
@@ -166,6 +173,11 @@ class Segmenter:
         self._any_dark = bool(self._dark_c.any())
         self.lut = performer.lut()
         self._lut_flat = self.lut.reshape(-1)
+        # The coarse samples choose the blocks to refine: colours near a class of interest
+        # count (``PerformerModel.near_lut``); at step 1 there is nothing to refine.
+        relax = tuple(self.config.near_relax)
+        self._coarse_lut_flat = (performer.near_lut(relax).reshape(-1)
+                                 if s > 1 and max(relax) > 1 else self._lut_flat)
         self._lut_w = np.array([[1 << (2 * LUT_BITS), 1 << LUT_BITS, 1]], np.float32)
         self.codes = tuple(CLASS_CODE[n] for n in INTEREST)
         steps = tuple(self.config.refine_steps) + (1,) * len(INTEREST)
@@ -183,6 +195,7 @@ class Segmenter:
                 codes = tuple(c for c, rr in zip(self.codes, steps, strict=True) if rr == r)
                 table = np.zeros(256, np.uint8)
                 table[list(codes)] = 255
+                table[[c | NEAR for c in codes]] = 255
                 m = s // r
 
                 def blocks(a, r=r, m=m):
@@ -360,7 +373,7 @@ class Segmenter:
             bx1, by1 = min(w_roi, bx1 + 1), min(h_roi, by1 + 1)
         sil = seg.silhouette[by0:by1, bx0:bx1]
         q = yuv[by0:by1, bx0:bx1] >> _LUT_SHIFT
-        codes = self._lut_flat[cv2.transform(q.astype(np.float32), self._lut_w)
+        codes = self._coarse_lut_flat[cv2.transform(q.astype(np.float32), self._lut_w)
                                .astype(np.intp)]
         codes = cv2.bitwise_and(codes, codes, mask=sil)
         cell0 = (seg.roi[2] + bx0, seg.roi[0] + by0)  # (col, row) of codes[0, 0]
