@@ -306,13 +306,12 @@ class Labeller:
         biggest = w.max(1)
         a = a_reg[None, :]
         lr1 = np.log(a / np.maximum(total, 1e-9))
-        hidden = np.array([p < L_FOOT and self.alive[p] and self.miss[p] > 0
-                           for p in parts_l])
-        if hidden.any():
+        hidden = [p < L_FOOT and self.alive[p] and self.miss[p] > 0 for p in parts_l]
+        if any(hidden):
             # A hand coming out from behind something (unseen last frame) shows only some of
             # itself: a region smaller than its usual area is no evidence against it. (Not
             # the feet: a foot behind the other would take the smeared slivers beside it.)
-            emerging = (onehot & hidden[None, :, None]).any(1)
+            emerging = (onehot & np.array(hidden)[None, :, None]).any(1)
             lr1 = np.where(emerging & (lr1 < 0), 0.0, lr1)
         lo, hi = 0.6 * biggest, 1.15 * total
         lrm = np.where(a > hi, np.log(a / np.maximum(hi, 1e-9)),
