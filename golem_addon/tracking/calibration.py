@@ -331,14 +331,17 @@ class Calibration:
             ur = self.cameras[1].undistort(ur)
         return triangulate_projective(self._P, ul, ur, iterations=1 if refine else 0)
 
-    def triangulate_pairs(self, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``triangulate`` for pixel pairs given as one array (N, 2 views, 2)."""
+    def triangulate_pairs(self, uv: np.ndarray, finite: bool = False
+                          ) -> tuple[np.ndarray, np.ndarray]:
+        """``triangulate`` for pixel pairs given as one array (N, 2 views, 2); ``finite``:
+        the caller knows that no pixel is NaN (the check is skipped)."""
         if self.model == "affine":
             return self.triangulate(uv[:, 0], uv[:, 1])
         if self._distorted:
             uv = np.stack([self.cameras[0].undistort(uv[:, 0]),
                            self.cameras[1].undistort(uv[:, 1])], axis=1)
-        return _triangulate_uv(self._P, uv, 1, self._tri)
+            finite = False
+        return _triangulate_uv(self._P, uv, 1, self._tri, finite)
 
     def ray(self, side: int, uv) -> tuple[np.ndarray, np.ndarray]:
         """Origins (N, 3) and unit directions (N, 3) of the rays through pixels (N, 2)."""
@@ -410,9 +413,10 @@ def triangulate_projective(P: np.ndarray, ul: np.ndarray, ur: np.ndarray,
 class _TriangulationTerms:
     """Constant arrays of ``_triangulate_uv`` for cameras P (2, 3, 4), computed once.
 
-    ``basis`` (9, 16) gives the DLT's 4x4 Gram matrix (normal equations with the right-hand
-    side) of a pixel pair as ``[u0^2, v0^2, u1^2, v1^2, u0, v0, u1, v1, 1] @ basis``: the
-    rows ``u p3 - p1`` and ``v p3 - p2`` of view k contribute
+    ``basis_t`` (16, 9) gives the DLT's 4x4 Gram matrices (normal equations with the
+    right-hand side, negated), one column per pixel pair, as ``basis_t @ c.T`` for the
+    coefficients ``c = [u0^2, v0^2, u1^2, v1^2, u0, v0, u1, v1, 1]`` of each pair: the rows
+    ``u p3 - p1`` and ``v p3 - p2`` of view k contribute
     ``(u^2 + v^2) p3 p3' - u (p3 p1' + p1 p3') - v (p3 p2' + p2 p3') + p1 p1' + p2 p2'``.
     """
 
@@ -425,18 +429,23 @@ class _TriangulationTerms:
             basis[4 + 2 * k] = -(np.outer(p3, p1) + np.outer(p1, p3))
             basis[5 + 2 * k] = -(np.outer(p3, p2) + np.outer(p2, p3))
             basis[8] += np.outer(p1, p1) + np.outer(p2, p2)
-        self.basis = basis.reshape(9, 16)
+        basis[:, :3, 3] *= -1  # the right-hand side negated: the solution is +adj rhs / det
+        self.basis_t = np.ascontiguousarray(basis.reshape(9, 16).T)  # (16, 9)
         self.R3 = P[:, :, :3].reshape(6, 3).T.copy()  # projection: X @ R3 + t3 -> (N, 6)
         self.t3 = P[:, :, 3].reshape(6).copy()
         self.p12 = P[:, :2, :3].copy()  # (2, 2, 3)
         self.p3 = P[:, 2:3, :3].copy()  # (2, 1, 3)
-        self._ones: dict[int, np.ndarray] = {}
 
-    def ones(self, n: int) -> np.ndarray:
-        o = self._ones.get(n)
-        if o is None:
-            o = self._ones[n] = np.ones((n, 1))
-        return o
+    @staticmethod
+    def coefficients(uv: np.ndarray) -> np.ndarray:
+        """The DLT coefficients c (N, 9) of pixel pairs uv (N, 2, 2)."""
+        n = len(uv)
+        c = np.empty((n, 9))
+        flat = uv.reshape(n, 4)
+        np.multiply(flat, flat, out=c[:, :4])
+        c[:, 4:8] = flat
+        c[:, 8] = 1.0
+        return c
 
 
 # Flat indices into a row-major 4x4 Gram matrix G of the factors of the adjugate of its
@@ -450,29 +459,32 @@ _RHS_ROW0 = np.array([[3, 7, 11], [0, 1, 2]])
 
 
 def _solve_gram(G: np.ndarray) -> np.ndarray:
-    """x (N, 3) solving G[:3, :3] x = G[:3, 3] for Gram matrices G (N, 16) (row-major
-    4x4, symmetric positive definite block), in closed form: adj(G3) G[:3, 3] / det(G3).
-    A handful of whole-array operations, where ``numpy.linalg.solve`` costs several
-    microseconds of call overhead (and LAPACK) for a batch of tiny systems."""
-    T = G[:, _ADJ_IDX]  # (N, 4, 3, 3)
-    adj = T[:, 0] * T[:, 1] - T[:, 2] * T[:, 3]  # (N, 3, 3), symmetric
-    out = G[:, _RHS_ROW0] @ adj  # (N, 2, 3): rhs' adj, and row 0' adj (det at index 0)
+    """x (N, 3) solving G[:3, :3] x = G[:3, 3] for Gram matrices G given column-wise
+    (16, N) (row-major 4x4 each, symmetric positive definite block), in closed form:
+    adj(G3) G[:3, 3] / det(G3). The column layout makes the adjugate's products whole
+    contiguous planes; a handful of array operations, where ``numpy.linalg.solve`` costs
+    several microseconds of call overhead (and LAPACK) for a batch of tiny systems."""
+    T = G[_ADJ_IDX]  # (4, 3, 3, N)
+    adj = T[0] * T[1]
+    adj -= T[2] * T[3]  # (3, 3, N), symmetric
+    # rhs' adj and row 0' adj (det at index 0), per pair: (N, 2, 3)
+    out = G[_RHS_ROW0].transpose(2, 0, 1) @ adj.transpose(2, 0, 1)
     return out[:, 0] / out[:, 1, :1]
 
 
 def _triangulate_uv(P: np.ndarray, uv: np.ndarray, iterations: int,
-                    terms: _TriangulationTerms | None = None
+                    terms: _TriangulationTerms | None = None, finite: bool = False
                     ) -> tuple[np.ndarray, np.ndarray]:
     n = len(uv)
     tt = terms if terms is not None else _TriangulationTerms(P)
     bad = None
-    s = uv.sum()
-    if s != s:  # a NaN pixel
-        bad = np.isnan(uv).any(axis=(1, 2))
-        uv = np.where(bad[:, None, None], 0.0, uv)
+    if not finite:
+        s = uv.sum()
+        if s != s:  # a NaN pixel
+            bad = np.isnan(uv).any(axis=(1, 2))
+            uv = np.where(bad[:, None, None], 0.0, uv)
     # DLT: the normal equations of the rows u * p3 - p1, v * p3 - p2 of each view (X_h[3] = 1)
-    c = np.concatenate(((uv * uv).reshape(n, 4), uv.reshape(n, 4), tt.ones(n)), axis=1)
-    X = -_solve_gram(c @ tt.basis)
+    X = _solve_gram(tt.basis_t @ tt.coefficients(uv).T)
     for it in range(iterations + 1):
         h = (X @ tt.R3 + tt.t3).reshape(n, 2, 3)
         w = h[..., 2:3]
@@ -484,7 +496,7 @@ def _triangulate_uv(P: np.ndarray, uv: np.ndarray, iterations: int,
         # residual as a fourth column: one Gram matrix holds J'J and J'e
         J = (tt.p12 - proj[..., None] * tt.p3) / w[..., None]  # (N, 2, 2, 3)
         Je = np.concatenate((J, e[..., None]), axis=-1).reshape(n, 4, 4)
-        X = X - _solve_gram((Je.transpose(0, 2, 1) @ Je).reshape(n, 16))
+        X = X - _solve_gram((Je.transpose(0, 2, 1) @ Je).reshape(n, 16).T)
     res = np.sqrt(0.5 * (e * e).sum(axis=(1, 2)))
     if bad is not None:
         X[bad] = np.nan

@@ -214,7 +214,7 @@ class StereoSolver:
             ql, qr = _quality(left), _quality(right)
             if self.own_labels:
                 ql, qr = ql[pl], qr[pr]
-        X, res = self.calibration.triangulate_pairs(cc[_PAIR_ROWS])
+        X, res = self.calibration.triangulate_pairs(cc[_PAIR_ROWS], finite=all_clean)
         t = 0.5 * (left.timestamp + right.timestamp)
         dt = f.step_dt(t)
         f.predict(dt)
