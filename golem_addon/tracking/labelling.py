@@ -579,17 +579,18 @@ class Labeller:
         reach = (u * half[:, None, :]).sum(2)  # part i's half-size towards part j
         need = 0.9 * np.maximum(reach, reach.T)
         resolved = ((sep > need).all(1) & (share >= show * a)).tolist()
-        if ps[0] >= L_FOOT and a.sum() - area > 0.3 * a.min():
-            # Feet overlapping a lot: the upper one (farther from the camera) is behind, what
-            # shows of it is a sliver; it keeps its prediction.
-            up = int(np.argmin(p_hat[:, 1]))
-            if abs(p_hat[0, 1] - p_hat[1, 1]) > 1.0:
-                resolved[up] = False
         for p in (L_HAND, L_FOOT):
             if p in ps and TWIN[p] in ps:
                 i, j = ps.index(p), ps.index(TWIN[p])
                 if resolved[i] or resolved[j]:
                     self._order_twins(p, i, j, mu, share, resolved, p_hat, sigma)
+        if ps[0] >= L_FOOT and a.sum() - area > 0.3 * a.min():
+            # Feet overlapping a lot: the upper one (farther from the camera) is behind, what
+            # shows of it is a sliver; it keeps its prediction. (After the lobes have their
+            # owners: lobe k is part k's.)
+            up = int(np.argmin(p_hat[:, 1]))
+            if abs(p_hat[0, 1] - p_hat[1, 1]) > 1.0:
+                resolved[up] = False
         return mu.tolist(), share, resolved, True
 
     def _order_twins(self, p, i, j, mu, share, resolved, p_hat, sigma) -> None:
