@@ -175,7 +175,9 @@ class PartFilter:
             y = np.where(old[:, None], y, 0.0)
         xv += k[:, :, None] * y
         p[2] -= k[1] * p[1]
-        p[:2] *= 1 - k[0]
+        om = 1 - k[0]
+        p[0] *= om
+        p[1] *= om
 
     def unobserved(self, dirs: np.ndarray, dt: float) -> None:
         """Damp the velocity component along unit directions ``dirs`` (5, 3) (zero rows

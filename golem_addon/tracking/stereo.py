@@ -214,7 +214,8 @@ class StereoSolver:
             ql, qr = _quality(left), _quality(right)
             if self.own_labels:
                 ql, qr = ql[pl], qr[pr]
-        X, res = self.calibration.triangulate_pairs(cc[_PAIR_ROWS], finite=all_clean)
+        X, res = self.calibration.triangulate_pairs(cc.take(_PAIR_ROWS, axis=0),
+                                                    finite=all_clean)
         t = 0.5 * (left.timestamp + right.timestamp)
         dt = f.step_dt(t)
         f.predict(dt)
@@ -295,10 +296,10 @@ class StereoSolver:
             z, r, qa, qb = X[rows], res[rows], ql[use_l], qr[use_r]
             clean = None if all_clean else (qa * qb) == 1
         if doubt is None and clean is None:  # five clean pairs
-            paired = r <= self._max_res
-            if paired.all() and f.alive.all():
+            if r.max() <= self._max_res and f.alive.tobytes() == _ALL_BYTES:
                 # the common frame: every track measured by its pair
                 return self._solve_clean(left.index, t, dt, z, r, swaps, relabelled, events)
+            paired = r <= self._max_res
             clean = _ALL
             sigma = self._sigma_clean
             single = None
@@ -377,7 +378,7 @@ class StereoSolver:
         d2 = (y * y).sum(axis=1)
         out = d2 > np.maximum(cfg.gate_sigmas**2 * (f.pxx + self._r2_clean),
                               cfg.gate_min**2)
-        if out.any():
+        if out.tobytes() != _NONE_BYTES:  # out.any()
             self._outliers = np.where(out, self._outliers + 1, 0)
             restart = out & (self._outliers >= cfg.gate_frames)
             if restart.any():
@@ -528,7 +529,8 @@ class StereoSolver:
         switch = tuple(cfg.fresh_switch_cost if fr else sc + dc * (min(c, cfg.calm_frames) * k)
                        for cg, fg in zip(self._calm, self._fresh, strict=True)
                        for c, fr in zip(cg, fg, strict=True))
-        cost = self.labels.step(X.T[:, _PTS_ROWS], emission, switch, checkable, dt).tolist()
+        cost = self.labels.step(X.T.take(_PTS_ROWS, axis=1), emission, switch, checkable,
+                                dt).tolist()
         choices, held = [0, 0], [False, False]
         for gi in (0, 1):
             if not checkable[gi]:
@@ -582,10 +584,12 @@ _PARTS2 = np.array([[0, 1], [1, 0]])  # the parts of a track, as is and exchange
 # The tracks' points of each hypothesis as rows of the 9 triangulated pairs, in the layout of
 # LabelHypotheses (part, group, hypothesis): X.T[:, _PTS_ROWS] is (3, 2, 2, 4).
 _PTS_ROWS = _CAND_ROWS.transpose(2, 0, 1).copy()
-_P2 = np.arange(2)[:, None, None]  # the parts axis of that layout
-_G2 = np.arange(2)[None, :, None]  # its groups axis
 _ALL = np.ones(N_PARTS, dtype=bool)  # every part (never written to)
 _ALL.flags.writeable = False
+_ALL_BYTES, _NONE_BYTES = _ALL.tobytes(), bytes(N_PARTS)  # a bool mask all true / all false
+# flat indices (part, group) into a (2, 2, 4) plane of the tracks, as is and exchanged
+_FLAT = (np.arange(2)[:, None, None] * 8 + np.arange(2)[None, :, None] * 4)
+_FLAT_X = _FLAT[::-1].copy()
 
 
 class LabelHypotheses:
@@ -734,16 +738,18 @@ class LabelHypotheses:
         # each hypothesis' track: its source's predecessor's prediction (parts exchanged
         # when the source is the mirror) updated with its points (the mirror's points,
         # exchanged, are its own)
-        zg = np.ascontiguousarray(pz[:, _P2 ^ flip, _G2, ps])  # (10, 2, 2, 4)
-        kx = zg[6] / zg[9]  # position and velocity gains
-        kv = zg[7] / zg[9]
+        idx = np.where(flip, _FLAT_X, _FLAT)  # (2, 2, 4) flat (part, group, hypothesis)
+        idx += ps
+        zg = pz.reshape(10, 16).take(idx.ravel(), axis=1).reshape(10, 2, 2, 4)
+        k = zg[6:8] / zg[9]  # position and velocity gains (2, 2, 2, 4)
+        kx, kv = k
         y = pts - zg[0:3]
         new = np.empty_like(S)
-        np.multiply(y, kx, out=new[0:3])
-        new[0:3] += zg[0:3]
-        np.multiply(y, kv, out=new[3:6])
-        new[3:6] += zg[3:6]
-        np.multiply(zg[6:8], 1 - kx, out=new[6:8])
+        np.multiply(k[:, None], y, out=new[0:6].reshape(2, 3, 2, 2, 4))  # kx y, kv y
+        new[0:6] += zg[0:6]
+        om = 1 - kx
+        np.multiply(zg[6], om, out=new[6])
+        np.multiply(zg[7], om, out=new[7])
         np.subtract(zg[8], kv * zg[7], out=new[8])
         # a group checked for the first time (or after a long gap) starts from the given
         # labels' prior: switching views costs as usual, no track to jump from
