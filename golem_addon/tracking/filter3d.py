@@ -267,6 +267,14 @@ class PlausibilityConfig:
     heading_min_span: float = 0.05  # m: a shorter average vector leaves the heading alone
 
 
+def _xy(p) -> tuple[float, float]:
+    """The first two coordinates of a point (a list of floats or an array) as floats."""
+    if type(p) is list:
+        return p[0], p[1]
+    x, y = np.asarray(p, dtype=np.float64)[:2].tolist()
+    return x, y
+
+
 class BodyModel:
     """Scores how anatomically plausible labelled 3D parts are (0 = fully plausible).
 
@@ -312,15 +320,14 @@ class BodyModel:
         for pair, w in ((feet, 1.0), (hands, c.hands_weight)):
             if pair is None:
                 continue
-            lx, ly = np.asarray(pair[0], dtype=np.float64)[:2].tolist()
-            rx, ry = np.asarray(pair[1], dtype=np.float64)[:2].tolist()
+            (lx, ly), (rx, ry) = _xy(pair[0]), _xy(pair[1])
             dx, dy = lx - rx, ly - ry
             if dx == dx and dy == dy:
                 tx += w * dx
                 ty += w * dy
                 n += 1
         if velocity is not None:
-            vx, vy = np.asarray(velocity, dtype=np.float64)[:2].tolist()
+            vx, vy = _xy(velocity)
             speed = math.hypot(vx, vy)
             if speed > c.walk_speed:
                 lx, ly = -vy / speed, vx / speed

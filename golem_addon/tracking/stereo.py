@@ -164,6 +164,11 @@ class StereoSolver:
         self._merged_res = cfg.merged_residual_px + 3.0 * rms
         self._sigma_clean = np.full(N_PARTS, cfg.sigma_tracked)
         self._r2_clean = self._sigma_clean * self._sigma_clean
+        # the common path's constants as 0-d arrays (a Python float operand costs numpy a
+        # conversion per call)
+        self._k = {name: np.array(v, dtype=np.float64) for name, v in (
+            ("max_res", self._max_res), ("gate2", cfg.gate_sigmas**2),
+            ("gate_min2", cfg.gate_min**2), ("1.2", 1.2), ("0", 0.0), ("1", 1.0))}
         self.labels = LabelHypotheses(cfg, self.filter.config)
         self.labels.planted_z = self.body.dims.foot_z + cfg.planted_margin
         self.reset()
@@ -376,8 +381,8 @@ class StereoSolver:
         # innovation gating (``_gate``)
         y = z - f.x
         d2 = (y * y).sum(axis=1)
-        out = d2 > np.maximum(cfg.gate_sigmas**2 * (f.pxx + self._r2_clean),
-                              cfg.gate_min**2)
+        k = self._k
+        out = d2 > np.maximum(k["gate2"] * (f.pxx + self._r2_clean), k["gate_min2"])
         if out.tobytes() != _NONE_BYTES:  # out.any()
             self._outliers = np.where(out, self._outliers + 1, 0)
             restart = out & (self._outliers >= cfg.gate_frames)
@@ -402,7 +407,8 @@ class StereoSolver:
         (rows of the triangulation): they are returned as they are."""
         cfg = self.config
         f = self.filter
-        conf = _clip(1.2 - r / self._max_res, 0.0, 1.0)
+        k = self._k
+        conf = _clip(k["1.2"] - r / k["max_res"], k["0"], k["1"])
         if mask is None:
             states = np.zeros(N_PARTS, dtype=np.int8)  # all TRACKED
             pos = f.x.copy() if cfg.smooth else z.copy()
@@ -426,12 +432,13 @@ class StereoSolver:
         for sw in swaps:
             trusted[0 if sw[1] in HANDS else 1] = False
         hands = feet = vel = None
+        pl = pos.tolist()  # floats for the body model
         if trusted[0] and tracked[1] and tracked[2]:
-            hands = (pos[1], pos[2])
+            hands = (pl[1], pl[2])
         if trusted[1] and tracked[3] and tracked[4]:
-            feet = (pos[3], pos[4])
+            feet = (pl[3], pl[4])
         if tracked[HEAD]:
-            vel = f.v[HEAD]
+            vel = f.v[HEAD].tolist()
         if hands is not None or feet is not None or vel is not None:
             self.body.observe_body(dt, hands=hands, feet=feet, velocity=vel)
         body = BodyPoints(index=index, timestamp=t, positions=pos, states=states,
@@ -623,6 +630,8 @@ class LabelHypotheses:
         self._switch: tuple | None = None  # the last switch costs and their table T
         self._T = np.zeros((2, 4, 4))
         self._coef: dict = {}  # prediction coefficients per (age of the hands, of the feet)
+        self._cap = np.array(config.motion_cap, dtype=np.float64)  # 0-d: cheaper operands
+        self._one = np.array(1.0)
         self._speed2 = np.full((2, 2, 4), config.planted_speed**2)
         self.planted_z = 0.07  # m: a foot centre lower than this is planted (set_height)
         self.reset()
@@ -723,7 +732,7 @@ class LabelHypotheses:
         d = pts[:, :, :, None, :] - pred[:, :, :, :, None]
         d *= d
         d2 = (d[0] + d[1] + d[2]) / pz[9][..., None]
-        np.minimum(d2, cfg.motion_cap, out=d2)
+        np.minimum(d2, self._cap, out=d2)
         total = d2[0] + d2[1]  # (2, h', h)
         total += T
         total += self.cost[:, :, None]
@@ -747,7 +756,7 @@ class LabelHypotheses:
         new = np.empty_like(S)
         np.multiply(k[:, None], y, out=new[0:6].reshape(2, 3, 2, 2, 4))  # kx y, kv y
         new[0:6] += zg[0:6]
-        om = 1 - kx
+        om = self._one - kx
         np.multiply(zg[6], om, out=new[6])
         np.multiply(zg[7], om, out=new[7])
         np.subtract(zg[8], kv * zg[7], out=new[8])
