@@ -47,8 +47,9 @@ class PartFilter:
     Storage: ``x`` and ``v`` are views of one (2, 5, 3) array and ``pxx``, ``pxv``, ``pvv``
     of one (3, 5) array (``gap`` and ``coast`` of one (2, 5) array), so that a frame's
     prediction and update are a handful of whole-array operations (the arrays are tiny: the
-    cost is the number of numpy calls, not the arithmetic). Write into them in place
-    (``f.x[i] = ...``); assigning an attribute copies into the storage.
+    cost is the number of numpy calls, not the arithmetic); ``predict_fuse_all`` does the
+    common frame in plain floats. Write into them in place (``f.x[i] = ...``); assigning an
+    attribute copies into the storage.
     """
 
     def __init__(self, config: FilterConfig | None = None):
@@ -56,7 +57,8 @@ class PartFilter:
         q = np.full(N_PARTS, self.config.accel_sigma)
         q[HEAD] = self.config.accel_sigma_head
         self._q2 = q**2
-        self._dt_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._dt_cache: dict[float, np.ndarray] = {}
+        self._q2_list = self._q2.tolist()
         self.reset()
 
     def reset(self) -> None:
@@ -90,18 +92,17 @@ class PartFilter:
         self.t = t
         return dt
 
-    def _transition(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """The covariance prediction ``P' = F @ P + Q`` for a step of dt (P = pxx, pxv, pvv
-        rows): F (3, 3) and Q (3, 5), kept per dt (frame intervals take few values)."""
-        c = self._dt_cache.get(dt)
-        if c is None:
+    def _transition(self, dt: float) -> np.ndarray:
+        """The process noise terms q2 (dt^4 / 4, dt^3 / 2, dt^2) (3, 5) of a step of dt, kept
+        per dt (frame intervals take few distinct values)."""
+        Q = self._dt_cache.get(dt)
+        if Q is None:
             if len(self._dt_cache) > 256:
                 self._dt_cache.clear()
             dt2 = dt * dt
-            F = np.array([[1.0, 2 * dt, dt2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
-            Q = np.multiply.outer(np.array([dt2 * dt2 / 4, dt2 * dt / 2, dt2]), self._q2)
-            c = self._dt_cache[dt] = (F, Q)
-        return c
+            Q = self._dt_cache[dt] = np.multiply.outer(
+                np.array([dt2 * dt2 / 4, dt2 * dt / 2, dt2]), self._q2)
+        return Q
 
     def predict(self, dt: float) -> None:
         """Advance the state by dt seconds (in place)."""
@@ -116,9 +117,66 @@ class PartFilter:
             xv[1] = np.where(coast[:, None], xv[1] * np.exp(-self.config.velocity_decay * dt),
                              xv[1])
         xv[0] += xv[1] * dt
-        F, Q = self._transition(dt)
-        self._p = F @ self._p + Q
+        Q = self._transition(dt)
+        dt2 = dt * dt
+        pxx, pxv, pvv = self._p
+        # pxx + 2 dt pxv + dt^2 pvv + q2 dt^4 / 4, pxv + dt pvv + q2 dt^3 / 2, pvv + q2 dt^2
+        p = np.empty((3, N_PARTS))
+        np.multiply(2 * dt, pxv, out=p[0])
+        p[0] += pxx
+        p[0] += dt2 * pvv
+        p[0] += Q[0]
+        np.multiply(dt, pvv, out=p[1])
+        p[1] += pxv
+        p[1] += Q[1]
+        np.add(pvv, Q[2], out=p[2])
+        self._p = p
         gc += dt
+
+    def predict_fuse_all(self, z: np.ndarray, dt: float, r2: float, gate2: float,
+                         gate_min2: float) -> bool:
+        """``predict(dt)`` then ``update`` of every track (all alive) by a stereo pair z (5, 3)
+        with variance r2, in plain floats (5 parts: numpy's per-call cost would dominate),
+        unless a measurement falls outside its gate (squared distance to the prediction
+        over ``max(gate2 (pxx + r2), gate_min2)``) or the velocity is being damped: then
+        returns False with the state untouched (the caller predicts and gates the usual
+        way). The arithmetic is ``predict``'s, the gate's and ``update``'s, in their order."""
+        cmax = self._coast_max
+        if cmax is None or cmax > self.config.decay_after:
+            return False
+        X, V = self._xv.tolist()
+        pxx, pxv, pvv = self._p.tolist()
+        dt2 = dt * dt
+        dt_2, c4, c3 = 2 * dt, dt2 * dt2 / 4, dt2 * dt / 2
+        nx, nv, n0, n1, n2 = [], [], [], [], []
+        for (x0, x1, x2), (v0, v1, v2), (z0, z1, z2), q, a, b, c in zip(
+                X, V, z.tolist(), self._q2_list, pxx, pxv, pvv, strict=True):
+            # predict
+            x0 += v0 * dt
+            x1 += v1 * dt
+            x2 += v2 * dt
+            a = a + dt_2 * b + dt2 * c + q * c4
+            b = b + dt * c + q * c3
+            c = c + q * dt2
+            # gate
+            y0, y1, y2 = z0 - x0, z1 - x1, z2 - x2
+            lim = gate2 * (a + r2)
+            if y0 * y0 + y1 * y1 + y2 * y2 > (lim if lim >= gate_min2 else gate_min2):
+                return False
+            # fuse
+            s = a + r2
+            kx, kv = a / s, b / s
+            nx.append([x0 + kx * y0, x1 + kx * y1, x2 + kx * y2])
+            nv.append([v0 + kv * y0, v1 + kv * y1, v2 + kv * y2])
+            n2.append(c - kv * b)
+            om = 1 - kx
+            n1.append(om * b)
+            n0.append(om * a)
+        self._xv = np.array((nx, nv))
+        self._p = np.array((n0, n1, n2))
+        self._gc[:] = 0.0
+        self._coast_max = 0.0
+        return True
 
     def update(self, z: np.ndarray, sigma: np.ndarray, mask: np.ndarray,
                full: np.ndarray | None = None) -> None:

@@ -164,6 +164,8 @@ class StereoSolver:
         self._merged_res = cfg.merged_residual_px + 3.0 * rms
         self._sigma_clean = np.full(N_PARTS, cfg.sigma_tracked)
         self._r2_clean = self._sigma_clean * self._sigma_clean
+        self._r2_clean_f = cfg.sigma_tracked * cfg.sigma_tracked
+        self._gate2, self._gate_min2 = cfg.gate_sigmas**2, cfg.gate_min**2
         # the common path's constants as 0-d arrays (a Python float operand costs numpy a
         # conversion per call)
         self._k = {name: np.array(v, dtype=np.float64) for name, v in (
@@ -223,7 +225,11 @@ class StereoSolver:
                                                     finite=all_clean)
         t = 0.5 * (left.timestamp + right.timestamp)
         dt = f.step_dt(t)
-        f.predict(dt)
+        if not all_clean:
+            f.predict(dt)
+        # (a clean frame's prediction waits for the label check: with no label change
+        # nothing uses the tracks before the measurements, which may then be fused in
+        # one pass, predict_fuse_all)
 
         calm, fresh = self._calm, self._fresh
         if all_clean:
@@ -250,6 +256,9 @@ class StereoSolver:
                     fresh[gi][side] = fresh[gi][side] or q == 0
             head = X[HEAD] if qq[HEAD] > 0 else f.x[HEAD]
         choices, held = self._check(X, res, head, checkable, dt)
+        deferred = all_clean and choices[0] == 0 and choices[1] == 0
+        if all_clean and not deferred:
+            f.predict(dt)  # before the tracks restart from the adopted hypotheses
         for gi in (0, 1):
             if checkable[gi]:
                 fresh[gi] = [False, False]
@@ -300,10 +309,22 @@ class StereoSolver:
         else:
             z, r, qa, qb = X[rows], res[rows], ql[use_l], qr[use_r]
             clean = None if all_clean else (qa * qb) == 1
+        if doubt is None and clean is None and r.max() <= self._max_res and \
+                f.alive.tobytes() == _ALL_BYTES:
+            # the common frame: five clean pairs within the limit, every track measured
+            if deferred and f.predict_fuse_all(z, dt, self._r2_clean_f, self._gate2,
+                                               self._gate_min2):
+                if self._any_outliers:  # no measurement was gated
+                    self._outliers[:] = 0
+                    self._any_outliers = False
+                return self._finish_clean(left.index, t, dt, z, r, None, None, swaps,
+                                          relabelled, events)
+            if deferred:
+                f.predict(dt)
+            return self._solve_clean(left.index, t, dt, z, r, swaps, relabelled, events)
+        if deferred:
+            f.predict(dt)
         if doubt is None and clean is None:  # five clean pairs
-            if r.max() <= self._max_res and f.alive.tobytes() == _ALL_BYTES:
-                # the common frame: every track measured by its pair
-                return self._solve_clean(left.index, t, dt, z, r, swaps, relabelled, events)
             paired = r <= self._max_res
             clean = _ALL
             sigma = self._sigma_clean
