@@ -550,15 +550,15 @@ class StereoSolver:
         """Per group: the labelling to adopt now (index into CANDIDATES, 0 = keep) and
         whether the given labels are in doubt (another hypothesis is ahead)."""
         cfg = self.config
-        emission = np.array(self._scores(X, res, head)[0])
+        emission = self._scores(X, res, head)[0]
         # prior cost of a view's 2D tracker exchanging the group's labels this frame
         k = 1.0 / cfg.calm_frames
         sc, dc = cfg.switch_cost, cfg.calm_switch_cost - cfg.switch_cost
         switch = tuple(cfg.fresh_switch_cost if fr else sc + dc * (min(c, cfg.calm_frames) * k)
                        for cg, fg in zip(self._calm, self._fresh, strict=True)
                        for c, fr in zip(cg, fg, strict=True))
-        cost = self.labels.step(X.T.take(_PTS_ROWS, axis=1), emission, switch, checkable,
-                                dt).tolist()
+        self.labels.step(X.T.take(_PTS_ROWS, axis=1), emission, switch, checkable, dt)
+        cost = [row[:] for row in self.labels._cost_list]
         choices, held = [0, 0], [False, False]
         for gi in (0, 1):
             if not checkable[gi]:
@@ -605,19 +605,12 @@ class StereoSolver:
 _XOR = np.arange(4)[:, None] ^ np.arange(4)[None, :]
 _FLIP_L = (_XOR & 1).astype(np.float64)
 _FLIP_R = (_XOR >> 1).astype(np.float64)
-_MIRROR = np.array([3, 2, 1, 0])  # the same points with the two names exchanged
-_G, _H = np.arange(2)[:, None], np.arange(4)[None, :]
-_G3 = np.arange(2)[:, None, None]
-_PARTS2 = np.array([[0, 1], [1, 0]])  # the parts of a track, as is and exchanged
 # The tracks' points of each hypothesis as rows of the 9 triangulated pairs, in the layout of
 # LabelHypotheses (part, group, hypothesis): X.T[:, _PTS_ROWS] is (3, 2, 2, 4).
 _PTS_ROWS = _CAND_ROWS.transpose(2, 0, 1).copy()
 _ALL = np.ones(N_PARTS, dtype=bool)  # every part (never written to)
 _ALL.flags.writeable = False
 _ALL_BYTES, _NONE_BYTES = _ALL.tobytes(), bytes(N_PARTS)  # a bool mask all true / all false
-# flat indices (part, group) into a (2, 2, 4) plane of the tracks, as is and exchanged
-_FLAT = (np.arange(2)[:, None, None] * 8 + np.arange(2)[None, :, None] * 4)
-_FLAT_X = _FLAT[::-1].copy()
 
 
 class LabelHypotheses:
@@ -671,6 +664,7 @@ class LabelHypotheses:
 
     def reset(self) -> None:
         self.cost = np.zeros((2, 4))
+        self._cost_list = [[0.0] * 4, [0.0] * 4]  # self.cost as lists
         # the tracks, one per part, group and hypothesis: x (3), v (3), pxx, pxv, pvv as
         # planes of one (9, 2 parts, 2 groups, 4 hypotheses) array, so that the step's
         # arithmetic is on contiguous same-shape blocks (numpy's cheapest kind of call)
@@ -756,21 +750,36 @@ class LabelHypotheses:
         np.minimum(d2, self._cap, out=d2)
         total = d2[0] + d2[1]  # (2, h', h)
         total += T
-        total += self.cost[:, :, None]
-        prev = total.argmin(axis=1)  # (2, h): each hypothesis' best predecessor
-        cost = total.min(axis=1) + emission
-        # hypotheses h and h ^ 3 pair the same points with their names exchanged: they
+        # The Viterbi step on plain floats (32 sums, 2 x 4 minima: far too few for numpy
+        # calls to pay), in numpy's order: (jump + switch) + cost, the first minimum.
+        # Hypotheses h and h ^ 3 pair the same points with their names exchanged: they
         # share one track (the better one's, mirrored), so that continuity favours
         # neither on frames where the labels stay put; only a label exchange (a jump
-        # under one naming and none under the other) and the layout tell them apart
-        flip = ~(cost <= cost[:, ::-1])  # the mirror h ^ 3 is the source
-        ps = np.where(flip, prev[:, ::-1], prev)  # the source's predecessor
-        # each hypothesis' track: its source's predecessor's prediction (parts exchanged
-        # when the source is the mirror) updated with its points (the mirror's points,
-        # exchanged, are its own)
-        idx = np.where(flip, _FLAT_X, _FLAT)  # (2, 2, 4) flat (part, group, hypothesis)
-        idx += ps
-        zg = pz.reshape(10, 16).take(idx.ravel(), axis=1).reshape(10, 2, 2, 4)
+        # under one naming and none under the other) and the layout tell them apart.
+        costs, idx = [], [0] * 16
+        for g, (tg, cg, eg) in enumerate(zip(total.tolist(), self._cost_list, emission,
+                                             strict=True)):
+            prev, cost_g = [], []
+            for h in range(4):
+                best, arg = tg[0][h] + cg[0], 0
+                for hp in (1, 2, 3):
+                    v = tg[hp][h] + cg[hp]
+                    if v < best:
+                        best, arg = v, hp
+                prev.append(arg)  # hypothesis h's best predecessor
+                cost_g.append(best + eg[h])
+            for h in range(4):
+                # the source of h's track: h or its mirror h ^ 3 (parts exchanged), and
+                # the source's predecessor; flat index of (part, group, h) in a plane
+                m = 3 - h
+                flip = not cost_g[h] <= cost_g[m]
+                ps = prev[m] if flip else prev[h]
+                idx[g * 4 + h] = (8 if flip else 0) + g * 4 + ps
+                idx[8 + g * 4 + h] = (0 if flip else 8) + g * 4 + ps
+            costs.append(cost_g)
+        # each hypothesis' track: its source's predecessor's prediction updated with its
+        # points (the mirror's points, exchanged, are its own)
+        zg = pz.reshape(10, 16).take(idx, axis=1).reshape(10, 2, 2, 4)
         k = zg[6:8] / zg[9]  # position and velocity gains (2, 2, 2, 4)
         kx, kv = k
         y = pts - zg[0:3]
@@ -785,19 +794,24 @@ class LabelHypotheses:
         # labels' prior: switching views costs as usual, no track to jump from
         fresh = [live[g] and not alive[g] for g in (0, 1)]
         if fresh[0] or fresh[1]:
-            f = np.array(fresh)
-            cost = np.where(f[:, None], T[:, 0] + emission, cost)
+            T0 = T[:, 0].tolist()
+            for g in (0, 1):
+                if fresh[g]:
+                    costs[g] = [t + e for t, e in zip(T0[g], emission[g], strict=True)]
             init = np.concatenate((pts, np.broadcast_to(self._init, (6,) + pts.shape[1:])))
-            new = np.where(f[:, None], init, new)
+            new = np.where(np.array(fresh)[:, None], init, new)
         if not (live[0] and live[1]):
-            m = np.array(live)
-            cost = np.where(m[:, None], cost, self.cost)
-            new = np.where(m[:, None], new, S)
+            for g in (0, 1):
+                if not live[g]:
+                    costs[g] = self._cost_list[g]
+            new = np.where(np.array(live)[:, None], new, S)
             self.age = [0.0 if live[g] else age[g] for g in (0, 1)]
         else:
             self.age = [0.0, 0.0]
-        cost -= cost.min(axis=1, keepdims=True)
-        self.cost, self._s = cost, new
+        costs = [[c - m for c in cg] for cg, m in ((cg, min(cg)) for cg in costs)]
+        self._cost_list = costs
+        cost = self.cost = np.array(costs)
+        self._s = new
         self.alive = [alive[g] or live[g] for g in (0, 1)]
         return cost
 
@@ -805,6 +819,7 @@ class LabelHypotheses:
         """The solver now uses hypothesis k's labels: rename h -> h ^ k."""
         idx = _XOR[k]
         self.cost[group] = self.cost[group, idx]
+        self._cost_list[group] = self.cost[group].tolist()
         self._s[:, :, group] = self._s[:, :, group, idx]
 
     def track(self, group: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
