@@ -238,3 +238,55 @@ def test_observation_with_nothing_found_loses_nothing_else(calib):
     empty = ViewObservation(index=0, timestamp=0.0, size=(640, 480))
     r = solver.solve(empty, empty)
     assert (r.body.states == LOST).all() and np.isnan(r.body.positions).all()
+
+
+def test_filter_one_pass_common_frame_equals_predict_and_update():
+    """predict_fuse_all (the solver's common frame in plain floats) gives the numbers of
+    predict + update, and leaves the state alone when a measurement is outside its gate."""
+    rng = np.random.default_rng(3)
+    a, b = PartFilter(), PartFilter()
+    z0 = rng.normal(size=(5, 3))
+    for f in (a, b):
+        f.predict(f.step_dt(0.0))
+        f.update(z0, np.full(5, 0.012), np.ones(5, bool))
+    r2, g2, gmin2 = 0.012**2, 25.0, 0.15**2
+    for k in range(1, 20):
+        z = z0 + 0.01 * k + rng.normal(scale=0.003, size=(5, 3))
+        dt = a.step_dt(k / 30)
+        b.step_dt(k / 30)
+        assert a.predict_fuse_all(z, dt, r2, g2, gmin2)
+        b.predict(dt)
+        b.update(z, np.full(5, 0.012), np.ones(5, bool))
+        for name in ("x", "v", "pxx", "pxv", "pvv", "gap", "coast"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    before = [a._xv.copy(), a._p.copy()]
+    far = a.x + 1.0  # 1.7 m from the prediction: gated
+    assert not a.predict_fuse_all(far, 1 / 30, r2, g2, gmin2)
+    np.testing.assert_array_equal(a._xv, before[0])
+    np.testing.assert_array_equal(a._p, before[1])
+
+
+def test_closed_form_triangulation_matches_a_linear_algebra_reference(calib, cams):
+    """triangulate_pairs (normal equations solved by the adjugate) against the DLT and one
+    Gauss-Newton step solved with numpy.linalg, NaN pairs included."""
+    rng = np.random.default_rng(4)
+    X = rng.uniform([-1.0, -1.0, 0.05], [1.0, 1.0, 1.9], size=(40, 3))
+    uv = np.stack([cams[0].project(X), cams[1].project(X)], axis=1)
+    uv += rng.normal(scale=1.0, size=uv.shape)
+    uv[[3, 17]] = np.nan
+    got, res = calib.triangulate_pairs(uv)
+    P = np.stack([c.P for c in calib.cameras])
+    for i in range(len(uv)):
+        if np.isnan(uv[i]).any():
+            assert np.isnan(got[i]).all() and np.isnan(res[i])
+            continue
+        A = (uv[i][..., None] * P[:, 2:3] - P[:, :2]).reshape(4, 4)
+        x = np.linalg.lstsq(A[:, :3], -A[:, 3], rcond=None)[0]
+        h = P[:, :, :3] @ x + P[:, :, 3]
+        proj = h[:, :2] / h[:, 2:]
+        J = ((P[:, :2, :3] - proj[..., None] * P[:, 2:3, :3]) / h[:, 2:, None]).reshape(4, 3)
+        x = x - np.linalg.lstsq(J, (proj - uv[i]).ravel(), rcond=None)[0]
+        h = P[:, :, :3] @ x + P[:, :, 3]
+        e = h[:, :2] / h[:, 2:] - uv[i]
+        np.testing.assert_allclose(got[i], x, atol=1e-9)
+        np.testing.assert_allclose(res[i], np.sqrt(0.5 * (e * e).sum()), atol=1e-9)

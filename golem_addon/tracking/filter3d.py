@@ -142,7 +142,9 @@ class PartFilter:
         returns False with the state untouched (the caller predicts and gates the usual
         way). The arithmetic is ``predict``'s, the gate's and ``update``'s, in their order."""
         cmax = self._coast_max
-        if cmax is None or cmax > self.config.decay_after:
+        if cmax is None:
+            cmax = self._coast_max = float(self._gc[1].max())
+        if cmax > self.config.decay_after:
             return False
         X, V = self._xv.tolist()
         pxx, pxv, pvv = self._p.tolist()
