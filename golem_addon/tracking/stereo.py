@@ -139,7 +139,7 @@ def _all_tracked(obs: ViewObservation) -> bool:
     s, m = obs.states, obs.merged
     if s.tobytes() != bytes(s.nbytes):  # not all TRACKED (0)
         return False
-    if m.dtype == np.int8:
+    if m.dtype.char == "b":  # int8
         return m.tobytes() == _NO_MERGE_INT8  # all -1
     return bool(m.max() < 0)
 
@@ -213,7 +213,8 @@ class StereoSolver:
         # every part clean in both views (and no NaN centroid): all qualities are 1
         all_clean = _all_tracked(left) and _all_tracked(right)
         if all_clean:
-            total = cc.sum()
+            flat = cc.ravel()
+            total = flat @ flat  # NaN if a centroid is
             all_clean = total == total
         if all_clean:
             ql = qr = _ONES
@@ -309,8 +310,9 @@ class StereoSolver:
         else:
             z, r, qa, qb = X[rows], res[rows], ql[use_l], qr[use_r]
             clean = None if all_clean else (qa * qb) == 1
-        if doubt is None and clean is None and r.max() <= self._max_res and \
-                f.alive.tobytes() == _ALL_BYTES:
+        if doubt is None and clean is None and \
+                (max(self._res_list[:N_PARTS]) if rows is None else r.max()) <= self._max_res \
+                and f.alive.tobytes() == _ALL_BYTES:
             # the common frame: five clean pairs within the limit, every track measured
             if deferred and f.predict_fuse_all(z, dt, self._r2_clean_f, self._gate2,
                                                self._gate_min2):
@@ -528,7 +530,8 @@ class StereoSolver:
         inv = 1.0 / self._sigma_px
         cap = cfg.residual_cap
         rr = []
-        for v in res[1:9].tolist():  # rows 1-8: the pairs of the candidates
+        rl = self._res_list = res.tolist()
+        for v in rl[1:9]:  # rows 1-8: the pairs of the candidates
             v *= inv
             v *= v
             rr.append(v if v < cap or v != v else cap)  # capped; NaN stays NaN
@@ -781,7 +784,7 @@ class LabelHypotheses:
         # points (the mirror's points, exchanged, are its own)
         zg = pz.reshape(10, 16).take(idx, axis=1).reshape(10, 2, 2, 4)
         k = zg[6:8] / zg[9]  # position and velocity gains (2, 2, 2, 4)
-        kx, kv = k
+        kx, kv = k[0], k[1]
         y = pts - zg[0:3]
         new = np.empty_like(S)
         np.multiply(k[:, None], y, out=new[0:6].reshape(2, 3, 2, 2, 4))  # kx y, kv y
