@@ -456,6 +456,7 @@ _I3 = np.arange(3)
 _ADJ_IDX = np.stack([4 * ((_I3[:, None] + di) % 3) + (_I3[None, :] + dj) % 3
                      for di, dj in ((1, 1), (2, 2), (1, 2), (2, 1))])  # (4, 3, 3)
 _RHS_ROW0 = np.array([[3, 7, 11], [0, 1, 2]])
+_HALF4 = np.full(4, 0.5)
 
 
 def _solve_gram(G: np.ndarray) -> np.ndarray:
@@ -497,7 +498,7 @@ def _triangulate_uv(P: np.ndarray, uv: np.ndarray, iterations: int,
         J = (tt.p12 - proj[..., None] * tt.p3) / w[..., None]  # (N, 2, 2, 3)
         Je = np.concatenate((J, e[..., None]), axis=-1).reshape(n, 4, 4)
         X = X - _solve_gram((Je.transpose(0, 2, 1) @ Je).reshape(n, 16).T)
-    res = np.sqrt(0.5 * (e * e).sum(axis=(1, 2)))
+    res = np.sqrt((e * e).reshape(n, 4) @ _HALF4)  # RMS over the two views
     if bad is not None:
         X[bad] = np.nan
         res[bad] = np.nan
