@@ -648,6 +648,7 @@ class LabelHypotheses:
         self._T = np.zeros((2, 4, 4))
         self._coef: dict = {}  # prediction coefficients per (age of the hands, of the feet)
         self._cap = np.array(config.motion_cap, dtype=np.float64)  # 0-d: cheaper operands
+        self._r2_0d = np.array(self._r2)
         self._one = np.array(1.0)
         self._speed2 = np.full((2, 2, 4), config.planted_speed**2)
         self.planted_z = 0.07  # m: a foot centre lower than this is planted (set_height)
@@ -745,7 +746,7 @@ class LabelHypotheses:
         pz[7] += S[7]
         pz[7] += qa2 * a_h
         np.add(S[8], qa2, out=pz[8])
-        np.add(var, self._r2, out=pz[9])
+        np.add(var, self._r2_0d, out=pz[9])
         # the jumps: each hypothesis h's points against each track h' (3, 2, 2, h', h)
         d = pts[:, :, :, None, :] - pred[:, :, :, :, None]
         d *= d
