@@ -168,14 +168,15 @@ class PartFilter:
             # fuse
             s = a + r2
             kx, kv = a / s, b / s
-            nx.append([x0 + kx * y0, x1 + kx * y1, x2 + kx * y2])
-            nv.append([v0 + kv * y0, v1 + kv * y1, v2 + kv * y2])
+            nx += (x0 + kx * y0, x1 + kx * y1, x2 + kx * y2)
+            nv += (v0 + kv * y0, v1 + kv * y1, v2 + kv * y2)
             n2.append(c - kv * b)
             om = 1 - kx
             n1.append(om * b)
             n0.append(om * a)
-        self._xv = np.array((nx, nv))
-        self._p = np.array((n0, n1, n2))
+        # (flat lists: numpy builds an array from them at half the cost of nested ones)
+        self._xv = np.array(nx + nv).reshape(2, N_PARTS, 3)
+        self._p = np.array(n0 + n1 + n2).reshape(3, N_PARTS)
         self._gc[:] = 0.0
         self._coast_max = 0.0
         return True

@@ -814,7 +814,7 @@ class LabelHypotheses:
             self.age = [0.0, 0.0]
         costs = [[c - m for c in cg] for cg, m in ((cg, min(cg)) for cg in costs)]
         self._cost_list = costs
-        cost = self.cost = np.array(costs)
+        cost = self.cost = np.array(costs[0] + costs[1]).reshape(2, 4)
         self._s = new
         self.alive = [alive[g] or live[g] for g in (0, 1)]
         return cost
