@@ -301,6 +301,12 @@ class Calibration:
             self._P = np.stack([L.P, R.P])  # (2, 3, 4)
             self._tri = _TriangulationTerms(self._P)
         self._distorted = bool(L.has_distortion or R.has_distortion)
+        # per camera, the constant terms of ``ray``
+        if self.model == "affine":
+            self._ray_terms = tuple((np.linalg.pinv(c.A[:, :3]).T, c.direction)
+                                    for c in self.cameras)
+        else:
+            self._ray_terms = tuple((np.linalg.inv(c.K).T, c.R, c.centre) for c in self.cameras)
 
     # --- geometry ---------------------------------------------------------------------
     @property
@@ -344,15 +350,26 @@ class Calibration:
         return _triangulate_uv(self._P, uv, 1, self._tri, finite)
 
     def ray(self, side: int, uv) -> tuple[np.ndarray, np.ndarray]:
-        """Origins (N, 3) and unit directions (N, 3) of the rays through pixels (N, 2)."""
+        """Origins (N, 3) and unit directions (N, 3) of the rays through pixels (N, 2).
+
+        The cameras' inverses are computed once (``_ray_terms``): ``numpy.linalg.inv`` and
+        ``pinv`` of a 3x3 wake OpenBLAS's helper threads, which then spin through the next
+        frames (process CPU time doubled with 2 BLAS threads)."""
         cam = self.cameras[side]
         uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+        terms = self._ray_terms[side]
         if self.model == "affine":
             A = cam.A
-            d = cam.direction
-            origin = (uv - A[:, 3]) @ np.linalg.pinv(A[:, :3]).T
+            pinv_t, d = terms
+            origin = (uv - A[:, 3]) @ pinv_t
             return origin, np.broadcast_to(d, origin.shape).copy()
-        return np.broadcast_to(cam.centre, (len(uv), 3)).copy(), cam.rays(uv)
+        # Camera.rays with its inverse kept: the same products in the same order
+        kinv_t, R, centre = terms
+        uv = cam.undistort(uv)
+        ones = np.ones(uv.shape[:-1] + (1,))
+        d = np.concatenate([uv, ones], axis=-1) @ kinv_t @ R
+        d = d / np.linalg.norm(d, axis=-1, keepdims=True)
+        return np.broadcast_to(centre, (len(uv), 3)).copy(), d
 
     # --- checks ----------------------------------------------------------------------
     def check_sizes(self, left: tuple[int, int], right: tuple[int, int]) -> None:
