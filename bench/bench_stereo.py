@@ -241,8 +241,10 @@ def run(quick: bool = False) -> list:
     speed.notes += ["CPU time of StereoSolver.solve in its own thread (time.thread_time): "
                     "the solver's few BLAS calls (matrix products of a dozen rows) run in the "
                     "calling thread whatever OPENBLAS_NUM_THREADS says, while process CPU time "
-                    "would also count OpenBLAS helper threads spinning after other code's large "
-                    "products (it doubled the figure with 2 BLAS threads)",
+                    "also counts OpenBLAS helper threads spinning after LAPACK or large "
+                    "products elsewhere (numpy.linalg.inv of a 3x3 wakes them; the solver makes "
+                    "no such call per frame any more: it used to double the figure with 2 BLAS "
+                    "threads)",
                     "the 'numpy add' column is the cost of one tiny numpy operation at the same "
                     "time, a yardstick for the machine's load (about 0.5 us on an idle core)"]
     tables.append(speed)
