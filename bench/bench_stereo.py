@@ -114,6 +114,10 @@ def _board_calibration(config: StudioConfig):
 
 def _solve(calib, height, trackers, n, timing=None):
     solver = StereoSolver(calib, height=height)
+    if timing is not None:
+        # let OpenBLAS's helper threads, woken by the calibration and the trackers' set-up,
+        # go back to sleep: spinning on the other core, they slow this one's timed frames
+        time.sleep(0.3)
     out = np.full((n, 5, 3), np.nan)
     st = np.zeros((n, 5), np.int8)
     cpu = 0.0
