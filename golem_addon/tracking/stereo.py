@@ -399,7 +399,6 @@ class StereoSolver:
         """The rest of ``solve`` for the common frame: five clean pairs within the residual
         limit, every track alive, no part in doubt. The general path's arithmetic with its
         masks all true: gate, fuse with ``sigma_tracked``, nothing lost, all tracked."""
-        cfg = self.config
         f = self.filter
         # innovation gating (``_gate``)
         y = z - f.x
@@ -407,13 +406,7 @@ class StereoSolver:
         k = self._k
         out = d2 > np.maximum(k["gate2"] * (f.pxx + self._r2_clean), k["gate_min2"])
         if out.tobytes() != _NONE_BYTES:  # out.any()
-            self._outliers = np.where(out, self._outliers + 1, 0)
-            restart = out & (self._outliers >= cfg.gate_frames)
-            if restart.any():
-                f.alive[restart] = False  # update() starts these tracks at the measurement
-                self._outliers[restart] = 0
-            self._any_outliers = bool(self._outliers.any())
-            mask = ~(out & ~restart)  # the rejected ones are not fused
+            mask = ~self._reject(out)  # the rejected ones are not fused
             f.update(z, self._sigma_clean, mask, mask)
             return self._finish_clean(index, t, dt, z, r, mask, f.expire(), swaps,
                                       relabelled, events)
@@ -483,14 +476,20 @@ class StereoSolver:
                 self._outliers[:] = 0
                 self._any_outliers = False
             return mask, paired
+        reject = self._reject(out)
+        return mask & ~reject, paired & ~reject
+
+    def _reject(self, out: np.ndarray) -> np.ndarray:
+        """Count the consecutive gated frames of the parts ``out`` of their gates; those
+        gated for ``gate_frames`` frames restart their track at the measurement, the others
+        are rejected this frame (returned mask)."""
         self._outliers = np.where(out, self._outliers + 1, 0)
-        restart = out & (self._outliers >= cfg.gate_frames)
+        restart = out & (self._outliers >= self.config.gate_frames)
         if restart.any():
-            f.alive[restart] = False  # update() starts these tracks at the measurement
+            self.filter.alive[restart] = False  # update() starts these tracks there
             self._outliers[restart] = 0
         self._any_outliers = bool(self._outliers.any())
-        reject = out & ~restart
-        return mask & ~reject, paired & ~reject
+        return out & ~restart
 
     def _classify(self, qa, qb, r, clean, doubt):
         """Which parts are measured by their pair, with what std, and which fall back to a
