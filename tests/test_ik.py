@@ -348,6 +348,22 @@ def test_height_from_the_reference_pose(height):
     assert measure_height(pts).frames < m.frames + 1
 
 
+def test_height_from_the_head_and_one_foot_when_the_other_is_lost():
+    skel = skeleton_for_height(1.65)
+    parts = part_centres(skel.rest, 1.65) + rng.normal(0.0, 0.01, (30, 5, 3))
+    pts = _points(parts, 30.0)
+    for p in pts:  # the right foot lost in every reference frame
+        p.states[4] = PartState.LOST
+        p.positions[4] = np.nan
+    m = measure_height(pts)
+    assert m.height == pytest.approx(1.65, abs=0.02) and m.method == "head and one foot"
+    assert measure_height(_points(parts, 30.0)).method == "head and both feet"
+    for p in pts:  # both feet lost: nothing to measure from
+        p.states[3] = PartState.LOST
+    with pytest.raises(LearningError, match="cannot measure the performer's height"):
+        measure_height(pts)
+
+
 def test_height_measurement_refuses_bad_input():
     skel = skeleton_for_height(1.75)
     parts = np.repeat(part_centres(skel.rest, 1.75)[None], 10, 0)

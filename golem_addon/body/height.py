@@ -14,7 +14,8 @@ the calibrated floor is (a floor a few centimetres off does not bias it). Over t
 frames the median is taken, after dropping frames where a part is not tracked this frame or
 the performer is not upright (feet more than ``MAX_FEET_STEP`` apart in height, head more
 than ``MAX_HEAD_OFFSET`` from above the feet), and outliers beyond 3 median absolute
-deviations.
+deviations. When one foot is never measured (hidden or lost throughout the reference
+frames), the head and the other foot give the same difference (``one_foot_heights``).
 """
 
 from __future__ import annotations
@@ -48,6 +49,7 @@ class HeightMeasurement:
     height: float  # metres, vertex to floor
     spread: float  # metres, median absolute deviation of the per-frame heights
     frames: int  # frames used
+    method: str = "head and both feet"  # or "head and one foot" (the other never measured)
 
 
 def frame_heights(positions: np.ndarray, states: np.ndarray | None = None) -> np.ndarray:
@@ -61,6 +63,27 @@ def frame_heights(positions: np.ndarray, states: np.ndarray | None = None) -> np
     if states is not None:
         st = np.asarray(states).reshape(-1, 5)
         ok &= np.all(st[:, [HEAD, *FEET]] == PartState.TRACKED, axis=1)
+    return np.where(ok, h, np.nan)
+
+
+def one_foot_heights(positions: np.ndarray, states: np.ndarray | None = None) -> np.ndarray:
+    """Per-frame height estimates (T,) from the head and the one foot measured (the other
+    not measured this frame: lost, hidden, merged); NaN elsewhere. Standing in the
+    reference pose both feet are on the floor, so one gives the same difference."""
+    p = np.asarray(positions, dtype=np.float64).reshape(-1, 5, 3)
+    feet = p[:, list(FEET)]
+    seen = np.isfinite(feet).all(axis=2)
+    if states is not None:
+        st = np.asarray(states).reshape(-1, 5)
+        seen &= st[:, list(FEET)] == PartState.TRACKED
+        head_ok = st[:, HEAD] == PartState.TRACKED
+    else:
+        head_ok = np.ones(len(p), dtype=bool)
+    one = seen.sum(axis=1) == 1
+    foot = np.where(seen[:, :1], feet[:, 0], feet[:, 1])  # the measured one
+    head = p[:, HEAD]
+    h = (head[:, 2] - foot[:, 2]) / (HEAD_CENTRE_HEIGHT - FOOT_CENTRE_HEIGHT)
+    ok = one & head_ok & (np.linalg.norm(head[:, :2] - foot[:, :2], axis=1) <= MAX_HEAD_OFFSET)
     return np.where(ok, h, np.nan)
 
 
@@ -78,6 +101,11 @@ def measure_height(points: Sequence[BodyPoints] | np.ndarray,
         states = np.array([p.states for p in points]).reshape(-1, 5)
     h = frame_heights(positions, states)
     h = h[np.isfinite(h)]
+    method = "head and both feet"
+    if h.size < MIN_FRAMES:  # a foot hidden or lost throughout: the other one will do
+        h1 = one_foot_heights(positions, states)
+        if np.isfinite(h1).sum() >= MIN_FRAMES:
+            h, method = h1[np.isfinite(h1)], "head and one foot"
     fix = ("stand still and upright in the reference pose, facing the cameras, with head and "
            "both feet visible to both cameras, then measure again.")
     if h.size < MIN_FRAMES:
@@ -96,4 +124,4 @@ def measure_height(points: Sequence[BodyPoints] | np.ndarray,
             "the head or feet were probably mislabelled or the calibration's scale is wrong.",
             "check the calibration (its square size), then " + fix)
     return HeightMeasurement(height=med, spread=float(np.median(np.abs(h[keep] - med))),
-                             frames=int(keep.sum()))
+                             frames=int(keep.sum()), method=method)
