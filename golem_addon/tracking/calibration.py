@@ -73,6 +73,10 @@ class AffineCamera:
     def __post_init__(self):
         object.__setattr__(self, "A", np.asarray(self.A, dtype=np.float64).reshape(2, 4))
         object.__setattr__(self, "size", (int(self.size[0]), int(self.size[1])))
+        d = np.cross(self.A[0, :3], self.A[1, :3])
+        object.__setattr__(self, "_direction", d / np.linalg.norm(d))
+        # kept for ``ray_origins`` (per frame): pinv of a 3x3 wakes OpenBLAS's threads
+        object.__setattr__(self, "_pinv_t", np.linalg.pinv(self.A[:, :3]).T)
 
     has_distortion = False
 
@@ -87,8 +91,11 @@ class AffineCamera:
     def direction(self) -> np.ndarray:
         """Unit direction of the (parallel) projection rays, pointing away from the camera
         in the sense of the right-handed image frame (u right, v down, rays forward)."""
-        d = np.cross(self.A[0, :3], self.A[1, :3])
-        return d / np.linalg.norm(d)
+        return self._direction.copy()
+
+    def ray_origins(self, uv) -> np.ndarray:
+        """The points (N, 3) of the rays through pixels uv (N, 2) nearest the origin."""
+        return (np.asarray(uv, dtype=np.float64) - self.A[:, 3]) @ self._pinv_t
 
     def to_dict(self) -> dict:
         return {"name": self.name, "image_size": list(self.size), "A": self.A.tolist()}
@@ -301,12 +308,6 @@ class Calibration:
             self._P = np.stack([L.P, R.P])  # (2, 3, 4)
             self._tri = _TriangulationTerms(self._P)
         self._distorted = bool(L.has_distortion or R.has_distortion)
-        # per camera, the constant terms of ``ray``
-        if self.model == "affine":
-            self._ray_terms = tuple((np.linalg.pinv(c.A[:, :3]).T, c.direction)
-                                    for c in self.cameras)
-        else:
-            self._ray_terms = tuple((np.linalg.inv(c.K).T, c.R, c.centre) for c in self.cameras)
 
     # --- geometry ---------------------------------------------------------------------
     @property
@@ -350,26 +351,13 @@ class Calibration:
         return _triangulate_uv(self._P, uv, 1, self._tri, finite)
 
     def ray(self, side: int, uv) -> tuple[np.ndarray, np.ndarray]:
-        """Origins (N, 3) and unit directions (N, 3) of the rays through pixels (N, 2).
-
-        The cameras' inverses are computed once (``_ray_terms``): ``numpy.linalg.inv`` and
-        ``pinv`` of a 3x3 wake OpenBLAS's helper threads, which then spin through the next
-        frames (process CPU time doubled with 2 BLAS threads)."""
+        """Origins (N, 3) and unit directions (N, 3) of the rays through pixels (N, 2)."""
         cam = self.cameras[side]
         uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
-        terms = self._ray_terms[side]
         if self.model == "affine":
-            A = cam.A
-            pinv_t, d = terms
-            origin = (uv - A[:, 3]) @ pinv_t
-            return origin, np.broadcast_to(d, origin.shape).copy()
-        # Camera.rays with its inverse kept: the same products in the same order
-        kinv_t, R, centre = terms
-        uv = cam.undistort(uv)
-        ones = np.ones(uv.shape[:-1] + (1,))
-        d = np.concatenate([uv, ones], axis=-1) @ kinv_t @ R
-        d = d / np.linalg.norm(d, axis=-1, keepdims=True)
-        return np.broadcast_to(centre, (len(uv), 3)).copy(), d
+            origin = cam.ray_origins(uv)
+            return origin, np.broadcast_to(cam.direction, origin.shape).copy()
+        return np.broadcast_to(cam.centre, (len(uv), 3)).copy(), cam.rays(uv)
 
     # --- checks ----------------------------------------------------------------------
     def check_sizes(self, left: tuple[int, int], right: tuple[int, int]) -> None:

@@ -35,6 +35,9 @@ class Camera:
         object.__setattr__(self, "t", _as(self.t, (3,)))
         object.__setattr__(self, "dist", np.asarray(self.dist, dtype=np.float64).ravel())
         object.__setattr__(self, "size", (int(self.size[0]), int(self.size[1])))
+        # kept for ``rays`` (per frame): numpy.linalg.inv of a 3x3 wakes OpenBLAS's helper
+        # threads, which then spin through the next frames
+        object.__setattr__(self, "_kinv_t", np.linalg.inv(self.K).T)
 
     # --- construction -----------------------------------------------------------------
     @classmethod
@@ -113,7 +116,7 @@ class Camera:
         """Unit world directions of the rays through pixels (..., 2)."""
         uv = self.undistort(uv)
         ones = np.ones(uv.shape[:-1] + (1,))
-        d = np.concatenate([uv, ones], axis=-1) @ np.linalg.inv(self.K).T @ self.R
+        d = np.concatenate([uv, ones], axis=-1) @ self._kinv_t @ self.R
         return d / np.linalg.norm(d, axis=-1, keepdims=True)
 
     # --- serialisation ----------------------------------------------------------------

@@ -302,8 +302,8 @@ class BodyDims:
 # then the cross pairs of the hands and of the feet): their group (0 hands, 1 feet), and per
 # group and candidate labelling the rows (minus 1) measuring its (left, right) parts.
 _ROW_GROUP = (0, 0, 1, 1, 0, 0, 1, 1)
-_CAND_ROWS_8 = ((((1, 2), (5, 6), (6, 5), (2, 1)), ((3, 4), (7, 8), (8, 7), (4, 3))))
-_CAND_LR = tuple(tuple((a - 1, b - 1) for a, b in g) for g in _CAND_ROWS_8)
+# (The one definition of the candidates' rows: ``stereo._CAND_ROWS`` is this plus one.)
+CAND_LR = (((0, 1), (4, 5), (5, 4), (1, 0)), ((2, 3), (6, 7), (7, 6), (3, 2)))
 
 
 @dataclass(frozen=True)
@@ -474,7 +474,7 @@ class BodyModel:
         for g in (0, 1):
             margin = self._side_margin[g]
             og = []
-            for li, ri in _CAND_LR[g]:
+            for li, ri in CAND_LR[g]:
                 # left part on the right, beyond the margin; a stride (fore-aft span) widens
                 # the margin in proportion, so a heading error cannot turn a stride into a
                 # crossing

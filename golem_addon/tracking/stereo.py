@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .calibration import Calibration
-from .filter3d import BodyModel, FilterConfig, PartFilter, PlausibilityConfig
+from .filter3d import CAND_LR, BodyModel, FilterConfig, PartFilter, PlausibilityConfig
 from .types import FEET, HANDS, HEAD, N_PARTS, BodyPoints, PartState, ViewObservation
 
 GROUPS: tuple[tuple[str, int, int], ...] = (("hands", *HANDS), ("feet", *FEET))
@@ -56,11 +56,8 @@ _LI = np.array([0, 1, 2, 3, 4, 2, 1, 4, 3])
 _RI = np.array([0, 1, 2, 3, 4, 1, 2, 3, 4])
 _PAIR_ROWS = np.stack([_LI, _RI + N_PARTS], axis=1)  # into concatenate((left, right)): (9, 2)
 # Per group (hands, feet), per candidate, the rows measuring (left part, right part).
-_CAND_ROWS = np.array([[[1, 2], [5, 6], [6, 5], [2, 1]],
-                       [[3, 4], [7, 8], [8, 7], [4, 3]]])
+_CAND_ROWS = np.array(CAND_LR) + 1  # [[[1, 2], [5, 6], [6, 5], [2, 1]], [[3, 4], ...]]
 _GROUP_PARTS = np.array([HANDS, FEET])  # (2, 2)
-# the same per group and candidate, as the rows 1-8 (minus 1) of (left part, right part)
-_CAND_LR = tuple(tuple((i - 1, j - 1) for i, j in g) for g in _CAND_ROWS.tolist())
 
 TRACKED, PREDICTED, LOST = (int(PartState.TRACKED), int(PartState.PREDICTED),
                             int(PartState.LOST))
@@ -535,7 +532,7 @@ class StereoSolver:
             v *= v
             rr.append(v if v < cap or v != v else cap)  # capped; NaN stays NaN
         rs = []
-        for cand in _CAND_LR:
+        for cand in CAND_LR:
             row = []
             for i, j in cand:
                 v = rr[i] + rr[j]
