@@ -149,6 +149,40 @@ def test_one_view_swap_of_the_feet_is_undone(calib, cams):
     assert label_errors(pos, parts).sum() <= 3
 
 
+def _merge_feet(side, start):
+    """An ``edit`` for ``run``: from frame ``start`` on, view ``side`` sees the feet as one
+    merged region (both at its centroid, predicted by the 2D tracker)."""
+    def edit(i, obs):
+        if i >= start:
+            o = obs[side]
+            o.centroids[list(FEET)] = o.centroids[list(FEET)].mean(axis=0)
+            o.states[list(FEET)] = PREDICTED
+            o.merged[list(FEET)] = 0
+    return edit
+
+
+@pytest.mark.parametrize("swapped", [True, False])
+def test_feet_exchanged_in_the_only_clean_view_are_put_back(calib, cams, swapped):
+    """The feet merged in the right view from frame 40 (the label check needs both views)
+    and, if ``swapped``, exchanged by the left view's tracker at the same time: planted, the
+    left rays' floor points put the left foot on the performer's right, so after
+    ``one_view_frames`` frames the left view's labels are exchanged back, and the 3D feet
+    are on their own sides again; with the labels right nothing is exchanged."""
+    err = ErrorModel(noise_px=0.5, swaps=[(40, 0, "feet")] if swapped else [])
+    pos, _, res, trk = run(calib, cams, "wave", err, frames=90, edit=_merge_feet(1, 40))
+    parts, _ = truth("wave")
+    fixed = [i for i, r in enumerate(res) if r.swaps]
+    bad = label_errors(pos, parts[:90])
+    if not swapped:
+        assert fixed == [] and not bad.any()
+        return
+    k = StereoSolver(calib).config.one_view_frames
+    assert fixed == [40 + k - 1] and res[fixed[0]].swaps == ((0, *FEET),)
+    assert res[fixed[0]].events == ["feet: swap_left (one view)"]
+    assert (trk[0].perm == np.arange(5)).all()  # the tracker was told
+    assert not bad[:40].any() and not bad[fixed[0] + 1:].any()
+
+
 @pytest.mark.parametrize("motion, group", [("side_steps", "feet"), ("wave", "hands")])
 def test_consistent_swap_in_both_views_is_undone(calib, cams, motion, group):
     """Both trackers start with the pair exchanged: the 3D is self-consistent (residuals and,

@@ -406,6 +406,12 @@ class BodyModel:
         if norm > c.heading_min_span:
             self.lateral = np.array([sx / norm, sy / norm, 0.0])
 
+    @property
+    def heading_span(self) -> float:
+        """Length (m) of the averaged left-right vector behind ``lateral``: how well the
+        heading is established (about the hands' and feet's spans when it is)."""
+        return math.hypot(*self._span)
+
     def set_height(self, height: float) -> None:
         self.dims = BodyDims.for_height(height)
         d, c = self.dims, self.config

@@ -38,6 +38,7 @@ trackers that cannot be told).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -97,6 +98,15 @@ class StereoConfig:
     max_doubt_frames: int = 6  # ... for at most this many frames
     hypothesis_gap: float = 1.0  # s without a check after which a group's hypotheses restart
     plausible: float = 1.0  # implausibility under which a labelling counts as plausible
+    # The one-view check of the feet (``_one_view_feet``): clean in one view and not in the
+    # other, the check above cannot run; each clean ray meets the floor at a standing
+    # foot's height, and feet whose floor points cross the performer's left-right axis by
+    # more than ``PlausibilityConfig.feet_side_margin`` plus this much per metre of
+    # fore-aft span ...
+    one_view_stride_slack: float = 0.5
+    one_view_frames: int = 5  # ... in this many frames (not undone meanwhile) are exchanged
+    one_view_min_span: float = 0.15  # m: only while the heading is this well established
+    one_view_reach: float = 0.6  # m: a floor point farther from the head (xy) is no evidence
     smooth: bool = True  # report the filtered positions (False: the raw triangulation)
 
 
@@ -184,6 +194,7 @@ class StereoSolver:
         self._outliers = np.zeros(N_PARTS, dtype=np.int64)  # consecutive gated frames
         self._any_outliers = False  # _outliers.any()
         self._plaus = [[0.0] * 4, [0.0] * 4]  # the last implausibilities (2 x 4)
+        self._one_view = [-1, 0]  # the feet's one-view check: its view and crossed frames
         self.body.reset()
 
     def set_height(self, height: float) -> None:
@@ -254,6 +265,14 @@ class StereoSolver:
                     fresh[gi][side] = fresh[gi][side] or q == 0
             head = X[HEAD] if qq[HEAD] > 0 else f.x[HEAD]
         choices, held = self._check(X, res, head, checkable, dt)
+        one_view = False
+        if not checkable[1]:
+            choice = self._one_view_feet(ql, qr, cl, cr, head)
+            if choice:
+                choices[1], one_view = choice, True
+                self.labels.adopt(1, choice)
+        elif self._one_view[0] >= 0:
+            self._one_view = [-1, 0]
         deferred = all_clean and choices[0] == 0 and choices[1] == 0
         if all_clean and not deferred:
             f.predict(dt)  # before the tracks restart from the adopted hypotheses
@@ -288,6 +307,12 @@ class StereoSolver:
                 (use_l if side == 0 else use_r)[[a, b]] = (b, a)
                 if self.own_labels:
                     self.perm[side][[a, b]] = self.perm[side][[b, a]]
+            if gi == 1 and one_view:
+                # the tracks followed the clean view's rays under the old labels: each
+                # is now the other foot's
+                f.swap(a, b)
+                events.append(f"{g}: {CANDIDATES[choice]} (one view)")
+                continue
             # the 3D tracks followed the old labels: restart them from the adopted
             # hypothesis' own track (continuous under the new labels)
             hx, hv, hp = self.labels.track(gi)
@@ -573,6 +598,60 @@ class StereoSolver:
                 held[gi] = c[0] - c[best] > cfg.doubt_margin
         self._cost0 = (cost[0][0], cost[1][0])  # = labels.cost[:, 0]
         return choices, held
+
+    def _one_view_feet(self, ql, qr, cl, cr, head) -> int:
+        """The feet's label check when they are clean in exactly one view (the other
+        merged them, predicts them or lost one): 1 or 2 to exchange the labels in the left
+        or the right view, else 0.
+
+        The merged view cannot tell which foot is which, so the label check cannot run,
+        and a long contact (a turn on the spot) is where a 2D tracker mixes the feet up.
+        The clean view's two rays are fixed; where each meets the floor at a standing
+        foot's height is where that foot is if it is planted (it is, through most of a
+        turn). Feet whose floor points cross the performer's left-right axis (followed
+        from the hands and the feet, ``BodyModel.lateral``) by more than the margin, in
+        ``one_view_frames`` frames not undone by an uncrossed one in between, are
+        exchanged in the clean view: a lifted foot's floor point lies off along its ray,
+        which persistence outvotes."""
+        cfg = self.config
+        a, b = FEET
+        clean = (ql[a] == 1 and ql[b] == 1, qr[a] == 1 and qr[b] == 1)
+        state = self._one_view
+        if clean[0] == clean[1]:
+            if state[0] >= 0:
+                self._one_view = [-1, 0]
+            return 0
+        side = 0 if clean[0] else 1
+        if state[0] != side:
+            state = self._one_view = [side, 0]
+        body = self.body
+        hx, hy = float(head[0]), float(head[1])
+        if not (body.heading_span >= cfg.one_view_min_span and hx == hx):
+            return 0
+        o, d = self.calibration.ray(side, (cl if side == 0 else cr)[[a, b]])
+        (ox0, oy0, oz0), (ox1, oy1, oz1) = o.tolist()
+        (dx0, dy0, dz0), (dx1, dy1, dz1) = d.tolist()
+        if not (dz0 < -0.1 and dz1 < -0.1):  # (also False for NaN) too flat to meet the floor
+            return 0
+        z = body.dims.foot_z
+        s0, s1 = (z - oz0) / dz0, (z - oz1) / dz1
+        p0 = (ox0 + s0 * dx0, oy0 + s0 * dy0)
+        p1 = (ox1 + s1 * dx1, oy1 + s1 * dy1)
+        reach = cfg.one_view_reach
+        if max(math.hypot(p0[0] - hx, p0[1] - hy), math.hypot(p1[0] - hx, p1[1] - hy)) > reach:
+            return 0
+        lx, ly = body.lateral.tolist()[:2]
+        ex, ey = p0[0] - p1[0], p0[1] - p1[1]  # left foot minus right foot
+        lat, fwd = ex * lx + ey * ly, abs(ey * lx - ex * ly)
+        margin = body.config.feet_side_margin + cfg.one_view_stride_slack * fwd
+        if lat > margin:
+            state[1] = 0
+        elif lat < -margin:
+            state[1] += 1
+            if state[1] >= cfg.one_view_frames:
+                state[1] = 0
+                return 1 + side
+        return 0
 
     def _single_view(self, single, va, vb, cl, cr, anchor) -> np.ndarray:
         """For parts usable in one view: the point on that view's ray nearest ``anchor``.
