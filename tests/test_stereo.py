@@ -267,6 +267,29 @@ def test_body_model_judges_reach_height_and_sides():
     assert body.cost_groups(head, X)[1, 0] > 4  # the solver's "implausible" level
 
 
+def test_a_heading_from_hands_far_apart_leaves_less_slack_to_crossed_feet():
+    """Feet exchanged, 16 cm the wrong way round with 5 cm of fore-aft span: with the
+    heading resting on the feet alone (the stride slack is for its errors) that is
+    barely implausible; once the hands, 90 cm apart, have voted for the same heading for
+    a second, the slack shrinks and the same feet are clearly implausible."""
+    body = BodyModel(1.75)
+    head = np.array([0.0, 0.0, 1.64])
+    standing = [np.array([0.08, 0.0, 0.04]), np.array([-0.08, 0.0, 0.04])]
+    hands = (np.array([0.45, 0.0, 1.0]), np.array([-0.45, 0.0, 1.0]))
+    X = np.zeros((9, 3))
+    X[1:5] = [hands[0], hands[1], [0.08, 0.0, 0.04], [-0.08, 0.05, 0.04]]
+    X[5:9] = X[[2, 1, 4, 3]]
+    for _ in range(30):
+        body.observe_body(1 / 30, feet=standing)
+    unsure = body.cost_groups(head, X)[1]
+    for _ in range(30):
+        body.observe_body(1 / 30, hands=hands, feet=standing)
+    sure = body.cost_groups(head, X)[1]
+    assert body.lateral[0] > 0.999  # the same heading both times
+    assert unsure[0] == 0 and sure[0] == 0  # the feet as they are: plausible either way
+    assert unsure[3] < 1.0 < 2.0 < sure[3]  # exchanged: barely, then clearly implausible
+
+
 def test_observation_with_nothing_found_loses_nothing_else(calib):
     solver = StereoSolver(calib)
     empty = ViewObservation(index=0, timestamp=0.0, size=(640, 480))

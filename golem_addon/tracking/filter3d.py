@@ -316,6 +316,9 @@ class PlausibilityConfig:
     # with their labels exchanged (0.9 m the wrong way round) are not a crossing.
     hands_side_margin: float = 0.5
     side_stride_slack: float = 1.7  # extra margin per metre of fore-aft span (60 degrees)
+    # ... while the heading rests on a left-right vector shorter than this; a longer one
+    # (the hands apart) is a surer heading: the slack shrinks in proportion
+    sure_span: float = 0.3
     # A part centre cannot go below the floor: a foot more than floor_margin below its
     # standing height costs (excess / floor_scale)^2 (a sharp test: a wrong pairing of two
     # planted feet puts one of them under the floor).
@@ -360,6 +363,7 @@ class BodyModel:
         self.lateral = np.array([1.0, 0.0, 0.0])
         w = 2 * self.dims.hip_half
         self._span = (1.0 * w, 0.0 * w)  # the running mean of the votes (x, y), m
+        self._slack = self.config.side_stride_slack  # the stride slack for this span
 
     def observe(self, l_foot: np.ndarray, r_foot: np.ndarray, dt: float) -> None:
         """Follow the heading from a trusted frame's feet (see ``observe_body``)."""
@@ -403,6 +407,7 @@ class BodyModel:
         sy = (1.0 - a) * self._span[1] + a * ty
         self._span = (sx, sy)
         norm = math.hypot(sx, sy)
+        self._slack = c.side_stride_slack * min(1.0, c.sure_span / max(norm, 1e-9))
         if norm > c.heading_min_span:
             self.lateral = np.array([sx / norm, sy / norm, 0.0])
 
@@ -475,7 +480,7 @@ class BodyModel:
             lat.append(x * lx + y * ly)  # along the performer's left
             fwd.append(y * lx - x * ly)  # fore-aft
         inv = 1.0 / c.scale**2
-        slack = c.side_stride_slack
+        slack = self._slack
         out = []
         for g in (0, 1):
             margin = self._side_margin[g]
