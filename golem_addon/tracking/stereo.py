@@ -18,7 +18,11 @@ of one frame pair and returns a ``StereoResult`` holding ``BodyPoints``:
    farther from its shoulder than an arm's length, a foot beyond a leg's length from its
    hip or above the hips: ``filter3d.BodyModel``). When another labelling with acceptable
    residuals is plausible while the current one is not, for ``persist_frames`` frames in a
-   row, the labels are changed and the 3D tracks restarted or exchanged.
+   row, the labels are changed and the 3D tracks restarted or exchanged. The feet clean
+   in one view and merged in the other (steps 2 and 3 need both views) get a check of
+   their own (``_one_view_feet``): the clean view's rays meet the floor where planted
+   feet are, and feet crossing the performer's left-right axis there for
+   ``one_view_frames`` frames are exchanged in that view.
 4. **3D filter** (``filter3d.PartFilter``): a part seen cleanly in both views is
    ``tracked``; a part whose 2D region is merged with another, or predicted by the 2D
    tracker, is a low-weight measurement and ``predicted``; a part seen in one view only is
