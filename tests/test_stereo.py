@@ -161,15 +161,17 @@ def _merge_feet(side, start):
     return edit
 
 
-@pytest.mark.parametrize("swapped", [True, False])
-def test_feet_exchanged_in_the_only_clean_view_are_put_back(calib, cams, swapped):
+@pytest.mark.parametrize("swapped, feedback", [(True, True), (False, True), (True, False)])
+def test_feet_exchanged_in_the_only_clean_view_are_put_back(calib, cams, swapped, feedback):
     """The feet merged in the right view from frame 40 (the label check needs both views)
     and, if ``swapped``, exchanged by the left view's tracker at the same time: planted, the
     left rays' floor points put the left foot on the performer's right, so after
     ``one_view_frames`` frames the left view's labels are exchanged back, and the 3D feet
-    are on their own sides again; with the labels right nothing is exchanged."""
+    are on their own sides again; with the labels right nothing is exchanged. A tracker
+    that cannot be told (``feedback`` off) stays exchanged: the solver keeps the exchange."""
     err = ErrorModel(noise_px=0.5, swaps=[(40, 0, "feet")] if swapped else [])
-    pos, _, res, trk = run(calib, cams, "wave", err, frames=90, edit=_merge_feet(1, 40))
+    pos, _, res, trk = run(calib, cams, "wave", err, frames=90, edit=_merge_feet(1, 40),
+                           feedback=feedback)
     parts, _ = truth("wave")
     fixed = [i for i, r in enumerate(res) if r.swaps]
     bad = label_errors(pos, parts[:90])
@@ -179,7 +181,7 @@ def test_feet_exchanged_in_the_only_clean_view_are_put_back(calib, cams, swapped
     k = StereoSolver(calib).config.one_view_frames
     assert fixed == [40 + k - 1] and res[fixed[0]].swaps == ((0, *FEET),)
     assert res[fixed[0]].events == ["feet: swap_left (one view)"]
-    assert (trk[0].perm == np.arange(5)).all()  # the tracker was told
+    assert (trk[0].perm == np.arange(5)).all() == feedback  # told, or not
     assert not bad[:40].any() and not bad[fixed[0] + 1:].any()
 
 
