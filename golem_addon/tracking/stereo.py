@@ -607,6 +607,9 @@ _FLIP_R = (_XOR >> 1).astype(np.float64)
 # The tracks' points of each hypothesis as rows of the 9 triangulated pairs, in the layout of
 # LabelHypotheses (part, group, hypothesis): X.T[:, _PTS_ROWS] is (3, 2, 2, 4).
 _PTS_ROWS = _CAND_ROWS.transpose(2, 0, 1).copy()
+# The plane each of the tracks' nine planes is predicted with (``_coefficients``' A): x
+# with v, pxx and pxv with the next covariance term, v and pvv (factor 0) with themselves.
+_PARTNER = np.array([3, 4, 5, 3, 4, 5, 7, 8, 8])
 _ALL = np.ones(N_PARTS, dtype=bool)  # every part (never written to)
 _ALL.flags.writeable = False
 _ALL_BYTES, _NONE_BYTES = _ALL.tobytes(), bytes(N_PARTS)  # a bool mask all true / all false
@@ -642,12 +645,26 @@ class LabelHypotheses:
         self._init = np.array([0.0] * 3 + [self._r2, 0.0, self._v0])[:, None, None, None]
         self._switch: tuple | None = None  # the last switch costs and their table T
         self._T = np.zeros((2, 4, 4))
-        self._coef: dict = {}  # prediction coefficients per (age of the hands, of the feet)
+        self._coef: dict = {}  # prediction coefficients per (ages, planted feet)
         self._cap = np.array(config.motion_cap, dtype=np.float64)  # 0-d: cheaper operands
         self._r2_0d = np.array(self._r2)
         self._one = np.array(1.0)
-        self._speed2 = np.full((2, 2, 4), config.planted_speed**2)
+        self._speed2 = config.planted_speed**2
         self.planted_z = 0.07  # m: a foot centre lower than this is planted (set_height)
+        # The step's scratch arrays and their views, made once (making a view is a numpy
+        # call, and these are used every frame): the predicted tracks (10 planes: x, v,
+        # pxx, pxv, pvv as in ``_s``, then pxx + r2), flat, without plane 9, as the
+        # jumps' broadcast operands
+        self._pz = pz = np.empty((10, 2, 2, 4))
+        self._pz_flat, self._pz9, self._pz_var = pz.reshape(10, 16), pz[:9], pz[6]
+        self._pred_b, self._var_b = pz[0:3, :, :, :, None], pz[9, :, :, :, None]
+        # the predictions the hypotheses' tracks continue from (taken out of pz), their
+        # planes as the update uses them, and the gains of position and velocity
+        self._zg_flat = zgf = np.empty((10, 16))
+        zg = zgf.reshape(10, 2, 2, 4)
+        self._zg = (zg[0:3], zg[0:6], zg[6:8], zg[7], zg[8], zg[9])
+        self._k = k = np.empty((2, 2, 2, 4))
+        self._k_b, self._kx, self._kv = k[:, None], k[0], k[1]
         self.reset()
 
     @property
@@ -657,14 +674,14 @@ class LabelHypotheses:
     @planted_z.setter
     def planted_z(self, z: float) -> None:
         self._planted_z = float(z)
-        # per part, group and hypothesis: hands are never planted
-        self._planted_lim = np.empty((2, 2, 4))
-        self._planted_lim[:, 0] = -np.inf
-        self._planted_lim[:, 1] = self._planted_z
+
+    @property
+    def cost(self) -> np.ndarray:
+        """The cumulative costs (2 groups, 4 hypotheses) (kept as lists, ``_cost_list``)."""
+        return np.array(self._cost_list)
 
     def reset(self) -> None:
-        self.cost = np.zeros((2, 4))
-        self._cost_list = [[0.0] * 4, [0.0] * 4]  # self.cost as lists
+        self._cost_list = [[0.0] * 4, [0.0] * 4]
         # the tracks, one per part, group and hypothesis: x (3), v (3), pxx, pxv, pvv as
         # planes of one (9, 2 parts, 2 groups, 4 hypotheses) array, so that the step's
         # arithmetic is on contiguous same-shape blocks (numpy's cheapest kind of call)
@@ -689,26 +706,50 @@ class LabelHypotheses:
             self._switch = key
         return self._T
 
-    def _coefficients(self, age: tuple[float, float]):
-        """Per group's age a, as full planes: a (3, 2, 2, 4), then (2, 2, 4): 2a, a^2,
-        a^2 / 4, a / 2, the process terms q a^2 of a free and of a planted track, and a.
-        Frame intervals take few distinct values: kept per pair of ages."""
-        c = self._coef.get(age)
+    def _planted(self) -> int:
+        """The planted feet's tracks as bits (part * 4 + hypothesis): a foot track lower
+        than ``planted_z`` moving horizontally slower than ``planted_speed`` (hands are
+        never planted). Eight tracks: plain floats, in numpy's order of the arithmetic."""
+        z, vx, vy = self._s[2:5, :, 1].tolist()  # (2 parts, 4 hypotheses) each
+        lim, s2 = self._planted_z, self._speed2
+        bits, bit = 0, 1
+        for zp, xp, yp in zip(z, vx, vy, strict=True):
+            for zh, xh, yh in zip(zp, xp, yp, strict=True):
+                if zh < lim and xh * xh + yh * yh < s2:
+                    bits |= bit
+                bit <<= 1
+        return bits
+
+    def _coefficients(self, age: tuple[float, float], planted: int):
+        """The prediction's coefficients for the groups' ages a and the planted tracks
+        (``_planted``), as full planes of the tracks' layout: A (9, 2, 2, 4), the factor of
+        each plane's partner (``_PARTNER``: a for x, 0 for v, 2a for pxx, a for pxv, 0 for
+        pvv); a^2 (2, 2, 4), the factor of pvv in pxx; and Q (9, 2, 2, 4), the process
+        terms (q a^4 / 4, q a^3 / 2, q a^2 for pxx, pxv, pvv, 0 for x and v, with q of a
+        free or of a planted track). Frame intervals take few distinct values and few
+        tracks are planted at a time: kept per (ages, planted)."""
+        key = (age, planted)
+        c = self._coef.get(key)
         if c is None:
             if len(self._coef) > 256:
                 self._coef.clear()
             a = np.broadcast_to(np.array(age)[None, :, None], (2, 2, 4))
             a2 = a * a
-            c = self._coef[age] = tuple(np.ascontiguousarray(v) for v in (
-                np.broadcast_to(a, (3, 2, 2, 4)), 2 * a, a2, a2 * 0.25, a * 0.5,
-                self._q2 * a2, self._q2_planted * a2, a))
+            foot = np.zeros((2, 2, 4), dtype=bool)
+            foot[:, 1] = ((planted >> np.arange(8)) & 1).reshape(2, 4).astype(bool)
+            qa2 = np.where(foot, self._q2_planted * a2, self._q2 * a2)  # q a^2
+            A = np.zeros((9, 2, 2, 4))
+            A[0:3], A[6], A[7] = a, 2 * a, a
+            Q = np.zeros((9, 2, 2, 4))
+            Q[6], Q[7], Q[8] = qa2 * (a2 * 0.25), qa2 * (a * 0.5), qa2
+            c = self._coef[key] = (A, np.ascontiguousarray(a2), Q)
         return c
 
-    def step(self, pts: np.ndarray, emission, switch, live, dt: float) -> np.ndarray:
+    def step(self, pts: np.ndarray, emission, switch, live, dt: float) -> list:
         """One frame: ``pts`` (3, 2 parts, 2 groups, 4 hypotheses) each hypothesis' points
         (``X.T[:, _PTS_ROWS]``), ``emission`` (2, 4), ``switch`` (2 groups, 2 views) the
         cost of a label exchange per view, ``live`` (2,) the groups checked this frame.
-        Returns the costs (2, 4).
+        Returns the costs (2 x 4, lists).
 
         A slow foot on the floor is planted (the stance foot of a step): its track expects
         little acceleration (``planted_accel``), so a walk's stance foot pins the feet's
@@ -720,33 +761,27 @@ class LabelHypotheses:
         self.alive = alive
         live = (bool(live[0]), bool(live[1]))
         if not (live[0] or live[1]):
-            return self.cost
+            return self._cost_list
         T = self._switch_table(switch)
-        a3, a_2, a2, a2_4, a_h, qa2_free, qa2_planted, a = self._coefficients(age)
+        A, a2, Q = self._coefficients(age, self._planted())
         S = self._s
-        planted = (S[2] < self._planted_lim) & (S[3] * S[3] + S[4] * S[4] < self._speed2)
-        qa2 = np.where(planted, qa2_planted, qa2_free)  # q a^2
         # every track predicted by its group's age: x + v a, v, and pxx + 2a pxv + a^2 pvv
-        # + q a^4 / 4, pxv + a pvv + q a^3 / 2, pvv + q a^2 (each in its own formula's order)
-        # the predicted tracks, written plane by plane, and their variance + r2 (plane 9)
-        pz = np.empty((10, 2, 2, 4))
-        pred, var = pz[0:3], pz[6]
-        np.multiply(S[3:6], a3, out=pred)
-        pred += S[0:3]
-        pz[3:6] = S[3:6]
-        np.multiply(a_2, S[7], out=var)
-        var += S[6]
-        var += a2 * S[8]
-        var += qa2 * a2_4
-        np.multiply(a, S[8], out=pz[7])
-        pz[7] += S[7]
-        pz[7] += qa2 * a_h
-        np.add(S[8], qa2, out=pz[8])
-        np.add(var, self._r2_0d, out=pz[9])
+        # + q a^4 / 4, pxv + a pvv + q a^3 / 2, pvv + q a^2 (each in its own formula's
+        # order), as whole-array operations on all nine planes: each plane plus A times
+        # its partner plane (0 for v and pvv: adding 0 leaves them exact), pxx's a^2 pvv,
+        # then Q (0 for x and v); plane 9: the variance + r2
+        pz = self._pz
+        np.multiply(A, S.take(_PARTNER, axis=0), out=self._pz9)
+        self._pz9 += S
+        self._pz_var += a2 * S[8]
+        self._pz9 += Q
+        np.add(self._pz_var, self._r2_0d, out=pz[9])
         # the jumps: each hypothesis h's points against each track h' (3, 2, 2, h', h)
-        d = pts[:, :, :, None, :] - pred[:, :, :, :, None]
+        d = pts[:, :, :, None, :] - self._pred_b
         d *= d
-        d2 = (d[0] + d[1] + d[2]) / pz[9][..., None]
+        d2 = d[0] + d[1]
+        d2 += d[2]
+        d2 /= self._var_b
         np.minimum(d2, self._cap, out=d2)
         total = d2[0] + d2[1]  # (2, h', h)
         total += T
@@ -779,17 +814,17 @@ class LabelHypotheses:
             costs.append(cost_g)
         # each hypothesis' track: its source's predecessor's prediction updated with its
         # points (the mirror's points, exchanged, are its own)
-        zg = pz.reshape(10, 16).take(idx, axis=1).reshape(10, 2, 2, 4)
-        k = zg[6:8] / zg[9]  # position and velocity gains (2, 2, 2, 4)
-        kx, kv = k[0], k[1]
-        y = pts - zg[0:3]
+        np.take(self._pz_flat, idx, axis=1, out=self._zg_flat)
+        x, xv, pxx_pxv, pxv, pvv, var = self._zg
+        k = self._k
+        np.divide(pxx_pxv, var, out=k)  # position and velocity gains (2, 2, 2, 4)
+        y = pts - x
         new = np.empty_like(S)
-        np.multiply(k[:, None], y, out=new[0:6].reshape(2, 3, 2, 2, 4))  # kx y, kv y
-        new[0:6] += zg[0:6]
-        om = self._one - kx
-        np.multiply(zg[6], om, out=new[6])
-        np.multiply(zg[7], om, out=new[7])
-        np.subtract(zg[8], kv * zg[7], out=new[8])
+        nxv = new[0:6]
+        np.multiply(self._k_b, y, out=nxv.reshape(2, 3, 2, 2, 4))  # kx y, kv y
+        nxv += xv
+        np.multiply(pxx_pxv, self._one - self._kx, out=new[6:8])
+        np.subtract(pvv, self._kv * pxv, out=new[8])
         # a group checked for the first time (or after a long gap) starts from the given
         # labels' prior: switching views costs as usual, no track to jump from
         fresh = [live[g] and not alive[g] for g in (0, 1)]
@@ -810,16 +845,15 @@ class LabelHypotheses:
             self.age = [0.0, 0.0]
         costs = [[c - m for c in cg] for cg, m in ((cg, min(cg)) for cg in costs)]
         self._cost_list = costs
-        cost = self.cost = np.array(costs[0] + costs[1]).reshape(2, 4)
         self._s = new
         self.alive = [alive[g] or live[g] for g in (0, 1)]
-        return cost
+        return costs
 
     def adopt(self, group: int, k: int) -> None:
         """The solver now uses hypothesis k's labels: rename h -> h ^ k."""
         idx = _XOR[k]
-        self.cost[group] = self.cost[group, idx]
-        self._cost_list[group] = self.cost[group].tolist()
+        c = self._cost_list[group]
+        self._cost_list[group] = [c[i] for i in idx.tolist()]
         self._s[:, :, group] = self._s[:, :, group, idx]
 
     def track(self, group: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
