@@ -455,11 +455,12 @@ class _TriangulationTerms:
 
 # Flat indices into a row-major 4x4 Gram matrix G of the factors of the adjugate of its
 # 3x3 block (symmetric): adj[i, j] = G[i+1, j+1] G[i+2, j+2] - G[i+1, j+2] G[i+2, j+1]
-# (indices mod 3; the rows of adj are cross products of the block's rows), and of the
+# (indices mod 3; the rows of adj are cross products of the block's rows), laid out as
+# (factor, term, i, j) so that both terms' products are one multiplication; and of the
 # right-hand side G[:3, 3] and the block's first row (adj @ row 0 = det at index 0).
 _I3 = np.arange(3)
 _ADJ_IDX = np.stack([4 * ((_I3[:, None] + di) % 3) + (_I3[None, :] + dj) % 3
-                     for di, dj in ((1, 1), (2, 2), (1, 2), (2, 1))])  # (4, 3, 3)
+                     for di, dj in ((1, 1), (2, 1), (2, 2), (1, 2))]).reshape(2, 2, 3, 3)
 _RHS_ROW0 = np.array([[3, 7, 11], [0, 1, 2]])
 _HALF4 = np.full(4, 0.5)
 
@@ -469,12 +470,13 @@ def _solve_gram(G: np.ndarray) -> np.ndarray:
     (16, N) (row-major 4x4 each, symmetric positive definite block), in closed form:
     adj(G3) G[:3, 3] / det(G3). The column layout makes the adjugate's products whole
     contiguous planes; a handful of array operations, where ``numpy.linalg.solve`` costs
-    several microseconds of call overhead (and LAPACK) for a batch of tiny systems."""
-    T = G[_ADJ_IDX]  # (4, 3, 3, N)
-    adj = T[0] * T[1]
-    adj -= T[2] * T[3]  # (3, 3, N), symmetric
+    several microseconds of call overhead (and LAPACK) for a batch of tiny systems.
+    (``take`` gathers the factors: indexing with an index array costs three times more.)"""
+    F = G.take(_ADJ_IDX, axis=0)  # (2 factors, 2 terms, 3, 3, N)
+    T = F[0] * F[1]
+    adj = T[0] - T[1]  # (3, 3, N), symmetric
     # rhs' adj and row 0' adj (det at index 0), per pair: (N, 2, 3)
-    out = G[_RHS_ROW0].transpose(2, 0, 1) @ adj.transpose(2, 0, 1)
+    out = G.take(_RHS_ROW0, axis=0).transpose(2, 0, 1) @ adj.transpose(2, 0, 1)
     return out[:, 0] / out[:, 1, :1]
 
 
@@ -495,13 +497,16 @@ def _triangulate_uv(P: np.ndarray, uv: np.ndarray, iterations: int,
         h = (X @ tt.R3 + tt.t3).reshape(n, 2, 3)
         w = h[..., 2:3]
         proj = h[..., :2] / w
-        e = proj - uv
         if it == iterations:
+            e = proj - uv
             break
         # Gauss-Newton: d proj / dX = (R3[:2] - proj * R3[2]) / w per view, with the
-        # residual as a fourth column: one Gram matrix holds J'J and J'e
-        J = (tt.p12 - proj[..., None] * tt.p3) / w[..., None]  # (N, 2, 2, 3)
-        Je = np.concatenate((J, e[..., None]), axis=-1).reshape(n, 4, 4)
+        # residual as a fourth column: one Gram matrix holds J'J and J'e (J and e are
+        # written into its rows' columns in place, where concatenating them costs more)
+        Je = np.empty((n, 2, 2, 4))
+        np.subtract(proj, uv, out=Je[..., 3])
+        np.divide(tt.p12 - proj[..., None] * tt.p3, w[..., None], out=Je[..., :3])
+        Je = Je.reshape(n, 4, 4)
         X = X - _solve_gram((Je.transpose(0, 2, 1) @ Je).reshape(n, 16).T)
     res = np.sqrt((e * e).reshape(n, 4) @ _HALF4)  # RMS over the two views
     if bad is not None:
