@@ -57,7 +57,7 @@ _RI = np.array([0, 1, 2, 3, 4, 1, 2, 3, 4])
 _PAIR_ROWS = np.stack([_LI, _RI + N_PARTS], axis=1)  # into concatenate((left, right)): (9, 2)
 # Per group (hands, feet), per candidate, the rows measuring (left part, right part).
 _CAND_ROWS = np.array(CAND_LR) + 1  # [[[1, 2], [5, 6], [6, 5], [2, 1]], [[3, 4], ...]]
-_GROUP_PARTS = np.array([HANDS, FEET])  # (2, 2)
+_GROUP_PARTS_LIST = (HANDS, FEET)
 
 TRACKED, PREDICTED, LOST = (int(PartState.TRACKED), int(PartState.PREDICTED),
                             int(PartState.LOST))
@@ -121,7 +121,7 @@ _ONES.flags.writeable = False
 
 def _quality(obs: ViewObservation) -> np.ndarray:
     """Per part: 1 clean measurement, 0.5 merged region, 0.25 2D prediction, 0 nothing."""
-    q = _QUALITY[obs.states + 3 * (obs.merged >= 0)]
+    q = _QUALITY.take(obs.states + 3 * (obs.merged >= 0))  # (take: a third of q[idx]'s cost)
     c = obs.centroids[:, 0]
     return np.where(c == c, q, 0.0)
 
@@ -240,13 +240,16 @@ class StereoSolver:
         else:
             qq = ql * qr  # 1: clean in both views
             clean = qq == 1
-            checkable = tuple(clean[_GROUP_PARTS].all(axis=1).tolist())  # per group
+            # per group, on plain floats (2 x 2 parts): checkable (clean in both views) and
+            # the group's quality in each view (the lower of its parts')
+            cq, qs = clean.tolist(), (ql.tolist(), qr.tolist())
+            checkable = tuple(cq[a] and cq[b] for a, b in _GROUP_PARTS_LIST)
             # A 2D tracker mislabels right after a merge or an occlusion of the group in
             # its view: count, per group and view, the frames since that last happened.
-            qg = np.stack([ql[_GROUP_PARTS], qr[_GROUP_PARTS]], axis=1).min(axis=-1).tolist()
             for gi in (0, 1):
+                a, b = _GROUP_PARTS_LIST[gi]
                 for side in (0, 1):
-                    q = qg[gi][side]
+                    q = min(qs[side][a], qs[side][b])
                     calm[gi][side] = calm[gi][side] + 1.0 if q == 1 else 0.0
                     # a view that lost a part of the group starts its labels afresh:
                     # nothing is known of them until the group is checked against the
@@ -584,18 +587,22 @@ class StereoSolver:
         out = np.full((N_PARTS, 3), np.nan)
         dirs = np.zeros((N_PARTS, 3))
         best_d = np.full(N_PARTS, np.inf)
+        # (np.add.reduce and sqrt are np.sum's and np.linalg.norm's own arithmetic without
+        # their Python wrappers; a NaN or infinite distance is never below best_d, which
+        # starts infinite; copyto with a mask is one call where masked assignment is two)
         for side, v, uv in ((0, va, cl), (1, vb, cr)):
             m = single & v
-            if not m.any():
+            if m.tobytes() == _NONE_BYTES:  # not m.any()
                 continue
             o, d = self.calibration.ray(side, np.where(m[:, None], uv, 0.0))
-            s = np.sum((pred - o) * d, axis=1)
+            s = np.add.reduce((pred - o) * d, axis=1)
             p = o + s[:, None] * d
-            dist = np.linalg.norm(p - pred, axis=1)
-            take = m & np.isfinite(dist) & (dist < best_d)
-            out[take] = p[take]
-            dirs[take] = d[take]
-            best_d[take] = dist[take]
+            e = p - pred
+            dist = np.sqrt(np.add.reduce(e * e, axis=1))
+            take = m & (dist < best_d)
+            np.copyto(out, p, where=take[:, None])
+            np.copyto(dirs, d, where=take[:, None])
+            np.copyto(best_d, dist, where=take)
         return out, dirs
 
 
