@@ -307,6 +307,7 @@ class Calibration:
         else:
             self._P = np.stack([L.P, R.P])  # (2, 3, 4)
             self._tri = _TriangulationTerms(self._P)
+            self._centres = (L.centre, R.centre)  # for ``ray`` (per frame)
         self._distorted = bool(L.has_distortion or R.has_distortion)
 
     # --- geometry ---------------------------------------------------------------------
@@ -357,7 +358,7 @@ class Calibration:
         if self.model == "affine":
             origin = cam.ray_origins(uv)
             return origin, np.broadcast_to(cam.direction, origin.shape).copy()
-        return np.broadcast_to(cam.centre, (len(uv), 3)).copy(), cam.rays(uv)
+        return np.broadcast_to(self._centres[side], (len(uv), 3)).copy(), cam.rays(uv)
 
     # --- checks ----------------------------------------------------------------------
     def check_sizes(self, left: tuple[int, int], right: tuple[int, int]) -> None:

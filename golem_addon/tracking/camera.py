@@ -38,6 +38,8 @@ class Camera:
         # kept for ``rays`` (per frame): numpy.linalg.inv of a 3x3 wakes OpenBLAS's helper
         # threads, which then spin through the next frames
         object.__setattr__(self, "_kinv_t", np.linalg.inv(self.K).T)
+        # (asked per frame by ``undistort`` and ``rays``: two numpy calls, each time)
+        object.__setattr__(self, "_has_distortion", bool(np.any(self.dist != 0)))
 
     # --- construction -----------------------------------------------------------------
     @classmethod
@@ -77,7 +79,7 @@ class Camera:
 
     @property
     def has_distortion(self) -> bool:
-        return bool(np.any(self.dist != 0))
+        return self._has_distortion
 
     # --- geometry ---------------------------------------------------------------------
     def to_camera(self, X) -> np.ndarray:
@@ -117,7 +119,8 @@ class Camera:
         uv = self.undistort(uv)
         ones = np.ones(uv.shape[:-1] + (1,))
         d = np.concatenate([uv, ones], axis=-1) @ self._kinv_t @ self.R
-        return d / np.linalg.norm(d, axis=-1, keepdims=True)
+        # np.linalg.norm's own arithmetic, without its Python wrapper (called per frame)
+        return d / np.sqrt(np.add.reduce(d * d, axis=-1, keepdims=True))
 
     # --- serialisation ----------------------------------------------------------------
     def to_dict(self) -> dict:

@@ -367,28 +367,13 @@ class StereoSolver:
 
         states = np.where(paired & clean, TRACKED, PREDICTED).astype(np.int8)
         pos = f.x.copy() if cfg.smooth else np.where((states == TRACKED)[:, None], z, f.x)
-        conf = np.where(paired, np.minimum(qa, qb) * np.clip(1.2 - r / self._max_res, 0.0, 1.0),
+        conf = np.where(paired, np.minimum(qa, qb) * _clip(1.2 - r / self._max_res, 0.0, 1.0),
                         np.where(mask, 0.3, 0.1))
         if lost.any():
             states[lost] = LOST
             pos[lost] = np.nan
             conf[lost] = 0.0
-        # follow the heading from the parts tracked cleanly whose labels are trusted
-        cost0 = self._cost0
-        trusted = [checkable[gi] and self._plaus[gi][0] < cfg.plausible and cost0[gi] == 0.0
-                   for gi in (0, 1)]
-        for sw in swaps:
-            trusted[0 if sw[1] in HANDS else 1] = False
-        st = states.tolist()
-        hands = feet = vel = None
-        if trusted[0] and st[1] == TRACKED and st[2] == TRACKED:
-            hands = (pos[1], pos[2])
-        if trusted[1] and st[3] == TRACKED and st[4] == TRACKED:
-            feet = (pos[3], pos[4])
-        if st[HEAD] == TRACKED:
-            vel = f.v[HEAD]
-        if hands is not None or feet is not None or vel is not None:
-            self.body.observe_body(dt, hands=hands, feet=feet, velocity=vel)
+        self._follow_heading(dt, checkable, [v == TRACKED for v in states.tolist()], pos, swaps)
         body = BodyPoints(index=left.index, timestamp=t, positions=pos, states=states,
                           residuals=np.where(paired, r, np.nan))
         raw = np.where(mask[:, None], z, np.nan)
@@ -441,26 +426,32 @@ class StereoSolver:
                 pos[lost] = np.nan
                 conf[lost] = 0.0
             tracked = tuple(v == TRACKED for v in states.tolist())
-        # follow the heading from the parts tracked cleanly whose labels are trusted
         # (both groups were checked: every part is clean)
-        plaus, cost0 = self._plaus, self._cost0
-        trusted = [plaus[gi][0] < cfg.plausible and cost0[gi] == 0.0 for gi in (0, 1)]
+        self._follow_heading(dt, (True, True), tracked, pos, swaps)
+        body = BodyPoints(index=index, timestamp=t, positions=pos, states=states,
+                          residuals=residuals)
+        return StereoResult(body=body, raw=raw, confidence=conf, swaps=tuple(swaps),
+                            relabelled=tuple(relabelled), events=events)
+
+    def _follow_heading(self, dt, checkable, tracked, pos, swaps) -> None:
+        """Follow the heading (``BodyModel.observe_body``) from the parts ``tracked``
+        cleanly (per part) whose group's labels are trusted: checked, plausible, the given
+        labels the best hypothesis, not exchanged this frame. ``pos`` the output positions
+        (5, 3); the body model gets them as floats."""
+        plaus, cost0, lim = self._plaus, self._cost0, self.config.plausible
+        trusted = [checkable[gi] and plaus[gi][0] < lim and cost0[gi] == 0.0 for gi in (0, 1)]
         for sw in swaps:
             trusted[0 if sw[1] in HANDS else 1] = False
         hands = feet = vel = None
-        pl = pos.tolist()  # floats for the body model
+        pl = pos.tolist()
         if trusted[0] and tracked[1] and tracked[2]:
             hands = (pl[1], pl[2])
         if trusted[1] and tracked[3] and tracked[4]:
             feet = (pl[3], pl[4])
         if tracked[HEAD]:
-            vel = f.v[HEAD].tolist()
+            vel = self.filter.v[HEAD].tolist()
         if hands is not None or feet is not None or vel is not None:
             self.body.observe_body(dt, hands=hands, feet=feet, velocity=vel)
-        body = BodyPoints(index=index, timestamp=t, positions=pos, states=states,
-                          residuals=residuals)
-        return StereoResult(body=body, raw=raw, confidence=conf, swaps=tuple(swaps),
-                            relabelled=tuple(relabelled), events=events)
 
     def _gate(self, z, sigma, mask, paired):
         """Innovation gating: a measurement far outside its prediction's uncertainty (a 2D
@@ -493,25 +484,26 @@ class StereoSolver:
 
     def _classify(self, qa, qb, r, clean, doubt):
         """Which parts are measured by their pair, with what std, and which fall back to a
-        single view (see the module doc, step 4)."""
+        single view (see the module doc, step 4). Five parts: plain floats and bools (the
+        qualities are never NaN; a NaN residual is never within its limit, as in numpy)."""
         cfg = self.config
-        f = self.filter
-        both = (qa > 0) & (qb > 0)
-        limit = np.where(clean, self._max_res, self._merged_res)
-        paired = both & (r <= limit)
-        lo = np.minimum(qa, qb)
-        sigma = np.where(clean, cfg.sigma_tracked,
-                         np.where(lo >= 0.5, cfg.sigma_merged, cfg.sigma_predicted2d))
-        # a part clean in one view and merged/predicted in the other: the clean view's ray
-        # through the prediction (the merged centroid would pull it off the part)
-        half = ~clean & (np.maximum(qa, qb) == 1) & (lo > 0)
-        paired &= ~(half & f.alive)
-        if doubt is not None:
-            paired &= ~(doubt & f.alive)
-        single = ~paired & ((qa > 0) | (qb > 0)) & f.alive
-        if doubt is not None:
-            single &= ~doubt
-        return paired, sigma, single
+        max_res, merged_res = self._max_res, self._merged_res
+        s_clean, s_merged, s_pred = cfg.sigma_tracked, cfg.sigma_merged, cfg.sigma_predicted2d
+        paired, sigma, single = [], [], []
+        for a, b, res, c, alive, held in zip(
+                qa.tolist(), qb.tolist(), r.tolist(), clean.tolist(), self.filter.alive.tolist(),
+                (False,) * N_PARTS if doubt is None else doubt.tolist(), strict=True):
+            lo = min(a, b)
+            pair = a > 0 and b > 0 and res <= (max_res if c else merged_res)
+            # a part clean in one view and merged/predicted in the other: the clean view's
+            # ray through the prediction (the merged centroid would pull it off the part)
+            half = not c and max(a, b) == 1 and lo > 0
+            if alive and (half or held):
+                pair = False
+            paired.append(pair)
+            sigma.append(s_clean if c else (s_merged if lo >= 0.5 else s_pred))
+            single.append(not pair and (a > 0 or b > 0) and alive and not held)
+        return np.array(paired), np.array(sigma), np.array(single)
 
     # --- label checks ----------------------------------------------------------------
     def scores(self, X: np.ndarray, res: np.ndarray, head: np.ndarray
