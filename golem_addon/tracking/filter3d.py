@@ -46,10 +46,11 @@ class PartFilter:
 
     Storage: ``x`` and ``v`` are views of one (2, 5, 3) array and ``pxx``, ``pxv``, ``pvv``
     of one (3, 5) array (``gap`` and ``coast`` of one (2, 5) array), so that a frame's
-    prediction and update are a handful of whole-array operations (the arrays are tiny: the
-    cost is the number of numpy calls, not the arithmetic); ``predict_fuse_all`` does the
-    common frame in plain floats. Write into them in place (``f.x[i] = ...``); assigning an
-    attribute copies into the storage.
+    update is a handful of whole-array operations (the arrays are tiny: the cost is the
+    number of numpy calls, not the arithmetic); ``predict`` and ``predict_fuse_all`` (the
+    common frame) run in plain floats and replace the arrays (a view taken before them is
+    stale after). Write into them in place (``f.x[i] = ...``); assigning an attribute
+    copies into the storage.
     """
 
     def __init__(self, config: FilterConfig | None = None):
@@ -57,7 +58,6 @@ class PartFilter:
         q = np.full(N_PARTS, self.config.accel_sigma)
         q[HEAD] = self.config.accel_sigma_head
         self._q2 = q**2
-        self._dt_cache: dict[float, np.ndarray] = {}
         self._q2_list = self._q2.tolist()
         self.reset()
 
@@ -92,46 +92,36 @@ class PartFilter:
         self.t = t
         return dt
 
-    def _transition(self, dt: float) -> np.ndarray:
-        """The process noise terms q2 (dt^4 / 4, dt^3 / 2, dt^2) (3, 5) of a step of dt, kept
-        per dt (frame intervals take few distinct values)."""
-        Q = self._dt_cache.get(dt)
-        if Q is None:
-            if len(self._dt_cache) > 256:
-                self._dt_cache.clear()
-            dt2 = dt * dt
-            Q = self._dt_cache[dt] = np.multiply.outer(
-                np.array([dt2 * dt2 / 4, dt2 * dt / 2, dt2]), self._q2)
-        return Q
-
     def predict(self, dt: float) -> None:
-        """Advance the state by dt seconds (in place)."""
-        xv, gc = self._xv, self._gc
+        """Advance the state by dt seconds, in plain floats (5 parts: numpy's per-call cost
+        would dominate; the arrays are replaced): first the velocity of a part without a
+        stereo fix for ``decay_after`` is damped, then the arithmetic of whole-array
+        ``x + v dt``, ``pxx + 2 dt pxv + dt^2 pvv + q2 dt^4 / 4``, ``pxv + dt pvv +
+        q2 dt^3 / 2`` and ``pvv + q2 dt^2``, in that order (the same numbers)."""
+        X, V = self._xv.reshape(2, 3 * N_PARTS).tolist()
         cmax = self._coast_max
         if cmax is None:
-            cmax = float(gc[1].max())
+            cmax = float(self._gc[1].max())
         # max(coast + dt) is max(coast) + dt exactly (rounding is monotonic)
         self._coast_max = cmax + dt
-        if cmax > self.config.decay_after:  # no stereo fix lately: damp the velocity
-            coast = gc[1] > self.config.decay_after
-            xv[1] = np.where(coast[:, None], xv[1] * np.exp(-self.config.velocity_decay * dt),
-                             xv[1])
-        xv[0] += xv[1] * dt
-        Q = self._transition(dt)
+        after = self.config.decay_after
+        if cmax > after:  # no stereo fix lately: damp the velocity
+            keep = float(np.exp(-self.config.velocity_decay * dt))  # numpy's exp
+            for i, c in enumerate(self._gc[1].tolist()):
+                if c > after:
+                    V[3 * i:3 * i + 3] = [v * keep for v in V[3 * i:3 * i + 3]]
+        nx = [x + v * dt for x, v in zip(X, V, strict=True)]
         dt2 = dt * dt
-        pxx, pxv, pvv = self._p
-        # pxx + 2 dt pxv + dt^2 pvv + q2 dt^4 / 4, pxv + dt pvv + q2 dt^3 / 2, pvv + q2 dt^2
-        p = np.empty((3, N_PARTS))
-        np.multiply(2 * dt, pxv, out=p[0])
-        p[0] += pxx
-        p[0] += dt2 * pvv
-        p[0] += Q[0]
-        np.multiply(dt, pvv, out=p[1])
-        p[1] += pxv
-        p[1] += Q[1]
-        np.add(pvv, Q[2], out=p[2])
-        self._p = p
-        gc += dt
+        dt_2, c4, c3 = 2 * dt, dt2 * dt2 / 4, dt2 * dt / 2
+        n0, n1, n2 = [], [], []
+        for q, a, b, c in zip(self._q2_list, *self._p.tolist(), strict=True):
+            n0.append(a + dt_2 * b + dt2 * c + q * c4)
+            n1.append(b + dt * c + q * c3)
+            n2.append(c + q * dt2)
+        # (flat lists: numpy builds an array from them at half the cost of nested ones)
+        self._xv = np.array(nx + V).reshape(2, N_PARTS, 3)
+        self._p = np.array(n0 + n1 + n2).reshape(3, N_PARTS)
+        self._gc += dt
 
     def predict_fuse_all(self, z: np.ndarray, dt: float, r2: float, gate2: float,
                          gate_min2: float) -> bool:
