@@ -601,8 +601,7 @@ class StereoSolver:
 # XOR table of the candidate labellings (bit 0: left view swapped, bit 1: right view): going
 # from hypothesis i to j exchanges the labels in the views of bits i ^ j.
 _XOR = np.arange(4)[:, None] ^ np.arange(4)[None, :]
-_FLIP_L = (_XOR & 1).astype(np.float64)
-_FLIP_R = (_XOR >> 1).astype(np.float64)
+_XOR_FLAT = tuple(_XOR.ravel().tolist())
 # The tracks' points of each hypothesis as rows of the 9 triangulated pairs, in the layout of
 # LabelHypotheses (part, group, hypothesis): X.T[:, _PTS_ROWS] is (3, 2, 2, 4).
 _PTS_ROWS = _CAND_ROWS.transpose(2, 0, 1).copy()
@@ -700,8 +699,15 @@ class LabelHypotheses:
         key = switch if type(switch) is tuple else \
             tuple(np.asarray(switch, dtype=np.float64).ravel().tolist())
         if key != self._switch:
-            sw = np.array(key).reshape(2, 2)
-            self._T = sw[:, 0, None, None] * _FLIP_L + sw[:, 1, None, None] * _FLIP_R
+            # T[g, h', h] = left cost * (bit 0 of h' ^ h) + right cost * (bit 1), that is
+            # 0, left, right or left + right (adding 0 leaves a number alone): built on
+            # floats, the switch costs changing every other frame
+            flat = []
+            for g in (0, 1):
+                left, right = key[2 * g], key[2 * g + 1]
+                by_xor = (0.0, left, right, left + right)
+                flat += [by_xor[x] for x in _XOR_FLAT]
+            self._T = np.array(flat).reshape(2, 4, 4)
             self._switch = key
         return self._T
 
