@@ -441,17 +441,17 @@ class _TriangulationTerms:
         self.t3 = P[:, :, 3].reshape(6).copy()
         self.p12 = P[:, :2, :3].copy()  # (2, 2, 3)
         self.p3 = P[:, 2:3, :3].copy()  # (2, 1, 3)
+        self._ones: dict[int, np.ndarray] = {}  # the coefficients' last column per N
 
-    @staticmethod
-    def coefficients(uv: np.ndarray) -> np.ndarray:
-        """The DLT coefficients c (N, 9) of pixel pairs uv (N, 2, 2)."""
+    def coefficients(self, uv: np.ndarray) -> np.ndarray:
+        """The DLT coefficients c (N, 9) of pixel pairs uv (N, 2, 2) (one concatenation:
+        fewer numpy calls than filling an array column by column)."""
         n = len(uv)
-        c = np.empty((n, 9))
+        ones = self._ones.get(n)
+        if ones is None:
+            ones = self._ones[n] = np.ones((n, 1))
         flat = uv.reshape(n, 4)
-        np.multiply(flat, flat, out=c[:, :4])
-        c[:, 4:8] = flat
-        c[:, 8] = 1.0
-        return c
+        return np.concatenate((flat * flat, flat, ones), axis=1)
 
 
 # Flat indices into a row-major 4x4 Gram matrix G of the factors of the adjugate of its

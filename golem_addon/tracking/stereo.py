@@ -210,8 +210,9 @@ class StereoSolver:
         # every part clean in both views (and no NaN centroid): all qualities are 1
         all_clean = _all_tracked(left) and _all_tracked(right)
         if all_clean:
-            flat = cc.ravel()
-            total = flat @ flat  # NaN if a centroid is
+            # NaN if a centroid is (a float sum of 20 numbers: cheaper than a dot product;
+            # +inf and -inf would give NaN too, and the general path the same numbers)
+            total = sum(cc.ravel().tolist())
             all_clean = total == total
         if all_clean:
             ql = qr = _ONES
@@ -236,7 +237,7 @@ class StereoSolver:
             for row in calm:
                 row[0] += 1.0
                 row[1] += 1.0
-            head = X[HEAD]
+            head = None  # X[HEAD]
         else:
             qq = ql * qr  # 1: clean in both views
             clean = qq == 1
@@ -255,7 +256,7 @@ class StereoSolver:
                     # nothing is known of them until the group is checked against the
                     # other view
                     fresh[gi][side] = fresh[gi][side] or q == 0
-            head = X[HEAD] if qq[HEAD] > 0 else f.x[HEAD]
+            head = None if qq[HEAD] > 0 else f.x[HEAD]  # None: X[HEAD]
         choices, held = self._check(X, res, head, checkable, dt)
         deferred = all_clean and choices[0] == 0 and choices[1] == 0
         if all_clean and not deferred:
@@ -516,7 +517,7 @@ class StereoSolver:
 
     def _scores(self, X, res, head) -> tuple[list, list, list]:
         """``scores`` as nested lists of floats (2 x 4): eight pairs are far too few for
-        numpy calls to pay; the float arithmetic is the same."""
+        numpy calls to pay; the float arithmetic is the same. ``head`` None: X[HEAD]."""
         cfg = self.config
         inv = 1.0 / self._sigma_px
         cap = cfg.residual_cap
@@ -533,8 +534,9 @@ class StereoSolver:
                 v = rr[i] + rr[j]
                 row.append(v if v == v else 2 * cap)  # NaN: a pair not triangulated
             rs.append(row)
-        hx, hy, hz = head.tolist()
-        plaus = self.body.cost_lists(hx, hy, hz, X[1:9].tolist())
+        xl = X.tolist()
+        hx, hy, hz = xl[HEAD] if head is None else head.tolist()
+        plaus = self.body.cost_lists(hx, hy, hz, xl[1:9])
         self._plaus = plaus
         total = [[a + b for a, b in zip(ra, pa, strict=True)]
                  for ra, pa in zip(rs, plaus, strict=True)]
