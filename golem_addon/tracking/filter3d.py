@@ -346,6 +346,15 @@ class BodyModel:
         self.set_height(height)
         self.reset()
 
+    @property
+    def lateral(self) -> np.ndarray:
+        return self._lateral
+
+    @lateral.setter
+    def lateral(self, v) -> None:
+        self._lateral = np.asarray(v, dtype=np.float64)
+        self._lxy = tuple(self._lateral[:2].tolist())  # as floats (read on every frame)
+
     def reset(self) -> None:
         self.lateral = np.array([1.0, 0.0, 0.0])
         w = 2 * self.dims.hip_half
@@ -382,7 +391,7 @@ class BodyModel:
             speed = math.hypot(vx, vy)
             if speed > c.walk_speed:
                 lx, ly = -vy / speed, vx / speed
-                if lx * self.lateral[0] + ly * self.lateral[1] > 0.5:
+                if lx * self._lxy[0] + ly * self._lxy[1] > 0.5:
                     tx += c.walk_weight * lx
                     ty += c.walk_weight * ly
                     n += 1
@@ -394,7 +403,8 @@ class BodyModel:
         self._span = (sx, sy)
         norm = math.hypot(sx, sy)
         if norm > c.heading_min_span:
-            self.lateral = np.array([sx / norm, sy / norm, 0.0])
+            self._lxy = (sx / norm, sy / norm)
+            self._lateral = np.array([*self._lxy, 0.0])
 
     def set_height(self, height: float) -> None:
         self.dims = BodyDims.for_height(height)
@@ -437,7 +447,7 @@ class BodyModel:
         top = hip_z + c.foot_above_hip * d.height  # a foot above this is above the hips
         floor = self._floor_z
         below_w = c.scale / c.floor_scale
-        lx, ly = self.lateral.tolist()[:2]
+        lx, ly = self._lxy
         row, lat, fwd = [], [], []
         # (max(v, 0) squared is written ``v * v if v > 0.0 else 0.0``: the same number for
         # finite v; a NaN row stays NaN through ``e`` and makes its candidates cost 0)

@@ -341,19 +341,26 @@ class StereoSolver:
         mask = paired
         if single is not None and single.any():
             # one usable view (or a garbage pair): the point of that ray nearest the prediction
-            half = ~clean & (np.maximum(qa, qb) == 1) & (np.minimum(qa, qb) > 0)
-            va = np.where(half, qa == 1, qa > 0)
-            vb = np.where(half, qb == 1, qb > 0)
+            # per part (plain floats and bools): clean in one view and merged/predicted in
+            # the other (half: only the clean view's ray), and which views may be used
+            half, va, vb = [], [], []
+            for a, b, c in zip(qa.tolist(), qb.tolist(), clean.tolist(), strict=True):
+                h = not c and max(a, b) == 1 and min(a, b) > 0
+                half.append(h)
+                va.append(a == 1 if h else a > 0)
+                vb.append(b == 1 if h else b > 0)
+            half, va, vb = np.array(half), np.array(va), np.array(vb)
             # the point the ray should pass nearest: for a part merged in the other view, the
             # triangulation with the merged region's centroid (its depth is that of the merged
             # parts, bounded; the prediction alone drifts along the ray); else the prediction
             # fused with the prediction by their variances, unless too far from it (a merged
             # region may hold another part too)
             var = f.pxx + cfg.sigma_merged**2
-            d2 = ((z - f.x) ** 2).sum(axis=1)
+            dz = z - f.x
+            d2 = np.add.reduce(dz * dz, axis=1)  # (np.sum's arithmetic, without its wrapper)
             near = half & (d2 <= np.maximum(9.0 * var, cfg.merged_gate**2))
             w = (f.pxx / var)[:, None]
-            anchor = np.where(near[:, None], f.x + w * (z - f.x), f.x)
+            anchor = np.where(near[:, None], f.x + w * dz, f.x)
             zs, dirs = self._single_view(single, va, vb,
                                          cl[use_l] if use_l is not None else cl,
                                          cr[use_r] if use_r is not None else cr, anchor)
