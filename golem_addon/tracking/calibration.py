@@ -464,6 +464,7 @@ _ADJ_IDX = np.stack([4 * ((_I3[:, None] + di) % 3) + (_I3[None, :] + dj) % 3
                      for di, dj in ((1, 1), (2, 1), (2, 2), (1, 2))]).reshape(2, 2, 3, 3)
 _RHS_ROW0 = np.array([[3, 7, 11], [0, 1, 2]])
 _HALF4 = np.full(4, 0.5)
+_PAIRS_LAST = [(0, 1), (0, 1), (1, 2)]  # matmul's core axes: (2, 3, N) @ (3, 3, N) -> (N, 2, 3)
 
 
 def _solve_gram(G: np.ndarray) -> np.ndarray:
@@ -476,8 +477,9 @@ def _solve_gram(G: np.ndarray) -> np.ndarray:
     F = G.take(_ADJ_IDX, axis=0)  # (2 factors, 2 terms, 3, 3, N)
     T = F[0] * F[1]
     adj = T[0] - T[1]  # (3, 3, N), symmetric
-    # rhs' adj and row 0' adj (det at index 0), per pair: (N, 2, 3)
-    out = G.take(_RHS_ROW0, axis=0).transpose(2, 0, 1) @ adj.transpose(2, 0, 1)
+    # rhs' adj and row 0' adj (det at index 0), per pair: (N, 2, 3) (the pairs' axis last
+    # in the operands: matmul's axes say so, cheaper than transposing them)
+    out = np.matmul(G.take(_RHS_ROW0, axis=0), adj, axes=_PAIRS_LAST)
     return out[:, 0] / out[:, 1, :1]
 
 

@@ -672,6 +672,11 @@ class LabelHypotheses:
         self._zg = (zg[0:3], zg[0:6], zg[6:8], zg[7], zg[8], zg[9])
         self._k = k = np.empty((2, 2, 2, 4))
         self._k_b, self._kx, self._kv = k[:, None], k[0], k[1]
+        # the updated tracks are written into one of two buffers, the one not holding the
+        # current tracks (which the step reads), with their views: x and v as (2, 3, ...)
+        # for the gains' product, pxx and pxv, pvv
+        self._bufs = tuple((b, b[0:6], b[0:6].reshape(2, 3, 2, 2, 4), b[6:8], b[8])
+                           for b in (np.empty((9, 2, 2, 4)), np.empty((9, 2, 2, 4))))
         self.reset()
 
     @property
@@ -696,8 +701,8 @@ class LabelHypotheses:
         self.alive = [False, False]
         self.age = [0.0, 0.0]  # s since the group's last check
 
-    # the tracks (views of the storage): positions, velocities (2 groups, 4 hypotheses,
-    # 2 parts, 3) and (pxx, pxv, pvv) (3, 2, 4, 2)
+    # the tracks (views of the storage, overwritten by the step after next): positions,
+    # velocities (2 groups, 4 hypotheses, 2 parts, 3) and (pxx, pxv, pvv) (3, 2, 4, 2)
     x = property(lambda self: self._s[0:3].transpose(2, 3, 1, 0))
     v = property(lambda self: self._s[3:6].transpose(2, 3, 1, 0))
     p = property(lambda self: self._s[6:9].transpose(0, 2, 3, 1))
@@ -833,12 +838,11 @@ class LabelHypotheses:
         k = self._k
         np.divide(pxx_pxv, var, out=k)  # position and velocity gains (2, 2, 2, 4)
         y = pts - x
-        new = np.empty_like(S)
-        nxv = new[0:6]
-        np.multiply(self._k_b, y, out=nxv.reshape(2, 3, 2, 2, 4))  # kx y, kv y
-        nxv += xv
-        np.multiply(pxx_pxv, self._one - self._kx, out=new[6:8])
-        np.subtract(pvv, self._kv * pxv, out=new[8])
+        new, new_xv, new_xv2, new_p01, new_p2 = self._bufs[self._bufs[0][0] is S]
+        np.multiply(self._k_b, y, out=new_xv2)  # kx y, kv y
+        new_xv += xv
+        np.multiply(pxx_pxv, self._one - self._kx, out=new_p01)
+        np.subtract(pvv, self._kv * pxv, out=new_p2)
         # a group checked for the first time (or after a long gap) starts from the given
         # labels' prior: switching views costs as usual, no track to jump from
         fresh = [live[g] and not alive[g] for g in (0, 1)]
