@@ -358,7 +358,9 @@ class Calibration:
         if self.model == "affine":
             origin = cam.ray_origins(uv)
             return origin, np.broadcast_to(cam.direction, origin.shape).copy()
-        return np.broadcast_to(self._centres[side], (len(uv), 3)).copy(), cam.rays(uv)
+        origin = np.empty((len(uv), 3))
+        origin[:] = self._centres[side]  # (np.broadcast_to's Python wrapper costs more)
+        return origin, cam.rays(uv)
 
     # --- checks ----------------------------------------------------------------------
     def check_sizes(self, left: tuple[int, int], right: tuple[int, int]) -> None:

@@ -665,6 +665,12 @@ class LabelHypotheses:
         self._pz = pz = np.empty((10, 2, 2, 4))
         self._pz_flat, self._pz9, self._pz_var = pz.reshape(10, 16), pz[:9], pz[6]
         self._pred_b, self._var_b = pz[0:3, :, :, :, None], pz[9, :, :, :, None]
+        self._pz_r = pz[9]
+        # the jumps (3, 2, 2, h', h), their sum over the coordinates and over the parts
+        self._d = d = np.empty((3, 2, 2, 4, 4))
+        self._d2 = d2 = np.empty((2, 2, 4, 4))
+        self._total = np.empty((2, 4, 4))
+        self._dv, self._d2v = (d[0], d[1], d[2]), (d2[0], d2[1])
         # the predictions the hypotheses' tracks continue from (taken out of pz), their
         # planes as the update uses them, and the gains of position and velocity
         self._zg_flat = zgf = np.empty((10, 16))
@@ -789,20 +795,23 @@ class LabelHypotheses:
         # order), as whole-array operations on all nine planes: each plane plus A times
         # its partner plane (0 for v and pvv: adding 0 leaves them exact), pxx's a^2 pvv,
         # then Q (0 for x and v); plane 9: the variance + r2
-        pz = self._pz
         np.multiply(A, S.take(_PARTNER, axis=0), out=self._pz9)
         self._pz9 += S
         self._pz_var += a2 * S[8]
         self._pz9 += Q
-        np.add(self._pz_var, self._r2_0d, out=pz[9])
-        # the jumps: each hypothesis h's points against each track h' (3, 2, 2, h', h)
-        d = pts[:, :, :, None, :] - self._pred_b
+        np.add(self._pz_var, self._r2_0d, out=self._pz_r)
+        # the jumps: each hypothesis h's points against each track h' (3, 2, 2, h', h),
+        # squared, summed over the coordinates, over the variance, capped, summed over the
+        # parts (into the scratch arrays, through their views)
+        d, d2, total = self._d, self._d2, self._total
+        np.subtract(pts[:, :, :, None, :], self._pred_b, out=d)
         d *= d
-        d2 = d[0] + d[1]
-        d2 += d[2]
+        dx, dy, dz = self._dv
+        np.add(dx, dy, out=d2)
+        d2 += dz
         d2 /= self._var_b
         np.minimum(d2, self._cap, out=d2)
-        total = d2[0] + d2[1]  # (2, h', h)
+        np.add(*self._d2v, out=total)  # (2, h', h)
         total += T
         # The Viterbi step on plain floats (32 sums, 2 x 4 minima: far too few for numpy
         # calls to pay), in numpy's order: (jump + switch) + cost, the first minimum.
