@@ -166,8 +166,7 @@ class StereoSolver:
         # the common path's constants as 0-d arrays (a Python float operand costs numpy a
         # conversion per call)
         self._k = {name: np.array(v, dtype=np.float64) for name, v in (
-            ("max_res", self._max_res), ("gate2", cfg.gate_sigmas**2),
-            ("gate_min2", cfg.gate_min**2), ("1.2", 1.2), ("0", 0.0), ("1", 1.0))}
+            ("gate2", cfg.gate_sigmas**2), ("gate_min2", cfg.gate_min**2))}
         self.labels = LabelHypotheses(cfg, self.filter.config)
         self.labels.planted_z = self.body.dims.foot_z + cfg.planted_margin
         self.reset()
@@ -416,8 +415,12 @@ class StereoSolver:
         (rows of the triangulation): they are returned as they are."""
         cfg = self.config
         f = self.filter
-        k = self._k
-        conf = _clip(k["1.2"] - r / k["max_res"], k["0"], k["1"])
+        # confidence: 1.2 - r / max_res within [0, 1], on floats (numpy's clip: a NaN stays)
+        mr, conf = self._max_res, []
+        for v in r.tolist():
+            c = 1.2 - v / mr
+            conf.append(0.0 if c < 0.0 else (1.0 if c > 1.0 else c))
+        conf = np.array(conf)
         if mask is None:
             states = np.zeros(N_PARTS, dtype=np.int8)  # all TRACKED
             pos = f.x.copy() if cfg.smooth else z.copy()
