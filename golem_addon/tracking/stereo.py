@@ -112,7 +112,7 @@ class StereoResult:
 
 # Quality of a part's 2D data by (state + 3 * merged): tracked 1, predicted by the 2D tracker
 # 0.25, lost 0; a tracked part sharing a merged region 0.5.
-_QUALITY = np.array([1.0, 0.25, 0.0, 0.5, 0.25, 0.0])
+_QUALITY = (1.0, 0.25, 0.0, 0.5, 0.25, 0.0)
 
 
 _ONES = np.ones(N_PARTS)  # the quality of a clean view (never written to)
@@ -121,9 +121,9 @@ _ONES.flags.writeable = False
 
 def _quality(obs: ViewObservation) -> np.ndarray:
     """Per part: 1 clean measurement, 0.5 merged region, 0.25 2D prediction, 0 nothing."""
-    q = _QUALITY.take(obs.states + 3 * (obs.merged >= 0))  # (take: a third of q[idx]'s cost)
-    c = obs.centroids[:, 0]
-    return np.where(c == c, q, 0.0)
+    # five parts: plain numbers (a NaN centroid: nothing)
+    return np.array([_QUALITY[s + 3 * (m >= 0)] if c == c else 0.0 for s, m, c in zip(
+        obs.states.tolist(), obs.merged.tolist(), obs.centroids[:, 0].tolist(), strict=True)])
 
 
 _NO_MERGE_INT8 = np.full(N_PARTS, -1, dtype=np.int8).tobytes()
