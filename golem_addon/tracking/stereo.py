@@ -470,10 +470,11 @@ class StereoSolver:
         not fused; if it persists for ``gate_frames`` frames the track restarts there."""
         cfg = self.config
         f = self.filter
-        d2 = ((z - f.x) ** 2).sum(axis=1)
+        dz = z - f.x
+        d2 = np.add.reduce(dz * dz, axis=1)  # (np.sum's arithmetic, without its wrapper)
         limit = np.maximum(cfg.gate_sigmas**2 * (f.pxx + sigma * sigma), cfg.gate_min**2)
         out = mask & f.alive & (d2 > limit)
-        if not out.any():
+        if out.tobytes() == _NONE_BYTES:  # not out.any()
             if self._any_outliers:
                 self._outliers[:] = 0
                 self._any_outliers = False
