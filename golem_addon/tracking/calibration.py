@@ -307,6 +307,7 @@ class Calibration:
         else:
             self._P = np.stack([L.P, R.P])  # (2, 3, 4)
             self._tri = _TriangulationTerms(self._P)
+            self._centres = (L.centre, R.centre)  # for ``ray`` (per frame)
         self._distorted = bool(L.has_distortion or R.has_distortion)
 
     # --- geometry ---------------------------------------------------------------------
@@ -357,7 +358,9 @@ class Calibration:
         if self.model == "affine":
             origin = cam.ray_origins(uv)
             return origin, np.broadcast_to(cam.direction, origin.shape).copy()
-        return np.broadcast_to(cam.centre, (len(uv), 3)).copy(), cam.rays(uv)
+        origin = np.empty((len(uv), 3))
+        origin[:] = self._centres[side]  # (np.broadcast_to's Python wrapper costs more)
+        return origin, cam.rays(uv)
 
     # --- checks ----------------------------------------------------------------------
     def check_sizes(self, left: tuple[int, int], right: tuple[int, int]) -> None:
@@ -440,28 +443,30 @@ class _TriangulationTerms:
         self.t3 = P[:, :, 3].reshape(6).copy()
         self.p12 = P[:, :2, :3].copy()  # (2, 2, 3)
         self.p3 = P[:, 2:3, :3].copy()  # (2, 1, 3)
+        self._ones: dict[int, np.ndarray] = {}  # the coefficients' last column per N
 
-    @staticmethod
-    def coefficients(uv: np.ndarray) -> np.ndarray:
-        """The DLT coefficients c (N, 9) of pixel pairs uv (N, 2, 2)."""
+    def coefficients(self, uv: np.ndarray) -> np.ndarray:
+        """The DLT coefficients c (N, 9) of pixel pairs uv (N, 2, 2) (one concatenation:
+        fewer numpy calls than filling an array column by column)."""
         n = len(uv)
-        c = np.empty((n, 9))
+        ones = self._ones.get(n)
+        if ones is None:
+            ones = self._ones[n] = np.ones((n, 1))
         flat = uv.reshape(n, 4)
-        np.multiply(flat, flat, out=c[:, :4])
-        c[:, 4:8] = flat
-        c[:, 8] = 1.0
-        return c
+        return np.concatenate((flat * flat, flat, ones), axis=1)
 
 
 # Flat indices into a row-major 4x4 Gram matrix G of the factors of the adjugate of its
 # 3x3 block (symmetric): adj[i, j] = G[i+1, j+1] G[i+2, j+2] - G[i+1, j+2] G[i+2, j+1]
-# (indices mod 3; the rows of adj are cross products of the block's rows), and of the
+# (indices mod 3; the rows of adj are cross products of the block's rows), laid out as
+# (factor, term, i, j) so that both terms' products are one multiplication; and of the
 # right-hand side G[:3, 3] and the block's first row (adj @ row 0 = det at index 0).
 _I3 = np.arange(3)
 _ADJ_IDX = np.stack([4 * ((_I3[:, None] + di) % 3) + (_I3[None, :] + dj) % 3
-                     for di, dj in ((1, 1), (2, 2), (1, 2), (2, 1))])  # (4, 3, 3)
+                     for di, dj in ((1, 1), (2, 1), (2, 2), (1, 2))]).reshape(2, 2, 3, 3)
 _RHS_ROW0 = np.array([[3, 7, 11], [0, 1, 2]])
 _HALF4 = np.full(4, 0.5)
+_PAIRS_LAST = [(0, 1), (0, 1), (1, 2)]  # matmul's core axes: (2, 3, N) @ (3, 3, N) -> (N, 2, 3)
 
 
 def _solve_gram(G: np.ndarray) -> np.ndarray:
@@ -469,12 +474,14 @@ def _solve_gram(G: np.ndarray) -> np.ndarray:
     (16, N) (row-major 4x4 each, symmetric positive definite block), in closed form:
     adj(G3) G[:3, 3] / det(G3). The column layout makes the adjugate's products whole
     contiguous planes; a handful of array operations, where ``numpy.linalg.solve`` costs
-    several microseconds of call overhead (and LAPACK) for a batch of tiny systems."""
-    T = G[_ADJ_IDX]  # (4, 3, 3, N)
-    adj = T[0] * T[1]
-    adj -= T[2] * T[3]  # (3, 3, N), symmetric
-    # rhs' adj and row 0' adj (det at index 0), per pair: (N, 2, 3)
-    out = G[_RHS_ROW0].transpose(2, 0, 1) @ adj.transpose(2, 0, 1)
+    several microseconds of call overhead (and LAPACK) for a batch of tiny systems.
+    (``take`` gathers the factors: indexing with an index array costs three times more.)"""
+    F = G.take(_ADJ_IDX, axis=0)  # (2 factors, 2 terms, 3, 3, N)
+    T = F[0] * F[1]
+    adj = T[0] - T[1]  # (3, 3, N), symmetric
+    # rhs' adj and row 0' adj (det at index 0), per pair: (N, 2, 3) (the pairs' axis last
+    # in the operands: matmul's axes say so, cheaper than transposing them)
+    out = np.matmul(G.take(_RHS_ROW0, axis=0), adj, axes=_PAIRS_LAST)
     return out[:, 0] / out[:, 1, :1]
 
 
@@ -495,13 +502,16 @@ def _triangulate_uv(P: np.ndarray, uv: np.ndarray, iterations: int,
         h = (X @ tt.R3 + tt.t3).reshape(n, 2, 3)
         w = h[..., 2:3]
         proj = h[..., :2] / w
-        e = proj - uv
         if it == iterations:
+            e = proj - uv
             break
         # Gauss-Newton: d proj / dX = (R3[:2] - proj * R3[2]) / w per view, with the
-        # residual as a fourth column: one Gram matrix holds J'J and J'e
-        J = (tt.p12 - proj[..., None] * tt.p3) / w[..., None]  # (N, 2, 2, 3)
-        Je = np.concatenate((J, e[..., None]), axis=-1).reshape(n, 4, 4)
+        # residual as a fourth column: one Gram matrix holds J'J and J'e (J and e are
+        # written into its rows' columns in place, where concatenating them costs more)
+        Je = np.empty((n, 2, 2, 4))
+        np.subtract(proj, uv, out=Je[..., 3])
+        np.divide(tt.p12 - proj[..., None] * tt.p3, w[..., None], out=Je[..., :3])
+        Je = Je.reshape(n, 4, 4)
         X = X - _solve_gram((Je.transpose(0, 2, 1) @ Je).reshape(n, 16).T)
     res = np.sqrt((e * e).reshape(n, 4) @ _HALF4)  # RMS over the two views
     if bad is not None:

@@ -62,7 +62,7 @@ _RI = np.array([0, 1, 2, 3, 4, 1, 2, 3, 4])
 _PAIR_ROWS = np.stack([_LI, _RI + N_PARTS], axis=1)  # into concatenate((left, right)): (9, 2)
 # Per group (hands, feet), per candidate, the rows measuring (left part, right part).
 _CAND_ROWS = np.array(CAND_LR) + 1  # [[[1, 2], [5, 6], [6, 5], [2, 1]], [[3, 4], ...]]
-_GROUP_PARTS = np.array([HANDS, FEET])  # (2, 2)
+_GROUP_PARTS_LIST = (HANDS, FEET)
 
 TRACKED, PREDICTED, LOST = (int(PartState.TRACKED), int(PartState.PREDICTED),
                             int(PartState.LOST))
@@ -126,7 +126,7 @@ class StereoResult:
 
 # Quality of a part's 2D data by (state + 3 * merged): tracked 1, predicted by the 2D tracker
 # 0.25, lost 0; a tracked part sharing a merged region 0.5.
-_QUALITY = np.array([1.0, 0.25, 0.0, 0.5, 0.25, 0.0])
+_QUALITY = (1.0, 0.25, 0.0, 0.5, 0.25, 0.0)
 
 
 _ONES = np.ones(N_PARTS)  # the quality of a clean view (never written to)
@@ -135,9 +135,9 @@ _ONES.flags.writeable = False
 
 def _quality(obs: ViewObservation) -> np.ndarray:
     """Per part: 1 clean measurement, 0.5 merged region, 0.25 2D prediction, 0 nothing."""
-    q = _QUALITY[obs.states + 3 * (obs.merged >= 0)]
-    c = obs.centroids[:, 0]
-    return np.where(c == c, q, 0.0)
+    # five parts: plain numbers (a NaN centroid: nothing)
+    return np.array([_QUALITY[s + 3 * (m >= 0)] if c == c else 0.0 for s, m, c in zip(
+        obs.states.tolist(), obs.merged.tolist(), obs.centroids[:, 0].tolist(), strict=True)])
 
 
 _NO_MERGE_INT8 = np.full(N_PARTS, -1, dtype=np.int8).tobytes()
@@ -180,8 +180,7 @@ class StereoSolver:
         # the common path's constants as 0-d arrays (a Python float operand costs numpy a
         # conversion per call)
         self._k = {name: np.array(v, dtype=np.float64) for name, v in (
-            ("max_res", self._max_res), ("gate2", cfg.gate_sigmas**2),
-            ("gate_min2", cfg.gate_min**2), ("1.2", 1.2), ("0", 0.0), ("1", 1.0))}
+            ("gate2", cfg.gate_sigmas**2), ("gate_min2", cfg.gate_min**2))}
         self.labels = LabelHypotheses(cfg, self.filter.config)
         self.labels.planted_z = self.body.dims.foot_z + cfg.planted_margin
         self.reset()
@@ -225,8 +224,9 @@ class StereoSolver:
         # every part clean in both views (and no NaN centroid): all qualities are 1
         all_clean = _all_tracked(left) and _all_tracked(right)
         if all_clean:
-            flat = cc.ravel()
-            total = flat @ flat  # NaN if a centroid is
+            # NaN if a centroid is (a float sum of 20 numbers: cheaper than a dot product;
+            # +inf and -inf would give NaN too, and the general path the same numbers)
+            total = sum(cc.ravel().tolist())
             all_clean = total == total
         if all_clean:
             ql = qr = _ONES
@@ -251,23 +251,26 @@ class StereoSolver:
             for row in calm:
                 row[0] += 1.0
                 row[1] += 1.0
-            head = X[HEAD]
+            head = None  # X[HEAD]
         else:
             qq = ql * qr  # 1: clean in both views
             clean = qq == 1
-            checkable = tuple(clean[_GROUP_PARTS].all(axis=1).tolist())  # per group
+            # per group, on plain floats (2 x 2 parts): checkable (clean in both views) and
+            # the group's quality in each view (the lower of its parts')
+            cq, qs = clean.tolist(), (ql.tolist(), qr.tolist())
+            checkable = tuple(cq[a] and cq[b] for a, b in _GROUP_PARTS_LIST)
             # A 2D tracker mislabels right after a merge or an occlusion of the group in
             # its view: count, per group and view, the frames since that last happened.
-            qg = np.stack([ql[_GROUP_PARTS], qr[_GROUP_PARTS]], axis=1).min(axis=-1).tolist()
             for gi in (0, 1):
+                a, b = _GROUP_PARTS_LIST[gi]
                 for side in (0, 1):
-                    q = qg[gi][side]
+                    q = min(qs[side][a], qs[side][b])
                     calm[gi][side] = calm[gi][side] + 1.0 if q == 1 else 0.0
                     # a view that lost a part of the group starts its labels afresh:
                     # nothing is known of them until the group is checked against the
                     # other view
                     fresh[gi][side] = fresh[gi][side] or q == 0
-            head = X[HEAD] if qq[HEAD] > 0 else f.x[HEAD]
+            head = None if qq[HEAD] > 0 else f.x[HEAD]  # None: X[HEAD]
         choices, held = self._check(X, res, head, checkable, dt)
         one_view = False
         if not checkable[1]:
@@ -366,19 +369,26 @@ class StereoSolver:
         mask = paired
         if single is not None and single.any():
             # one usable view (or a garbage pair): the point of that ray nearest the prediction
-            half = ~clean & (np.maximum(qa, qb) == 1) & (np.minimum(qa, qb) > 0)
-            va = np.where(half, qa == 1, qa > 0)
-            vb = np.where(half, qb == 1, qb > 0)
+            # per part (plain floats and bools): clean in one view and merged/predicted in
+            # the other (half: only the clean view's ray), and which views may be used
+            half, va, vb = [], [], []
+            for a, b, c in zip(qa.tolist(), qb.tolist(), clean.tolist(), strict=True):
+                h = not c and max(a, b) == 1 and min(a, b) > 0
+                half.append(h)
+                va.append(a == 1 if h else a > 0)
+                vb.append(b == 1 if h else b > 0)
+            half, va, vb = np.array(half), np.array(va), np.array(vb)
             # the point the ray should pass nearest: for a part merged in the other view, the
             # triangulation with the merged region's centroid (its depth is that of the merged
             # parts, bounded; the prediction alone drifts along the ray); else the prediction
             # fused with the prediction by their variances, unless too far from it (a merged
             # region may hold another part too)
             var = f.pxx + cfg.sigma_merged**2
-            d2 = ((z - f.x) ** 2).sum(axis=1)
+            dz = z - f.x
+            d2 = np.add.reduce(dz * dz, axis=1)  # (np.sum's arithmetic, without its wrapper)
             near = half & (d2 <= np.maximum(9.0 * var, cfg.merged_gate**2))
             w = (f.pxx / var)[:, None]
-            anchor = np.where(near[:, None], f.x + w * (z - f.x), f.x)
+            anchor = np.where(near[:, None], f.x + w * dz, f.x)
             zs, dirs = self._single_view(single, va, vb,
                                          cl[use_l] if use_l is not None else cl,
                                          cr[use_r] if use_r is not None else cr, anchor)
@@ -393,28 +403,13 @@ class StereoSolver:
 
         states = np.where(paired & clean, TRACKED, PREDICTED).astype(np.int8)
         pos = f.x.copy() if cfg.smooth else np.where((states == TRACKED)[:, None], z, f.x)
-        conf = np.where(paired, np.minimum(qa, qb) * np.clip(1.2 - r / self._max_res, 0.0, 1.0),
+        conf = np.where(paired, np.minimum(qa, qb) * _clip(1.2 - r / self._max_res, 0.0, 1.0),
                         np.where(mask, 0.3, 0.1))
         if lost.any():
             states[lost] = LOST
             pos[lost] = np.nan
             conf[lost] = 0.0
-        # follow the heading from the parts tracked cleanly whose labels are trusted
-        cost0 = self._cost0
-        trusted = [checkable[gi] and self._plaus[gi][0] < cfg.plausible and cost0[gi] == 0.0
-                   for gi in (0, 1)]
-        for sw in swaps:
-            trusted[0 if sw[1] in HANDS else 1] = False
-        st = states.tolist()
-        hands = feet = vel = None
-        if trusted[0] and st[1] == TRACKED and st[2] == TRACKED:
-            hands = (pos[1], pos[2])
-        if trusted[1] and st[3] == TRACKED and st[4] == TRACKED:
-            feet = (pos[3], pos[4])
-        if st[HEAD] == TRACKED:
-            vel = f.v[HEAD]
-        if hands is not None or feet is not None or vel is not None:
-            self.body.observe_body(dt, hands=hands, feet=feet, velocity=vel)
+        self._follow_heading(dt, checkable, [v == TRACKED for v in states.tolist()], pos, swaps)
         body = BodyPoints(index=left.index, timestamp=t, positions=pos, states=states,
                           residuals=np.where(paired, r, np.nan))
         raw = np.where(mask[:, None], z, np.nan)
@@ -449,8 +444,12 @@ class StereoSolver:
         (rows of the triangulation): they are returned as they are."""
         cfg = self.config
         f = self.filter
-        k = self._k
-        conf = _clip(k["1.2"] - r / k["max_res"], k["0"], k["1"])
+        # confidence: 1.2 - r / max_res within [0, 1], on floats (numpy's clip: a NaN stays)
+        mr, conf = self._max_res, []
+        for v in r.tolist():
+            c = 1.2 - v / mr
+            conf.append(0.0 if c < 0.0 else (1.0 if c > 1.0 else c))
+        conf = np.array(conf)
         if mask is None:
             states = np.zeros(N_PARTS, dtype=np.int8)  # all TRACKED
             pos = f.x.copy() if cfg.smooth else z.copy()
@@ -467,26 +466,32 @@ class StereoSolver:
                 pos[lost] = np.nan
                 conf[lost] = 0.0
             tracked = tuple(v == TRACKED for v in states.tolist())
-        # follow the heading from the parts tracked cleanly whose labels are trusted
         # (both groups were checked: every part is clean)
-        plaus, cost0 = self._plaus, self._cost0
-        trusted = [plaus[gi][0] < cfg.plausible and cost0[gi] == 0.0 for gi in (0, 1)]
+        self._follow_heading(dt, (True, True), tracked, pos, swaps)
+        body = BodyPoints(index=index, timestamp=t, positions=pos, states=states,
+                          residuals=residuals)
+        return StereoResult(body=body, raw=raw, confidence=conf, swaps=tuple(swaps),
+                            relabelled=tuple(relabelled), events=events)
+
+    def _follow_heading(self, dt, checkable, tracked, pos, swaps) -> None:
+        """Follow the heading (``BodyModel.observe_body``) from the parts ``tracked``
+        cleanly (per part) whose group's labels are trusted: checked, plausible, the given
+        labels the best hypothesis, not exchanged this frame. ``pos`` the output positions
+        (5, 3); the body model gets them as floats."""
+        plaus, cost0, lim = self._plaus, self._cost0, self.config.plausible
+        trusted = [checkable[gi] and plaus[gi][0] < lim and cost0[gi] == 0.0 for gi in (0, 1)]
         for sw in swaps:
             trusted[0 if sw[1] in HANDS else 1] = False
         hands = feet = vel = None
-        pl = pos.tolist()  # floats for the body model
+        pl = pos.tolist()
         if trusted[0] and tracked[1] and tracked[2]:
             hands = (pl[1], pl[2])
         if trusted[1] and tracked[3] and tracked[4]:
             feet = (pl[3], pl[4])
         if tracked[HEAD]:
-            vel = f.v[HEAD].tolist()
+            vel = self.filter.v[HEAD].tolist()
         if hands is not None or feet is not None or vel is not None:
             self.body.observe_body(dt, hands=hands, feet=feet, velocity=vel)
-        body = BodyPoints(index=index, timestamp=t, positions=pos, states=states,
-                          residuals=residuals)
-        return StereoResult(body=body, raw=raw, confidence=conf, swaps=tuple(swaps),
-                            relabelled=tuple(relabelled), events=events)
 
     def _gate(self, z, sigma, mask, paired):
         """Innovation gating: a measurement far outside its prediction's uncertainty (a 2D
@@ -494,10 +499,11 @@ class StereoSolver:
         not fused; if it persists for ``gate_frames`` frames the track restarts there."""
         cfg = self.config
         f = self.filter
-        d2 = ((z - f.x) ** 2).sum(axis=1)
+        dz = z - f.x
+        d2 = np.add.reduce(dz * dz, axis=1)  # (np.sum's arithmetic, without its wrapper)
         limit = np.maximum(cfg.gate_sigmas**2 * (f.pxx + sigma * sigma), cfg.gate_min**2)
         out = mask & f.alive & (d2 > limit)
-        if not out.any():
+        if out.tobytes() == _NONE_BYTES:  # not out.any()
             if self._any_outliers:
                 self._outliers[:] = 0
                 self._any_outliers = False
@@ -519,25 +525,26 @@ class StereoSolver:
 
     def _classify(self, qa, qb, r, clean, doubt):
         """Which parts are measured by their pair, with what std, and which fall back to a
-        single view (see the module doc, step 4)."""
+        single view (see the module doc, step 4). Five parts: plain floats and bools (the
+        qualities are never NaN; a NaN residual is never within its limit, as in numpy)."""
         cfg = self.config
-        f = self.filter
-        both = (qa > 0) & (qb > 0)
-        limit = np.where(clean, self._max_res, self._merged_res)
-        paired = both & (r <= limit)
-        lo = np.minimum(qa, qb)
-        sigma = np.where(clean, cfg.sigma_tracked,
-                         np.where(lo >= 0.5, cfg.sigma_merged, cfg.sigma_predicted2d))
-        # a part clean in one view and merged/predicted in the other: the clean view's ray
-        # through the prediction (the merged centroid would pull it off the part)
-        half = ~clean & (np.maximum(qa, qb) == 1) & (lo > 0)
-        paired &= ~(half & f.alive)
-        if doubt is not None:
-            paired &= ~(doubt & f.alive)
-        single = ~paired & ((qa > 0) | (qb > 0)) & f.alive
-        if doubt is not None:
-            single &= ~doubt
-        return paired, sigma, single
+        max_res, merged_res = self._max_res, self._merged_res
+        s_clean, s_merged, s_pred = cfg.sigma_tracked, cfg.sigma_merged, cfg.sigma_predicted2d
+        paired, sigma, single = [], [], []
+        for a, b, res, c, alive, held in zip(
+                qa.tolist(), qb.tolist(), r.tolist(), clean.tolist(), self.filter.alive.tolist(),
+                (False,) * N_PARTS if doubt is None else doubt.tolist(), strict=True):
+            lo = min(a, b)
+            pair = a > 0 and b > 0 and res <= (max_res if c else merged_res)
+            # a part clean in one view and merged/predicted in the other: the clean view's
+            # ray through the prediction (the merged centroid would pull it off the part)
+            half = not c and max(a, b) == 1 and lo > 0
+            if alive and (half or held):
+                pair = False
+            paired.append(pair)
+            sigma.append(s_clean if c else (s_merged if lo >= 0.5 else s_pred))
+            single.append(not pair and (a > 0 or b > 0) and alive and not held)
+        return np.array(paired), np.array(sigma), np.array(single)
 
     # --- label checks ----------------------------------------------------------------
     def scores(self, X: np.ndarray, res: np.ndarray, head: np.ndarray
@@ -550,7 +557,7 @@ class StereoSolver:
 
     def _scores(self, X, res, head) -> tuple[list, list, list]:
         """``scores`` as nested lists of floats (2 x 4): eight pairs are far too few for
-        numpy calls to pay; the float arithmetic is the same."""
+        numpy calls to pay; the float arithmetic is the same. ``head`` None: X[HEAD]."""
         cfg = self.config
         inv = 1.0 / self._sigma_px
         cap = cfg.residual_cap
@@ -567,8 +574,9 @@ class StereoSolver:
                 v = rr[i] + rr[j]
                 row.append(v if v == v else 2 * cap)  # NaN: a pair not triangulated
             rs.append(row)
-        hx, hy, hz = head.tolist()
-        plaus = self.body.cost_lists(hx, hy, hz, X[1:9].tolist())
+        xl = X.tolist()
+        hx, hy, hz = xl[HEAD] if head is None else head.tolist()
+        plaus = self.body.cost_lists(hx, hy, hz, xl[1:9])
         self._plaus = plaus
         total = [[a + b for a, b in zip(ra, pa, strict=True)]
                  for ra, pa in zip(rs, plaus, strict=True)]
@@ -667,29 +675,35 @@ class StereoSolver:
         out = np.full((N_PARTS, 3), np.nan)
         dirs = np.zeros((N_PARTS, 3))
         best_d = np.full(N_PARTS, np.inf)
+        # (np.add.reduce and sqrt are np.sum's and np.linalg.norm's own arithmetic without
+        # their Python wrappers; a NaN or infinite distance is never below best_d, which
+        # starts infinite; copyto with a mask is one call where masked assignment is two)
         for side, v, uv in ((0, va, cl), (1, vb, cr)):
             m = single & v
-            if not m.any():
+            if m.tobytes() == _NONE_BYTES:  # not m.any()
                 continue
             o, d = self.calibration.ray(side, np.where(m[:, None], uv, 0.0))
-            s = np.sum((pred - o) * d, axis=1)
+            s = np.add.reduce((pred - o) * d, axis=1)
             p = o + s[:, None] * d
-            dist = np.linalg.norm(p - pred, axis=1)
-            take = m & np.isfinite(dist) & (dist < best_d)
-            out[take] = p[take]
-            dirs[take] = d[take]
-            best_d[take] = dist[take]
+            e = p - pred
+            dist = np.sqrt(np.add.reduce(e * e, axis=1))
+            take = m & (dist < best_d)
+            np.copyto(out, p, where=take[:, None])
+            np.copyto(dirs, d, where=take[:, None])
+            np.copyto(best_d, dist, where=take)
         return out, dirs
 
 
 # XOR table of the candidate labellings (bit 0: left view swapped, bit 1: right view): going
 # from hypothesis i to j exchanges the labels in the views of bits i ^ j.
 _XOR = np.arange(4)[:, None] ^ np.arange(4)[None, :]
-_FLIP_L = (_XOR & 1).astype(np.float64)
-_FLIP_R = (_XOR >> 1).astype(np.float64)
+_XOR_FLAT = tuple(_XOR.ravel().tolist())
 # The tracks' points of each hypothesis as rows of the 9 triangulated pairs, in the layout of
 # LabelHypotheses (part, group, hypothesis): X.T[:, _PTS_ROWS] is (3, 2, 2, 4).
 _PTS_ROWS = _CAND_ROWS.transpose(2, 0, 1).copy()
+# The plane each of the tracks' nine planes is predicted with (``_coefficients``' A): x
+# with v, pxx and pxv with the next covariance term, v and pvv (factor 0) with themselves.
+_PARTNER = np.array([3, 4, 5, 3, 4, 5, 7, 8, 8])
 _ALL = np.ones(N_PARTS, dtype=bool)  # every part (never written to)
 _ALL.flags.writeable = False
 _ALL_BYTES, _NONE_BYTES = _ALL.tobytes(), bytes(N_PARTS)  # a bool mask all true / all false
@@ -725,12 +739,37 @@ class LabelHypotheses:
         self._init = np.array([0.0] * 3 + [self._r2, 0.0, self._v0])[:, None, None, None]
         self._switch: tuple | None = None  # the last switch costs and their table T
         self._T = np.zeros((2, 4, 4))
-        self._coef: dict = {}  # prediction coefficients per (age of the hands, of the feet)
+        self._coef: dict = {}  # prediction coefficients per (ages, planted feet)
         self._cap = np.array(config.motion_cap, dtype=np.float64)  # 0-d: cheaper operands
         self._r2_0d = np.array(self._r2)
         self._one = np.array(1.0)
-        self._speed2 = np.full((2, 2, 4), config.planted_speed**2)
+        self._speed2 = config.planted_speed**2
         self.planted_z = 0.07  # m: a foot centre lower than this is planted (set_height)
+        # The step's scratch arrays and their views, made once (making a view is a numpy
+        # call, and these are used every frame): the predicted tracks (10 planes: x, v,
+        # pxx, pxv, pvv as in ``_s``, then pxx + r2), flat, without plane 9, as the
+        # jumps' broadcast operands
+        self._pz = pz = np.empty((10, 2, 2, 4))
+        self._pz_flat, self._pz9, self._pz_var = pz.reshape(10, 16), pz[:9], pz[6]
+        self._pred_b, self._var_b = pz[0:3, :, :, :, None], pz[9, :, :, :, None]
+        self._pz_r = pz[9]
+        # the jumps (3, 2, 2, h', h), their sum over the coordinates and over the parts
+        self._d = d = np.empty((3, 2, 2, 4, 4))
+        self._d2 = d2 = np.empty((2, 2, 4, 4))
+        self._total = np.empty((2, 4, 4))
+        self._dv, self._d2v = (d[0], d[1], d[2]), (d2[0], d2[1])
+        # the predictions the hypotheses' tracks continue from (taken out of pz), their
+        # planes as the update uses them, and the gains of position and velocity
+        self._zg_flat = zgf = np.empty((10, 16))
+        zg = zgf.reshape(10, 2, 2, 4)
+        self._zg = (zg[0:3], zg[0:6], zg[6:8], zg[7], zg[8], zg[9])
+        self._k = k = np.empty((2, 2, 2, 4))
+        self._k_b, self._kx, self._kv = k[:, None], k[0], k[1]
+        # the updated tracks are written into one of two buffers, the one not holding the
+        # current tracks (which the step reads), with their views: x and v as (2, 3, ...)
+        # for the gains' product, pxx and pxv, pvv
+        self._bufs = tuple((b, b[0:6], b[0:6].reshape(2, 3, 2, 2, 4), b[6:8], b[8])
+                           for b in (np.empty((9, 2, 2, 4)), np.empty((9, 2, 2, 4))))
         self.reset()
 
     @property
@@ -740,14 +779,14 @@ class LabelHypotheses:
     @planted_z.setter
     def planted_z(self, z: float) -> None:
         self._planted_z = float(z)
-        # per part, group and hypothesis: hands are never planted
-        self._planted_lim = np.empty((2, 2, 4))
-        self._planted_lim[:, 0] = -np.inf
-        self._planted_lim[:, 1] = self._planted_z
+
+    @property
+    def cost(self) -> np.ndarray:
+        """The cumulative costs (2 groups, 4 hypotheses) (kept as lists, ``_cost_list``)."""
+        return np.array(self._cost_list)
 
     def reset(self) -> None:
-        self.cost = np.zeros((2, 4))
-        self._cost_list = [[0.0] * 4, [0.0] * 4]  # self.cost as lists
+        self._cost_list = [[0.0] * 4, [0.0] * 4]
         # the tracks, one per part, group and hypothesis: x (3), v (3), pxx, pxv, pvv as
         # planes of one (9, 2 parts, 2 groups, 4 hypotheses) array, so that the step's
         # arithmetic is on contiguous same-shape blocks (numpy's cheapest kind of call)
@@ -755,8 +794,8 @@ class LabelHypotheses:
         self.alive = [False, False]
         self.age = [0.0, 0.0]  # s since the group's last check
 
-    # the tracks (views of the storage): positions, velocities (2 groups, 4 hypotheses,
-    # 2 parts, 3) and (pxx, pxv, pvv) (3, 2, 4, 2)
+    # the tracks (views of the storage, overwritten by the step after next): positions,
+    # velocities (2 groups, 4 hypotheses, 2 parts, 3) and (pxx, pxv, pvv) (3, 2, 4, 2)
     x = property(lambda self: self._s[0:3].transpose(2, 3, 1, 0))
     v = property(lambda self: self._s[3:6].transpose(2, 3, 1, 0))
     p = property(lambda self: self._s[6:9].transpose(0, 2, 3, 1))
@@ -767,31 +806,62 @@ class LabelHypotheses:
         key = switch if type(switch) is tuple else \
             tuple(np.asarray(switch, dtype=np.float64).ravel().tolist())
         if key != self._switch:
-            sw = np.array(key).reshape(2, 2)
-            self._T = sw[:, 0, None, None] * _FLIP_L + sw[:, 1, None, None] * _FLIP_R
+            # T[g, h', h] = left cost * (bit 0 of h' ^ h) + right cost * (bit 1), that is
+            # 0, left, right or left + right (adding 0 leaves a number alone): built on
+            # floats, the switch costs changing every other frame
+            flat = []
+            for g in (0, 1):
+                left, right = key[2 * g], key[2 * g + 1]
+                by_xor = (0.0, left, right, left + right)
+                flat += [by_xor[x] for x in _XOR_FLAT]
+            self._T = np.array(flat).reshape(2, 4, 4)
             self._switch = key
         return self._T
 
-    def _coefficients(self, age: tuple[float, float]):
-        """Per group's age a, as full planes: a (3, 2, 2, 4), then (2, 2, 4): 2a, a^2,
-        a^2 / 4, a / 2, the process terms q a^2 of a free and of a planted track, and a.
-        Frame intervals take few distinct values: kept per pair of ages."""
-        c = self._coef.get(age)
+    def _planted(self) -> int:
+        """The planted feet's tracks as bits (part * 4 + hypothesis): a foot track lower
+        than ``planted_z`` moving horizontally slower than ``planted_speed`` (hands are
+        never planted). Eight tracks: plain floats, in numpy's order of the arithmetic."""
+        z, vx, vy = self._s[2:5, :, 1].tolist()  # (2 parts, 4 hypotheses) each
+        lim, s2 = self._planted_z, self._speed2
+        bits, bit = 0, 1
+        for zp, xp, yp in zip(z, vx, vy, strict=True):
+            for zh, xh, yh in zip(zp, xp, yp, strict=True):
+                if zh < lim and xh * xh + yh * yh < s2:
+                    bits |= bit
+                bit <<= 1
+        return bits
+
+    def _coefficients(self, age: tuple[float, float], planted: int):
+        """The prediction's coefficients for the groups' ages a and the planted tracks
+        (``_planted``), as full planes of the tracks' layout: A (9, 2, 2, 4), the factor of
+        each plane's partner (``_PARTNER``: a for x, 0 for v, 2a for pxx, a for pxv, 0 for
+        pvv); a^2 (2, 2, 4), the factor of pvv in pxx; and Q (9, 2, 2, 4), the process
+        terms (q a^4 / 4, q a^3 / 2, q a^2 for pxx, pxv, pvv, 0 for x and v, with q of a
+        free or of a planted track). Frame intervals take few distinct values and few
+        tracks are planted at a time: kept per (ages, planted)."""
+        key = (age, planted)
+        c = self._coef.get(key)
         if c is None:
             if len(self._coef) > 256:
                 self._coef.clear()
             a = np.broadcast_to(np.array(age)[None, :, None], (2, 2, 4))
             a2 = a * a
-            c = self._coef[age] = tuple(np.ascontiguousarray(v) for v in (
-                np.broadcast_to(a, (3, 2, 2, 4)), 2 * a, a2, a2 * 0.25, a * 0.5,
-                self._q2 * a2, self._q2_planted * a2, a))
+            foot = np.zeros((2, 2, 4), dtype=bool)
+            foot[:, 1] = ((planted >> np.arange(8)) & 1).reshape(2, 4).astype(bool)
+            qa2 = np.where(foot, self._q2_planted * a2, self._q2 * a2)  # q a^2
+            A = np.zeros((9, 2, 2, 4))
+            A[0:3], A[6], A[7] = a, 2 * a, a
+            Q = np.zeros((9, 2, 2, 4))
+            Q[6], Q[7], Q[8] = qa2 * (a2 * 0.25), qa2 * (a * 0.5), qa2
+            c = self._coef[key] = (A, np.ascontiguousarray(a2), Q)
         return c
 
-    def step(self, pts: np.ndarray, emission, switch, live, dt: float) -> np.ndarray:
+    def step(self, pts: np.ndarray, emission, switch, live, dt: float) -> list:
         """One frame: ``pts`` (3, 2 parts, 2 groups, 4 hypotheses) each hypothesis' points
         (``X.T[:, _PTS_ROWS]``), ``emission`` (2, 4), ``switch`` (2 groups, 2 views) the
         cost of a label exchange per view, ``live`` (2,) the groups checked this frame.
-        Returns the costs (2, 4).
+        Returns the costs (2 x 4, lists).
 
         A slow foot on the floor is planted (the stance foot of a step): its track expects
         little acceleration (``planted_accel``), so a walk's stance foot pins the feet's
@@ -803,35 +873,32 @@ class LabelHypotheses:
         self.alive = alive
         live = (bool(live[0]), bool(live[1]))
         if not (live[0] or live[1]):
-            return self.cost
+            return self._cost_list
         T = self._switch_table(switch)
-        a3, a_2, a2, a2_4, a_h, qa2_free, qa2_planted, a = self._coefficients(age)
+        A, a2, Q = self._coefficients(age, self._planted())
         S = self._s
-        planted = (S[2] < self._planted_lim) & (S[3] * S[3] + S[4] * S[4] < self._speed2)
-        qa2 = np.where(planted, qa2_planted, qa2_free)  # q a^2
         # every track predicted by its group's age: x + v a, v, and pxx + 2a pxv + a^2 pvv
-        # + q a^4 / 4, pxv + a pvv + q a^3 / 2, pvv + q a^2 (each in its own formula's order)
-        # the predicted tracks, written plane by plane, and their variance + r2 (plane 9)
-        pz = np.empty((10, 2, 2, 4))
-        pred, var = pz[0:3], pz[6]
-        np.multiply(S[3:6], a3, out=pred)
-        pred += S[0:3]
-        pz[3:6] = S[3:6]
-        np.multiply(a_2, S[7], out=var)
-        var += S[6]
-        var += a2 * S[8]
-        var += qa2 * a2_4
-        np.multiply(a, S[8], out=pz[7])
-        pz[7] += S[7]
-        pz[7] += qa2 * a_h
-        np.add(S[8], qa2, out=pz[8])
-        np.add(var, self._r2_0d, out=pz[9])
-        # the jumps: each hypothesis h's points against each track h' (3, 2, 2, h', h)
-        d = pts[:, :, :, None, :] - pred[:, :, :, :, None]
+        # + q a^4 / 4, pxv + a pvv + q a^3 / 2, pvv + q a^2 (each in its own formula's
+        # order), as whole-array operations on all nine planes: each plane plus A times
+        # its partner plane (0 for v and pvv: adding 0 leaves them exact), pxx's a^2 pvv,
+        # then Q (0 for x and v); plane 9: the variance + r2
+        np.multiply(A, S.take(_PARTNER, axis=0), out=self._pz9)
+        self._pz9 += S
+        self._pz_var += a2 * S[8]
+        self._pz9 += Q
+        np.add(self._pz_var, self._r2_0d, out=self._pz_r)
+        # the jumps: each hypothesis h's points against each track h' (3, 2, 2, h', h),
+        # squared, summed over the coordinates, over the variance, capped, summed over the
+        # parts (into the scratch arrays, through their views)
+        d, d2, total = self._d, self._d2, self._total
+        np.subtract(pts[:, :, :, None, :], self._pred_b, out=d)
         d *= d
-        d2 = (d[0] + d[1] + d[2]) / pz[9][..., None]
+        dx, dy, dz = self._dv
+        np.add(dx, dy, out=d2)
+        d2 += dz
+        d2 /= self._var_b
         np.minimum(d2, self._cap, out=d2)
-        total = d2[0] + d2[1]  # (2, h', h)
+        np.add(*self._d2v, out=total)  # (2, h', h)
         total += T
         # The Viterbi step on plain floats (32 sums, 2 x 4 minima: far too few for numpy
         # calls to pay), in numpy's order: (jump + switch) + cost, the first minimum.
@@ -862,17 +929,16 @@ class LabelHypotheses:
             costs.append(cost_g)
         # each hypothesis' track: its source's predecessor's prediction updated with its
         # points (the mirror's points, exchanged, are its own)
-        zg = pz.reshape(10, 16).take(idx, axis=1).reshape(10, 2, 2, 4)
-        k = zg[6:8] / zg[9]  # position and velocity gains (2, 2, 2, 4)
-        kx, kv = k[0], k[1]
-        y = pts - zg[0:3]
-        new = np.empty_like(S)
-        np.multiply(k[:, None], y, out=new[0:6].reshape(2, 3, 2, 2, 4))  # kx y, kv y
-        new[0:6] += zg[0:6]
-        om = self._one - kx
-        np.multiply(zg[6], om, out=new[6])
-        np.multiply(zg[7], om, out=new[7])
-        np.subtract(zg[8], kv * zg[7], out=new[8])
+        np.take(self._pz_flat, idx, axis=1, out=self._zg_flat)
+        x, xv, pxx_pxv, pxv, pvv, var = self._zg
+        k = self._k
+        np.divide(pxx_pxv, var, out=k)  # position and velocity gains (2, 2, 2, 4)
+        y = pts - x
+        new, new_xv, new_xv2, new_p01, new_p2 = self._bufs[self._bufs[0][0] is S]
+        np.multiply(self._k_b, y, out=new_xv2)  # kx y, kv y
+        new_xv += xv
+        np.multiply(pxx_pxv, self._one - self._kx, out=new_p01)
+        np.subtract(pvv, self._kv * pxv, out=new_p2)
         # a group checked for the first time (or after a long gap) starts from the given
         # labels' prior: switching views costs as usual, no track to jump from
         fresh = [live[g] and not alive[g] for g in (0, 1)]
@@ -893,16 +959,15 @@ class LabelHypotheses:
             self.age = [0.0, 0.0]
         costs = [[c - m for c in cg] for cg, m in ((cg, min(cg)) for cg in costs)]
         self._cost_list = costs
-        cost = self.cost = np.array(costs[0] + costs[1]).reshape(2, 4)
         self._s = new
         self.alive = [alive[g] or live[g] for g in (0, 1)]
-        return cost
+        return costs
 
     def adopt(self, group: int, k: int) -> None:
         """The solver now uses hypothesis k's labels: rename h -> h ^ k."""
         idx = _XOR[k]
-        self.cost[group] = self.cost[group, idx]
-        self._cost_list[group] = self.cost[group].tolist()
+        c = self._cost_list[group]
+        self._cost_list[group] = [c[i] for i in idx.tolist()]
         self._s[:, :, group] = self._s[:, :, group, idx]
 
     def track(self, group: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
