@@ -274,7 +274,7 @@ class StereoSolver:
         choices, held = self._check(X, res, head, checkable, dt)
         one_view = False
         if not checkable[1]:
-            choice = self._one_view_feet(ql, qr, cl, cr, head)
+            choice = self._one_view_feet(ql, qr, cl, cr, X[HEAD] if head is None else head)
             if choice:
                 choices[1], one_view = choice, True
                 self.labels.adopt(1, choice)
