@@ -199,6 +199,45 @@ def test_learn_background_saves_both_models(s, videos, take):
     assert "ended after" in s.background_status
 
 
+# --- set-up each later test needs, made when the set-up tests have not run first (so that
+# each test also runs on its own, ``pytest -k``); a no-op in the module's order
+@pytest.fixture
+def calibrated(s, written, videos):
+    use_videos(s, videos)
+    if not s.calibration_model:
+        bpy.ops.golem.test_cameras()
+        s.points_path, s.points_model = str(written["calib_points"]), "projective"
+        assert bpy.ops.golem.calibrate_points() == {"FINISHED"}
+    return s
+
+
+@pytest.fixture
+def with_background(calibrated, take):
+    s = calibrated
+    if not s.background_path:
+        s.background_frames = take.ranges["background"][1]
+        assert bpy.ops.golem.learn_background() == {"FINISHED"}
+    return s
+
+
+@pytest.fixture
+def with_performer(with_background, take):
+    s = with_background
+    if not s.performer_path:
+        s.reference_start, s.performer_frames = take.ranges["reference"][0], 15
+        assert bpy.ops.golem.learn_performer() == {"FINISHED"}
+    return s
+
+
+@pytest.fixture
+def ready(with_performer):
+    """What every live test needs: a calibration, the background, the performer, the rig."""
+    s = with_performer
+    if s.armature is None:
+        assert bpy.ops.golem.create_rig() == {"FINISHED"}
+    return s
+
+
 # --- calibration ---------------------------------------------------------------------------------
 def points_file(take, path: Path, n=40, noise=0.0) -> Path:
     rng = np.random.default_rng(3)
@@ -274,9 +313,8 @@ def test_bad_calibration_inputs_are_reported(s, tmp_path):
 
 
 # --- performer, rig -----------------------------------------------------------------------------
-def test_learn_performer_measures_height_and_colours(s, take, videos):
+def test_learn_performer_measures_height_and_colours(with_background, s, take, videos):
     use_videos(s, videos)
-    assert s.background_path and s.calibration_path  # learned by the tests above
     s.reference_start = take.ranges["reference"][0]
     s.performer_frames = 15
     assert bpy.ops.golem.learn_performer() == {"FINISHED"}
@@ -289,7 +327,7 @@ def test_learn_performer_measures_height_and_colours(s, take, videos):
     assert "height" in s.performer_status
 
 
-def test_create_rig_sets_the_target(s, take):
+def test_create_rig_sets_the_target(with_performer, s, take):
     assert bpy.ops.golem.create_rig() == {"FINISHED"}
     ob = s.armature
     assert ob is not None and ob.type == "ARMATURE" and len(ob.data.bones) == 18
@@ -339,7 +377,7 @@ def offline_poses(s, videos, upto: int):
         return [proc(p).pose for p in src.frames(0, upto + 1)]
 
 
-def test_live_tick_moves_the_armature_as_the_pipeline_says(s, take, videos):
+def test_live_tick_moves_the_armature_as_the_pipeline_says(ready, s, take, videos):
     # As fast as the worker goes (real-time pacing would drop frames on a busy machine):
     # the worker sees every frame, the tick the newest of them.
     use_videos(s, videos, realtime=False)
@@ -379,7 +417,7 @@ def test_live_tick_moves_the_armature_as_the_pipeline_says(s, take, videos):
     assert lines[0][2:] == (40.0, 120.0) and lines[1][3] > lines[0][3]
 
 
-def test_record_while_live_bakes_every_frame(s, take, videos):
+def test_record_while_live_bakes_every_frame(ready, s, take, videos):
     from golem_addon.blender.bake import action_frame_range
     from golem_addon.live.journal import list_journals, read_journal
 
@@ -406,7 +444,7 @@ def test_record_while_live_bakes_every_frame(s, take, videos):
     assert live().active_session() is None
 
 
-def test_live_ending_while_recording_bakes_the_take(s, videos):
+def test_live_ending_while_recording_bakes_the_take(ready, s, videos):
     use_videos(s, videos, realtime=False)
     s.take_name = "To the end"
     bpy.ops.golem.live_start()
@@ -417,7 +455,7 @@ def test_live_ending_while_recording_bakes_the_take(s, videos):
     assert live().STATUS.last_take == action.name
 
 
-def test_worker_stops_on_cancel(s, videos):
+def test_worker_stops_on_cancel(ready, s, videos):
     use_videos(s, videos, realtime=False)
     bpy.ops.golem.live_start()
     session = live().active_session()
@@ -429,7 +467,7 @@ def test_worker_stops_on_cancel(s, videos):
     assert live().active_session() is None and not session.worker.alive
 
 
-def test_live_modal_path_ticks_and_ends_on_esc(s, videos):
+def test_live_modal_path_ticks_and_ends_on_esc(ready, s, videos):
     cls = live().GOLEM_OT_live_start
     use_videos(s, videos, realtime=False)
     reports = []
@@ -454,7 +492,7 @@ def test_live_modal_path_ticks_and_ends_on_esc(s, videos):
     assert result == {"FINISHED"} and "video ended" in reports[-1]
 
 
-def test_worker_stops_on_file_load(s, videos, tmp_path):
+def test_worker_stops_on_file_load(ready, s, videos, tmp_path):
     use_videos(s, videos, realtime=False)
     saved = tmp_path / "scene.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(saved))
@@ -474,7 +512,7 @@ def test_worker_stops_on_file_load(s, videos, tmp_path):
     assert read_journal(journal).recovered
 
 
-def test_worker_stops_on_unregister(s, videos):
+def test_worker_stops_on_unregister(ready, s, videos):
     use_videos(s, videos, realtime=False)
     bpy.ops.golem.live_start()
     session = live().active_session()
@@ -488,7 +526,7 @@ def test_worker_stops_on_unregister(s, videos):
 
 # --- cameras that fail -----------------------------------------------------------------------
 @pytest.fixture
-def cameras(s, videos):
+def cameras(ready, s, videos):
     from golem_addon.operators.sources import set_capture_factory
 
     s.source_kind = "CAMERAS"
@@ -497,7 +535,7 @@ def cameras(s, videos):
     set_capture_factory(None)
 
 
-def test_missing_camera_is_reported_with_which_and_what_to_try(s, videos, cameras):
+def test_missing_camera_is_reported_with_which_and_what_to_try(ready, s, videos, cameras):
     cameras(lambda i: FileCamera(videos[i], opens=(i == 0)))
     assert bpy.ops.golem.live_start() == {"FINISHED"}  # Blender does not wait for the camera
     session = live().active_session()
@@ -510,7 +548,7 @@ def test_missing_camera_is_reported_with_which_and_what_to_try(s, videos, camera
     assert any(x[0] == "label" and "right camera" in x[1] for x in log)
 
 
-def test_camera_that_stops_mid_take_is_reported_and_the_take_kept(s, videos, cameras):
+def test_camera_that_stops_mid_take_is_reported_and_the_take_kept(ready, s, videos, cameras):
     cameras(lambda i: FileCamera(videos[i], die_after=60 if i == 1 else None))
     s.take_name = "Unplugged"
     bpy.ops.golem.live_start()
@@ -524,7 +562,7 @@ def test_camera_that_stops_mid_take_is_reported_and_the_take_kept(s, videos, cam
     assert action is not None and action.name.startswith("Unplugged")  # nothing lost
 
 
-def test_armature_deleted_mid_session_ends_it_with_a_message(s, videos):
+def test_armature_deleted_mid_session_ends_it_with_a_message(ready, s, videos):
     use_videos(s, videos, realtime=False)
     bpy.ops.golem.live_start()
     session = live().active_session()
@@ -541,7 +579,7 @@ def test_armature_deleted_mid_session_ends_it_with_a_message(s, videos):
 
 
 # --- offline -------------------------------------------------------------------------------------
-def test_process_videos_into_a_take(s, take, videos):
+def test_process_videos_into_a_take(ready, s, take, videos):
     from golem_addon.blender.bake import action_frame_range
 
     s.offline_left, s.offline_right = (str(p) for p in videos)
@@ -587,7 +625,7 @@ def journal_of_truth(take, folder: Path, name="Truth take", torn=False) -> Path:
     return path
 
 
-def test_recover_take_rebuilds_the_take(s, take):
+def test_recover_take_rebuilds_the_take(ready, s, take):
     from golem_addon.blender.bake import action_frame_range
     from golem_addon.body.stage import BodySettings, solve_points
     from golem_addon.live.journal import list_journals
@@ -620,7 +658,7 @@ def test_recover_take_rebuilds_the_take(s, take):
         bpy.ops.golem.recover_take()
 
 
-def test_export_fbx_and_bvh(s, take, tmp_path):
+def test_export_fbx_and_bvh(ready, s, take, tmp_path):
     if not s.export_action:
         journal_of_truth(take, common.user_dir("takes"), name="For export")
         bpy.ops.golem.recover_take()
@@ -638,7 +676,9 @@ def test_export_fbx_and_bvh(s, take, tmp_path):
         bpy.ops.golem.export_fbx(filepath=str(fbx))
 
 
-def test_open_user_folder_show_preview_and_cancel_without_job(s):
+def test_open_user_folder_show_preview_and_cancel_without_job(s, videos):
+    use_videos(s, videos)
+    bpy.ops.golem.test_cameras()  # makes the preview image
     assert bpy.ops.golem.open_user_folder() == {"FINISHED"}
     assert bpy.ops.golem.cancel_job(step="background") == {"CANCELLED"}
     assert bpy.data.images.get(common.PREVIEW_IMAGE) is not None
@@ -678,7 +718,7 @@ def modal_job_operator(cls, reports):
     return op
 
 
-def test_job_operator_modal_path_in_a_thread(s, videos):
+def test_job_operator_modal_path_in_a_thread(ready, s, videos):
     from golem_addon.live.jobs import Job
     from golem_addon.operators import jobop
     from golem_addon.operators.background import GOLEM_OT_learn_background as cls
