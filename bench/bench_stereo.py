@@ -230,7 +230,10 @@ def run(quick: bool = False) -> list:
                   "each take starts with the studio's 1 s reference pose and transition; "
                   "errors over the motion frames",
                   "truth-derived: exact part centres projected, 0.5 px noise, overlapping "
-                  "regions merged (both parts report the merged centroid)"]
+                  "regions merged (both parts report the merged centroid)",
+                  "swaps %: frames whose hands or feet lie nearer the other side's truth; "
+                  "under the affine model at varying depth that mostly measures its "
+                  "position error (tens of cm), not the solver's label decisions"]
     lab.notes += ["targets: swapped frames <= 0.5 %; hand-hand occlusions recovered within "
                   "30 frames in 100 % of events"]
     tables = [t for t, name in ((acc, "accuracy"), (lab, "labels")) if name in sections]
