@@ -12,7 +12,7 @@ from golem_addon.studio.calib import calibration_points
 from golem_addon.studio.mocap import resolve_motion
 from golem_addon.tracking.calibration import calibrate_points
 from golem_addon.tracking.filter3d import BodyModel, PartFilter
-from golem_addon.tracking.stereo import StereoSolver
+from golem_addon.tracking.stereo import StereoConfig, StereoSolver
 from golem_addon.tracking.types import FEET, HANDS, L_HAND, PartState, ViewObservation
 
 TRACKED, PREDICTED, LOST = PartState.TRACKED, PartState.PREDICTED, PartState.LOST
@@ -141,6 +141,33 @@ def test_one_view_swap_of_the_hands_is_undone_at_once(calib, cams, side):
     assert (trk[side].perm == np.arange(5)).all()  # the tracker was told
 
 
+@pytest.mark.parametrize("follow", [True, False])
+def test_hands_exchanged_coming_out_of_a_merge_at_one_height_are_put_back(calib, cams,
+                                                                        follow):
+    """Crossing at one height, the hands merge in the left view (frames 28-30, while the
+    right view sees them apart) and its tracker lets them out exchanged. The exchanged
+    pairs triangulate as well as the right ones (same height, same epipolar line) and their
+    "ghost" points are plausible, so only continuity can tell: the hypotheses' tracks
+    follow the hands through the merge on the right view's rays, and on the first clean
+    frame the ghosts leave the merge elsewhere than the hands were heading. The labels
+    are put back on that frame. Without that (``follow_merged`` off) the tracks coast
+    through the merge, and the ghosts, drawn as hands, stay for 40 frames."""
+    parts, height = truth("hands_cross")
+    config = StereoConfig(follow_merged=(follow, False))
+    solver = StereoSolver(calib, config, height=height)
+    pos, _, res, trk = run(calib, cams, "hands_cross",
+                           ErrorModel(noise_px=0.5, merge=True, swaps=[(30, 0, "hands")]),
+                           solver=solver)
+    fixed = [i for i, r in enumerate(res) if r.swaps]
+    err = np.linalg.norm(pos[:, HANDS] - parts[:, HANDS], axis=-1)
+    if follow:
+        assert fixed == [31] and res[31].swaps == ((0, *HANDS),)
+        assert not label_errors(pos, parts).any() and err[31:].max() < 0.06
+        assert (trk[0].perm == np.arange(5)).all()
+    else:
+        assert fixed and fixed[0] > 60 and err[31:].max() > 0.3
+
+
 def test_one_view_swap_of_the_feet_is_undone(calib, cams):
     pos, _, res, _ = run(calib, cams, "walk_depth", _swap_events("walk_depth", cams, 0,
                                                                    "feet", 80))
@@ -161,28 +188,41 @@ def _merge_feet(side, start):
     return edit
 
 
-@pytest.mark.parametrize("swapped, feedback", [(True, True), (False, True), (True, False)])
-def test_feet_exchanged_in_the_only_clean_view_are_put_back(calib, cams, swapped, feedback):
+@pytest.mark.parametrize("swapped, feedback, anchor", [
+    (True, True, True), (False, True, True), (True, False, True),
+    (True, True, False), (False, True, False), (True, False, False)])
+def test_feet_exchanged_in_the_only_clean_view_are_put_back(calib, cams, swapped, feedback,
+                                                            anchor):
     """The feet merged in the right view from frame 40 (the label check needs both views)
-    and, if ``swapped``, exchanged by the left view's tracker at the same time: planted, the
-    left rays' floor points put the left foot on the performer's right, so after
-    ``one_view_frames`` frames the left view's labels are exchanged back, and the 3D feet
-    are on their own sides again; with the labels right nothing is exchanged. A tracker
-    that cannot be told (``feedback`` off) stays exchanged: the solver keeps the exchange."""
+    and, if ``swapped``, exchanged by the left view's tracker at the same time. The
+    performer stands (waving): both feet are planted, each one's track now lies on the
+    other foot's left ray, so the left view's labels are exchanged back on that frame and
+    the 3D feet never leave their sides. With that evidence off (``anchor``), the left
+    rays' floor points put the left foot on the performer's right, and after
+    ``one_view_frames`` frames the labels are exchanged back and the 3D tracks with them.
+    With the labels right nothing is exchanged. A tracker that cannot be told
+    (``feedback`` off) stays exchanged: the solver keeps the exchange."""
     err = ErrorModel(noise_px=0.5, swaps=[(40, 0, "feet")] if swapped else [])
+    parts, height = truth("wave")
+    config = StereoConfig() if anchor else StereoConfig(anchor_near=0.0)
+    solver = StereoSolver(calib, config, height=height, own_labels=not feedback)
     pos, _, res, trk = run(calib, cams, "wave", err, frames=90, edit=_merge_feet(1, 40),
-                           feedback=feedback)
-    parts, _ = truth("wave")
+                           feedback=feedback, solver=solver)
     fixed = [i for i, r in enumerate(res) if r.swaps]
     bad = label_errors(pos, parts[:90])
     if not swapped:
         assert fixed == [] and not bad.any()
         return
-    k = StereoSolver(calib).config.one_view_frames
-    assert fixed == [40 + k - 1] and res[fixed[0]].swaps == ((0, *FEET),)
-    assert res[fixed[0]].events == ["feet: swap_left (one view)"]
+    if anchor:
+        assert fixed == [40] and res[40].events == ["feet: swap_left (one view, planted)"]
+        assert not bad.any()
+    else:
+        k = config.one_view_frames
+        assert fixed == [40 + k - 1]
+        assert res[fixed[0]].events == ["feet: swap_left (one view, floor)"]
+        assert not bad[:40].any() and not bad[fixed[0] + 1:].any()
+    assert res[fixed[0]].swaps == ((0, *FEET),)
     assert (trk[0].perm == np.arange(5)).all() == feedback  # told, or not
-    assert not bad[:40].any() and not bad[fixed[0] + 1:].any()
 
 
 @pytest.mark.parametrize("motion, group", [("side_steps", "feet"), ("wave", "hands")])

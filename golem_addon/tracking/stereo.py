@@ -20,9 +20,12 @@ of one frame pair and returns a ``StereoResult`` holding ``BodyPoints``:
    residuals is plausible while the current one is not, for ``persist_frames`` frames in a
    row, the labels are changed and the 3D tracks restarted or exchanged. The feet clean
    in one view and merged in the other (steps 2 and 3 need both views) get a check of
-   their own (``_one_view_feet``): the clean view's rays meet the floor where planted
-   feet are, and feet crossing the performer's left-right axis there for
-   ``one_view_frames`` frames are exchanged in that view.
+   their own (``_one_view_feet``): a planted foot's track lying on the other foot's clean
+   ray exchanges them in that view at once; otherwise the clean view's rays meet the floor
+   where planted feet are, and feet crossing the performer's left-right axis there for
+   ``one_view_frames`` frames are exchanged in that view. Through a merge of the hands in
+   one view, the label hypotheses' tracks follow the hands on the clean view's rays, so
+   that ghosts (the pairs exchanged in one view) leaving the merge show as jumps.
 4. **3D filter** (``filter3d.PartFilter``): a part seen cleanly in both views is
    ``tracked``; a part whose 2D region is merged with another, or predicted by the 2D
    tracker, is a low-weight measurement and ``predicted``; a part seen in one view only is
@@ -101,6 +104,11 @@ class StereoConfig:
     doubt_margin: float = 3.0  # above this, the tracks stop following the given labels ...
     max_doubt_frames: int = 6  # ... for at most this many frames
     hypothesis_gap: float = 1.0  # s without a check after which a group's hypotheses restart
+    # Per group (hands, feet): whether the hypotheses' tracks follow the group through a
+    # merge in one view (the clean view's rays hold them; ``_check``). Hands cross briefly;
+    # feet stay in contact for seconds (a turn), where the merged region's centroid, between
+    # the feet, would draw both tracks together (measured: no gain on any take, turn worse).
+    follow_merged: tuple[bool, bool] = (True, False)
     plausible: float = 1.0  # implausibility under which a labelling counts as plausible
     # The one-view check of the feet (``_one_view_feet``): clean in one view and not in the
     # other, the check above cannot run; each clean ray meets the floor at a standing
@@ -111,6 +119,19 @@ class StereoConfig:
     one_view_frames: int = 5  # ... in this many frames (not undone meanwhile) are exchanged
     one_view_min_span: float = 0.15  # m: only while the heading is this well established
     one_view_reach: float = 0.6  # m: a floor point farther from the head (xy) is no evidence
+    # m above a planted foot's height (``planted_margin`` over standing): while a foot's
+    # track is higher, its floor point lies off along its ray, and the frame gives no floor
+    # evidence (the count holds)
+    one_view_lifted: float = 0.03
+    # The feet are also exchanged in the clean view at once when a planted foot (its track
+    # on the floor, slower than ``planted_speed``, known to ``anchor_sigma``) lies within
+    # ``anchor_near`` of the other foot's clean ray and farther than ``anchor_far`` (and
+    # ``anchor_ratio`` times that) from its own: a stance foot does not move, the 2D
+    # tracker's labels did.
+    anchor_sigma: float = 0.1
+    anchor_near: float = 0.05
+    anchor_far: float = 0.10
+    anchor_ratio: float = 3.0
     smooth: bool = True  # report the filtered positions (False: the raw triangulation)
 
 
@@ -247,7 +268,7 @@ class StereoSolver:
         calm, fresh = self._calm, self._fresh
         if all_clean:
             clean = None  # all
-            checkable = (True, True)
+            checkable = followed = (True, True)
             for row in calm:
                 row[0] += 1.0
                 row[1] += 1.0
@@ -259,6 +280,15 @@ class StereoSolver:
             # the group's quality in each view (the lower of its parts')
             cq, qs = clean.tolist(), (ql.tolist(), qr.tolist())
             checkable = tuple(cq[a] and cq[b] for a, b in _GROUP_PARTS_LIST)
+            # the hypotheses' tracks also follow a group clean in one view and merged (one
+            # region, both parts measured) in the other: the merged view cannot tell its
+            # labels, but the clean view's rays keep the tracks on the parts through the
+            # merge, so that a part leaving it elsewhere than it was heading shows
+            followed = tuple(
+                c or (fo and min(qs[0][a], qs[0][b], qs[1][a], qs[1][b]) == 0.5
+                      and max(min(qs[0][a], qs[0][b]), min(qs[1][a], qs[1][b])) == 1)
+                for c, fo, (a, b) in zip(checkable, cfg.follow_merged, _GROUP_PARTS_LIST,
+                                         strict=True))
             # A 2D tracker mislabels right after a merge or an occlusion of the group in
             # its view: count, per group and view, the frames since that last happened.
             for gi in (0, 1):
@@ -271,12 +301,13 @@ class StereoSolver:
                     # other view
                     fresh[gi][side] = fresh[gi][side] or q == 0
             head = None if qq[HEAD] > 0 else f.x[HEAD]  # None: X[HEAD]
-        choices, held = self._check(X, res, head, checkable, dt)
+        choices, held = self._check(X, res, head, checkable, followed, dt)
         one_view = False
         if not checkable[1]:
-            choice = self._one_view_feet(ql, qr, cl, cr, X[HEAD] if head is None else head)
+            choice, anchored = self._one_view_feet(ql, qr, cl, cr,
+                                                   X[HEAD] if head is None else head)
             if choice:
-                choices[1], one_view = choice, True
+                choices[1], one_view = choice, "planted" if anchored else "floor"
                 self.labels.adopt(1, choice)
         elif self._one_view[0] >= 0:
             self._one_view = [-1, 0]
@@ -315,10 +346,11 @@ class StereoSolver:
                 if self.own_labels:
                     self.perm[side][[a, b]] = self.perm[side][[b, a]]
             if gi == 1 and one_view:
-                # the tracks followed the clean view's rays under the old labels: each
-                # is now the other foot's
-                f.swap(a, b)
-                events.append(f"{g}: {CANDIDATES[choice]} (one view)")
+                if one_view == "floor":
+                    # the tracks followed the clean view's rays under the old labels: each
+                    # is now the other foot's (a planted foot's track is still its own)
+                    f.swap(a, b)
+                events.append(f"{g}: {CANDIDATES[choice]} (one view, {one_view})")
                 continue
             # the 3D tracks followed the old labels: restart them from the adopted
             # hypothesis' own track (continuous under the new labels)
@@ -582,18 +614,22 @@ class StereoSolver:
                  for ra, pa in zip(rs, plaus, strict=True)]
         return total, rs, plaus
 
-    def _check(self, X, res, head, checkable, dt) -> tuple[list[int], list[bool]]:
+    def _check(self, X, res, head, checkable, followed, dt) -> tuple[list[int], list[bool]]:
         """Per group: the labelling to adopt now (index into CANDIDATES, 0 = keep) and
-        whether the given labels are in doubt (another hypothesis is ahead)."""
+        whether the given labels are in doubt (another hypothesis is ahead). The groups
+        ``followed`` but not ``checkable`` (merged in one view) only move the hypotheses'
+        tracks: no emission (a merged region's pairs say nothing of the labels)."""
         cfg = self.config
         emission = self._scores(X, res, head)[0]
+        if followed != checkable:
+            emission = [e if c else [0.0] * 4 for e, c in zip(emission, checkable, strict=True)]
         # prior cost of a view's 2D tracker exchanging the group's labels this frame
         k = 1.0 / cfg.calm_frames
         sc, dc = cfg.switch_cost, cfg.calm_switch_cost - cfg.switch_cost
         switch = tuple(cfg.fresh_switch_cost if fr else sc + dc * (min(c, cfg.calm_frames) * k)
                        for cg, fg in zip(self._calm, self._fresh, strict=True)
                        for c, fr in zip(cg, fg, strict=True))
-        self.labels.step(X.T.take(_PTS_ROWS, axis=1), emission, switch, checkable, dt)
+        self.labels.step(X.T.take(_PTS_ROWS, axis=1), emission, switch, followed, dt)
         cost = [row[:] for row in self.labels._cost_list]
         choices, held = [0, 0], [False, False]
         for gi in (0, 1):
@@ -611,10 +647,11 @@ class StereoSolver:
         self._cost0 = (cost[0][0], cost[1][0])  # = labels.cost[:, 0]
         return choices, held
 
-    def _one_view_feet(self, ql, qr, cl, cr, head) -> int:
+    def _one_view_feet(self, ql, qr, cl, cr, head) -> tuple[int, bool]:
         """The feet's label check when they are clean in exactly one view (the other
-        merged them, predicts them or lost one): 1 or 2 to exchange the labels in the left
-        or the right view, else 0.
+        merged them, predicts them or lost one): (1 or 2 to exchange the labels in the left
+        or the right view, else 0; whether the planted foot's evidence decided, which
+        leaves the 3D tracks their own).
 
         The merged view cannot tell which foot is which, so the label check cannot run,
         and a long contact (a turn on the spot) is where a 2D tracker mixes the feet up.
@@ -624,7 +661,11 @@ class StereoSolver:
         from the hands and the feet, ``BodyModel.lateral``) by more than the margin, in
         ``one_view_frames`` frames not undone by an uncrossed one in between, are
         exchanged in the clean view: a lifted foot's floor point lies off along its ray,
-        which persistence outvotes."""
+        which persistence outvotes.
+
+        A walk's stance foot is surer evidence, and at once (``_anchored``): if a planted
+        foot's track lies on the other foot's clean ray and well off its own, the clean
+        view's labels are exchanged on that frame, before the tracks follow them."""
         cfg = self.config
         a, b = FEET
         clean = (ql[a] == 1 and ql[b] == 1, qr[a] == 1 and qr[b] == 1)
@@ -632,26 +673,31 @@ class StereoSolver:
         if clean[0] == clean[1]:
             if state[0] >= 0:
                 self._one_view = [-1, 0]
-            return 0
+            return 0, False
         side = 0 if clean[0] else 1
         if state[0] != side:
             state = self._one_view = [side, 0]
+        o, d = self.calibration.ray(side, (cl if side == 0 else cr)[[a, b]])
+        if self._anchored(o, d):
+            state[1] = 0
+            return 1 + side, True
         body = self.body
         hx, hy = float(head[0]), float(head[1])
         if not (body.heading_span >= cfg.one_view_min_span and hx == hx):
-            return 0
-        o, d = self.calibration.ray(side, (cl if side == 0 else cr)[[a, b]])
+            return 0, False
         (ox0, oy0, oz0), (ox1, oy1, oz1) = o.tolist()
         (dx0, dy0, dz0), (dx1, dy1, dz1) = d.tolist()
         if not (dz0 < -0.1 and dz1 < -0.1):  # (also False for NaN) too flat to meet the floor
-            return 0
+            return 0, False
+        if max(self.filter.x[FEET, 2].tolist()) > self.labels.planted_z + cfg.one_view_lifted:
+            return 0, False  # a lifted foot's floor point lies off along its ray: no evidence
         z = body.dims.foot_z
         s0, s1 = (z - oz0) / dz0, (z - oz1) / dz1
         p0 = (ox0 + s0 * dx0, oy0 + s0 * dy0)
         p1 = (ox1 + s1 * dx1, oy1 + s1 * dy1)
         reach = cfg.one_view_reach
         if max(math.hypot(p0[0] - hx, p0[1] - hy), math.hypot(p1[0] - hx, p1[1] - hy)) > reach:
-            return 0
+            return 0, False
         lx, ly = body.lateral.tolist()[:2]
         ex, ey = p0[0] - p1[0], p0[1] - p1[1]  # left foot minus right foot
         lat, fwd = ex * lx + ey * ly, abs(ey * lx - ex * ly)
@@ -662,8 +708,39 @@ class StereoSolver:
             state[1] += 1
             if state[1] >= cfg.one_view_frames:
                 state[1] = 0
-                return 1 + side
-        return 0
+                return 1 + side, False
+        return 0, False
+
+    def _anchored(self, o, d) -> bool:
+        """Whether the planted feet say the clean view's foot rays (origins o, unit
+        directions d, (2, 3), as labelled) are exchanged: a planted foot's track lies
+        within ``anchor_near`` of the other foot's ray and beyond ``anchor_far`` (and
+        ``anchor_ratio`` times as far) of its own, and no planted foot's track lies on
+        its own ray in the same way. (Only evidence for an exchange: tracks that
+        followed a consistent mislabelling would defend it.)"""
+        cfg, f = self.config, self.filter
+        lim_z = self.labels.planted_z
+        s2, var = cfg.planted_speed**2, cfg.anchor_sigma**2
+        near, far, ratio = cfg.anchor_near, cfg.anchor_far, cfg.anchor_ratio
+        exchanged = False
+        rays = o.tolist(), d.tolist()
+        for k, part in enumerate(FEET):
+            if not f.alive[part] or f.pxx[part] > var:
+                continue
+            (x, y, z), (vx, vy, _) = f.x[part].tolist(), f.v[part].tolist()
+            if not (z < lim_z and vx * vx + vy * vy < s2):
+                continue
+            dist = []
+            for (ox, oy, oz), (dx, dy, dz) in zip(*rays, strict=True):
+                px, py, pz = x - ox, y - oy, z - oz
+                t = px * dx + py * dy + pz * dz
+                dist.append(math.sqrt(max(px * px + py * py + pz * pz - t * t, 0.0)))
+            own, other = dist[k], dist[1 - k]
+            if other < near and own > max(far, ratio * other):
+                exchanged = True
+            elif own < near and other > max(far, ratio * own):
+                return False  # the planted feet disagree
+        return exchanged
 
     def _single_view(self, single, va, vb, cl, cr, anchor) -> np.ndarray:
         """For parts usable in one view: the point on that view's ray nearest ``anchor``.
@@ -715,7 +792,8 @@ class LabelHypotheses:
     Per group (hands, feet) and hypothesis h (``CANDIDATES``: the given labels, swapped in
     the left view, in the right view, in both), relative to the labels the solver currently
     uses: a cumulative cost and a 3D track of the group's two parts (constant-velocity
-    Kalman filter). Each checked frame is one Viterbi step::
+    Kalman filter). Each checked frame is one Viterbi step (and each frame a group is
+    ``followed`` through a merge in one view, with no emission: ``StereoSolver._check``)::
 
         cost[h] = min over h' of (cost[h'] + switch(h' -> h) + jump(h' -> h)) + emission[h]
 
