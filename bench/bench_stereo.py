@@ -12,8 +12,8 @@
    frames of the distance to the truth part centres.
 2. **Label errors and recovery** under injected 2D tracker errors: after every merge the
    labels come out exchanged with probability 0.3, plus spontaneous one-view swaps every
-   ~4 s. Swapped frames (hands or feet exchanged in 3D) and hand-hand occlusion events
-   recovered within 30 frames.
+   ~4 s, over five seeds of the error model. Swapped frames (hands or feet exchanged in
+   3D) and hand-hand occlusion events recovered within 30 frames.
 3. **End to end**: studio takes written as lossless videos and run through
    ``golem track``'s pipeline (sources -> real 2D tracker -> stereo): error against the
    truth centres (the tracker measures the *visible* region's centroid, which biases 3D a
@@ -63,6 +63,7 @@ MOTIONS = ("side_steps", "wave", "hands_cross", "hand_face", "turn", "walk_depth
            "mocap_07_01", "mocap_16_18", "mocap_143_33", "mocap_143_30", "mocap_115_06")
 QUICK = ("side_steps", "hands_cross", "walk_depth", "mocap_143_33")
 FPS = 30.0
+LABEL_SEEDS = (2, 3, 4, 5, 6)  # error-model seeds of the label section (seed 2 first)
 GROUPS = {"head": [HEAD], "hands": list(HANDS), "feet": [3, 4]}
 
 
@@ -186,8 +187,9 @@ def run(quick: bool = False) -> list:
                 "(0.5 px noise, merges)",
                 ["motion", "depth", "calibration", "head", "hands", "feet", "all", "swaps %"])
     lab = Table("Label errors under injected 2D errors (swap after merge p=0.3, one-view "
-                "swaps), projective (markers)",
-                ["motion", "frames", "injected", "swapped frames %", "hand-hand events",
+                f"swaps), projective (markers), {len(LABEL_SEEDS)} error seeds",
+                ["motion", "frames", "injected", "swapped frames % (seed 2)",
+                 "mean % (seeds)", "worst seed %", "hand-hand events",
                  "recovered <= 30 frames", "all (cm)"])
     board = _board_calibration(config) if "accuracy" in sections else None
     for motion in motions:
@@ -213,14 +215,18 @@ def run(quick: bool = False) -> list:
             continue
         swaps = [(f, s, g) for k, f in enumerate(range(m0 + 30, n, 120))
                  for s, g in [((k % 2), ("hands", "feet")[(k // 2) % 2])]]
-        trk = make_trackers(cams, truth, FPS, ErrorModel(noise_px=0.5, merge=True,
-                                                         p_swap_after_merge=0.3, swaps=swaps,
-                                                         seed=2))
-        out = _solve(calibs["projective (markers)"], height, trk, n, timing)[0][m0:]
-        ok, events = _recovery(cams, tm, out)
-        lab.add(motion, n - m0, len(trk[0].injected) + len(trk[1].injected),
-                100 * float(label_errors(out, tm).mean()), events, f"{ok}/{events}",
-                _errors(out, tm)["all"])
+        rates, injected, ok, events, err = [], 0, 0, 0, []
+        for seed in LABEL_SEEDS:
+            trk = make_trackers(cams, truth, FPS, ErrorModel(
+                noise_px=0.5, merge=True, p_swap_after_merge=0.3, swaps=swaps, seed=seed))
+            out = _solve(calibs["projective (markers)"], height, trk, n, timing)[0][m0:]
+            k, e = _recovery(cams, tm, out)
+            ok, events = ok + k, events + e
+            rates.append(100 * float(label_errors(out, tm).mean()))
+            injected += len(trk[0].injected) + len(trk[1].injected)
+            err.append(_errors(out, tm)["all"])
+        lab.add(motion, n - m0, injected, rates[0], float(np.mean(rates)), max(rates), events,
+                f"{ok}/{events}", float(np.median(err)))
     acc.notes += ["paper Table 2 (affine): 3.3-3.6 cm at constant depth, 10.3-11.0 cm at "
                   "varying depth", "targets: projective <= 2 cm constant / <= 3 cm varying "
                   "depth; affine <= 3.5 cm constant depth",
@@ -235,7 +241,10 @@ def run(quick: bool = False) -> list:
                   "under the affine model at varying depth that mostly measures its "
                   "position error (tens of cm), not the solver's label decisions"]
     lab.notes += ["targets: swapped frames <= 0.5 %; hand-hand occlusions recovered within "
-                  "30 frames in 100 % of events"]
+                  "30 frames in 100 % of events",
+                  f"error seeds {', '.join(map(str, LABEL_SEEDS))} (which merges come out "
+                  "exchanged); injected, events and recovered are summed over the seeds, "
+                  "all (cm) is the median of the seeds' medians"]
     tables = [t for t, name in ((acc, "accuracy"), (lab, "labels")) if name in sections]
     if "e2e" in sections:
         tables.append(_end_to_end(config, motions, 4.0 if quick else 10.0))
