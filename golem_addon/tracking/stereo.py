@@ -704,6 +704,10 @@ _PTS_ROWS = _CAND_ROWS.transpose(2, 0, 1).copy()
 # The plane each of the tracks' nine planes is predicted with (``_coefficients``' A): x
 # with v, pxx and pxv with the next covariance term, v and pvv (factor 0) with themselves.
 _PARTNER = np.array([3, 4, 5, 3, 4, 5, 7, 8, 8])
+# Per track, flat in (part, group, hypothesis) order: its bit in ``_planted``'s bits (the
+# feet's tracks), -1 for the hands' (never planted).
+_PLANTED_BIT = tuple(p * 4 + h if g == 1 else -1 for p in (0, 1) for g in (0, 1)
+                     for h in range(4))
 _ALL = np.ones(N_PARTS, dtype=bool)  # every part (never written to)
 _ALL.flags.writeable = False
 _ALL_BYTES, _NONE_BYTES = _ALL.tobytes(), bytes(N_PARTS)  # a bool mask all true / all false
@@ -738,7 +742,7 @@ class LabelHypotheses:
         self._v0 = filter_config.init_speed_sigma**2
         self._init = np.array([0.0] * 3 + [self._r2, 0.0, self._v0])[:, None, None, None]
         self._switch: tuple | None = None  # the last switch costs and their table T
-        self._T = np.zeros((2, 4, 4))
+        self._T = [[(0.0,) * 4] * 4] * 2
         self._coef: dict = {}  # prediction coefficients per (ages, planted feet)
         self._cap = np.array(config.motion_cap, dtype=np.float64)  # 0-d: cheaper operands
         self._r2_0d = np.array(self._r2)
@@ -751,9 +755,9 @@ class LabelHypotheses:
         # jumps' broadcast operands
         self._pz = pz = np.empty((10, 2, 2, 4))
         self._pz_flat, self._pz9, self._pz_var = pz.reshape(10, 16), pz[:9], pz[6]
-        self._pred_b, self._var_b = pz[0:3, :, :, :, None], pz[9, :, :, :, None]
+        self._pred_b, self._var_b = pz[0:3, :, :, None, :], pz[9, :, :, None, :]
         self._pz_r = pz[9]
-        # the jumps (3, 2, 2, h', h), their sum over the coordinates and over the parts
+        # the jumps (3, 2, 2, h, h'), their sum over the coordinates and over the parts
         self._d = d = np.empty((3, 2, 2, 4, 4))
         self._d2 = d2 = np.empty((2, 2, 4, 4))
         self._total = np.empty((2, 4, 4))
@@ -800,21 +804,22 @@ class LabelHypotheses:
     v = property(lambda self: self._s[3:6].transpose(2, 3, 1, 0))
     p = property(lambda self: self._s[6:9].transpose(0, 2, 3, 1))
 
-    def _switch_table(self, switch) -> np.ndarray:
-        """T (2, h', h): the switch cost of going from h' to h, from ``switch`` (the cost of
-        a label exchange per group and view, 4 numbers); kept while they do not change."""
+    def _switch_table(self, switch) -> list:
+        """T[g][h][h']: the switch cost of going from h' to h, from ``switch`` (the cost of
+        a label exchange per group and view, 4 numbers), as tuples of floats (the Viterbi
+        step runs on floats); kept while they do not change."""
         key = switch if type(switch) is tuple else \
             tuple(np.asarray(switch, dtype=np.float64).ravel().tolist())
         if key != self._switch:
-            # T[g, h', h] = left cost * (bit 0 of h' ^ h) + right cost * (bit 1), that is
-            # 0, left, right or left + right (adding 0 leaves a number alone): built on
-            # floats, the switch costs changing every other frame
-            flat = []
+            # T[g][h][h'] = left cost * (bit 0 of h' ^ h) + right cost * (bit 1), that is
+            # 0, left, right or left + right (symmetric in h and h')
+            T = []
             for g in (0, 1):
-                left, right = key[2 * g], key[2 * g + 1]
-                by_xor = (0.0, left, right, left + right)
-                flat += [by_xor[x] for x in _XOR_FLAT]
-            self._T = np.array(flat).reshape(2, 4, 4)
+                b1, b2 = key[2 * g], key[2 * g + 1]
+                b0, b3 = 0.0, b1 + b2
+                T.append(((b0, b1, b2, b3), (b1, b0, b3, b2), (b2, b3, b0, b1),
+                          (b3, b2, b1, b0)))
+            self._T = T
             self._switch = key
         return self._T
 
@@ -845,16 +850,22 @@ class LabelHypotheses:
         if c is None:
             if len(self._coef) > 256:
                 self._coef.clear()
-            a = np.broadcast_to(np.array(age)[None, :, None], (2, 2, 4))
-            a2 = a * a
-            foot = np.zeros((2, 2, 4), dtype=bool)
-            foot[:, 1] = ((planted >> np.arange(8)) & 1).reshape(2, 4).astype(bool)
-            qa2 = np.where(foot, self._q2_planted * a2, self._q2 * a2)  # q a^2
-            A = np.zeros((9, 2, 2, 4))
-            A[0:3], A[6], A[7] = a, 2 * a, a
-            Q = np.zeros((9, 2, 2, 4))
-            Q[6], Q[7], Q[8] = qa2 * (a2 * 0.25), qa2 * (a * 0.5), qa2
-            c = self._coef[key] = (A, np.ascontiguousarray(a2), Q)
+            # on plain floats (a frame interval often differs in its last digits from the
+            # last one: this runs on many frames), each plane flat in the tracks' (part,
+            # group, hypothesis) order
+            a0, a1 = age
+            a = [a0] * 4 + [a1] * 4
+            a = a + a  # (2 parts, 2 groups, 4 hypotheses)
+            a2 = [v * v for v in a]
+            q2, q2p = self._q2, self._q2_planted
+            qa2 = [(q2p if b >= 0 and planted >> b & 1 else q2) * v  # q a^2
+                   for b, v in zip(_PLANTED_BIT, a2, strict=True)]
+            zero = [0.0] * 16
+            A = np.array(a * 3 + zero * 3 + [2 * v for v in a] + a + zero).reshape(9, 2, 2, 4)
+            Q = np.array(zero * 6 + [q * (v * 0.25) for q, v in zip(qa2, a2, strict=True)]
+                         + [q * (v * 0.5) for q, v in zip(qa2, a, strict=True)] + qa2
+                         ).reshape(9, 2, 2, 4)
+            c = self._coef[key] = (A, np.array(a2).reshape(2, 2, 4), Q)
         return c
 
     def step(self, pts: np.ndarray, emission, switch, live, dt: float) -> list:
@@ -887,37 +898,35 @@ class LabelHypotheses:
         self._pz_var += a2 * S[8]
         self._pz9 += Q
         np.add(self._pz_var, self._r2_0d, out=self._pz_r)
-        # the jumps: each hypothesis h's points against each track h' (3, 2, 2, h', h),
+        # the jumps: each hypothesis h's points against each track h' (3, 2, 2, h, h'),
         # squared, summed over the coordinates, over the variance, capped, summed over the
         # parts (into the scratch arrays, through their views)
         d, d2, total = self._d, self._d2, self._total
-        np.subtract(pts[:, :, :, None, :], self._pred_b, out=d)
+        np.subtract(pts[..., None], self._pred_b, out=d)
         d *= d
         dx, dy, dz = self._dv
         np.add(dx, dy, out=d2)
         d2 += dz
         d2 /= self._var_b
         np.minimum(d2, self._cap, out=d2)
-        np.add(*self._d2v, out=total)  # (2, h', h)
-        total += T
+        np.add(*self._d2v, out=total)  # (2, h, h')
         # The Viterbi step on plain floats (32 sums, 2 x 4 minima: far too few for numpy
-        # calls to pay), in numpy's order: (jump + switch) + cost, the first minimum.
+        # calls to pay): (jump + switch) + cost, the first minimum (min and index give the
+        # first of equal ones, and keep a NaN in first place, as a loop of "<" would).
         # Hypotheses h and h ^ 3 pair the same points with their names exchanged: they
         # share one track (the better one's, mirrored), so that continuity favours
         # neither on frames where the labels stay put; only a label exchange (a jump
         # under one naming and none under the other) and the layout tell them apart.
         costs, idx = [], [0] * 16
-        for g, (tg, cg, eg) in enumerate(zip(total.tolist(), self._cost_list, emission,
-                                             strict=True)):
+        for g, (tg, sg, cg, eg) in enumerate(zip(total.tolist(), T, self._cost_list,
+                                                 emission, strict=True)):
             prev, cost_g = [], []
-            for h in range(4):
-                best, arg = tg[0][h] + cg[0], 0
-                for hp in (1, 2, 3):
-                    v = tg[hp][h] + cg[hp]
-                    if v < best:
-                        best, arg = v, hp
-                prev.append(arg)  # hypothesis h's best predecessor
-                cost_g.append(best + eg[h])
+            c0, c1, c2, c3 = cg
+            for (j0, j1, j2, j3), (s0, s1, s2, s3), e in zip(tg, sg, eg, strict=True):
+                v = ((j0 + s0) + c0, (j1 + s1) + c1, (j2 + s2) + c2, (j3 + s3) + c3)
+                best = min(v)
+                prev.append(v.index(best))  # hypothesis h's best predecessor
+                cost_g.append(best + e)
             for h in range(4):
                 # the source of h's track: h or its mirror h ^ 3 (parts exchanged), and
                 # the source's predecessor; flat index of (part, group, h) in a plane
@@ -943,10 +952,9 @@ class LabelHypotheses:
         # labels' prior: switching views costs as usual, no track to jump from
         fresh = [live[g] and not alive[g] for g in (0, 1)]
         if fresh[0] or fresh[1]:
-            T0 = T[:, 0].tolist()
             for g in (0, 1):
                 if fresh[g]:
-                    costs[g] = [t + e for t, e in zip(T0[g], emission[g], strict=True)]
+                    costs[g] = [t + e for t, e in zip(T[g][0], emission[g], strict=True)]
             init = np.concatenate((pts, np.broadcast_to(self._init, (6,) + pts.shape[1:])))
             new = np.where(np.array(fresh)[:, None], init, new)
         if not (live[0] and live[1]):
