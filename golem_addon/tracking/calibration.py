@@ -421,11 +421,20 @@ def triangulate_projective(P: np.ndarray, ul: np.ndarray, ur: np.ndarray,
 class _TriangulationTerms:
     """Constant arrays of ``_triangulate_uv`` for cameras P (2, 3, 4), computed once.
 
+    ``_triangulate_uv`` works on planes: each quantity is an array (k, N) whose row is one
+    number of all N pixel pairs, so that nearly every step is one numpy operation on
+    contiguous arrays of the same shape (numpy's cheapest kind of call: a broadcast or a
+    strided operand costs it four times as much on arrays this small).
+
     ``basis_t`` (16, 9) gives the DLT's 4x4 Gram matrices (normal equations with the
-    right-hand side, negated), one column per pixel pair, as ``basis_t @ c.T`` for the
-    coefficients ``c = [u0^2, v0^2, u1^2, v1^2, u0, v0, u1, v1, 1]`` of each pair: the rows
-    ``u p3 - p1`` and ``v p3 - p2`` of view k contribute
+    right-hand side, negated), one column per pixel pair, as ``basis_t @ c`` for the
+    coefficients ``c = [u0^2, v0^2, u1^2, v1^2, u0, v0, u1, v1, 1]`` (9, N) of the pairs:
+    the rows ``u p3 - p1`` and ``v p3 - p2`` of view k contribute
     ``(u^2 + v^2) p3 p3' - u (p3 p1' + p1 p3') - v (p3 p2' + p2 p3') + p1 p1' + p2 p2'``.
+    ``proj_rows`` (8, 4) projects homogeneous points (4, N): the numerators of (u0, v0, u1,
+    v1), then their denominators (w0, w0, w1, w1); ``gn_rows`` (32, 4) the same with both
+    blocks repeated four times (the projections once for the residual and once per
+    coordinate of the Jacobian, in the Jacobian's (coordinate, row) order).
     """
 
     def __init__(self, P: np.ndarray):
@@ -439,50 +448,70 @@ class _TriangulationTerms:
             basis[8] += np.outer(p1, p1) + np.outer(p2, p2)
         basis[:, :3, 3] *= -1  # the right-hand side negated: the solution is +adj rhs / det
         self.basis_t = np.ascontiguousarray(basis.reshape(9, 16).T)  # (16, 9)
-        self.R3 = P[:, :, :3].reshape(6, 3).T.copy()  # projection: X @ R3 + t3 -> (N, 6)
-        self.t3 = P[:, :, 3].reshape(6).copy()
-        self.p12 = P[:, :2, :3].copy()  # (2, 2, 3)
-        self.p3 = P[:, 2:3, :3].copy()  # (2, 1, 3)
-        self._ones: dict[int, np.ndarray] = {}  # the coefficients' last column per N
+        num = P[:, :2].reshape(4, 4)  # the rows of u0, v0, u1, v1
+        den = P[[0, 0, 1, 1], 2]  # their denominators' rows
+        self.proj_rows = np.concatenate((num, den))
+        self.gn_rows = np.concatenate((np.tile(num, (4, 1)), np.tile(den, (4, 1))))
+        # the Jacobian's constants (coordinate c, row r): the row's and its denominator's
+        # c-th coefficients
+        self._num_c, self._den_c = num[:, :3].T.reshape(12, 1), den[:, :3].T.reshape(12, 1)
+        self._planes: dict[int, tuple] = {}  # per N: the constant planes (``planes``)
+
+    def planes(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The coefficients' last row (1, n) of ones and the Jacobian's constant planes
+        (12, n) (see ``_triangulate_uv``), for n pairs (made once per n)."""
+        c = self._planes.get(n)
+        if c is None:
+            c = self._planes[n] = (np.ones((1, n)), np.repeat(self._num_c, n, axis=1),
+                                   np.repeat(self._den_c, n, axis=1))
+        return c
 
     def coefficients(self, uv: np.ndarray) -> np.ndarray:
-        """The DLT coefficients c (N, 9) of pixel pairs uv (N, 2, 2) (one concatenation:
-        fewer numpy calls than filling an array column by column)."""
+        """The DLT coefficients c (9, N) of pixel pairs uv (N, 2, 2) as planes (one
+        concatenation: fewer numpy calls than filling an array row by row)."""
         n = len(uv)
-        ones = self._ones.get(n)
-        if ones is None:
-            ones = self._ones[n] = np.ones((n, 1))
-        flat = uv.reshape(n, 4)
-        return np.concatenate((flat * flat, flat, ones), axis=1)
+        flat = uv.reshape(n, 4).T  # (u0, v0, u1, v1) planes
+        return np.concatenate((flat * flat, flat, self.planes(n)[0]))
 
 
-# Flat indices into a row-major 4x4 Gram matrix G of the factors of the adjugate of its
-# 3x3 block (symmetric): adj[i, j] = G[i+1, j+1] G[i+2, j+2] - G[i+1, j+2] G[i+2, j+1]
-# (indices mod 3; the rows of adj are cross products of the block's rows), laid out as
-# (factor, term, i, j) so that both terms' products are one multiplication; and of the
-# right-hand side G[:3, 3] and the block's first row (adj @ row 0 = det at index 0).
+# Indices into the planes (16, N) of row-major 4x4 Gram matrices G (``_solve_gram``). The
+# adjugate of G's 3x3 block (symmetric): adj[i, j] = G[i+1, j+1] G[i+2, j+2] - G[i+1, j+2]
+# G[i+2, j+1] (indices mod 3; the rows of adj are cross products of the block's rows), as
+# (factor, term, k, i) so that both terms' products are one multiplication, with i beyond
+# 2 repeating adj[k, 0]; and the factors multiplying it: the right-hand side G[k, 3] for
+# i < 3, the block's first row G[0, k] beyond (adj @ row 0 = det at index 0). Summed over
+# k: adj @ rhs (= det x) in rows 0-2, det in the rows beyond. _ADJ7 and _FAC7 give det in
+# four rows (x / det with a fourth row det / det = 1: the homogeneous point), _ADJ6 and
+# _FAC6 in three.
 _I3 = np.arange(3)
 _ADJ_IDX = np.stack([4 * ((_I3[:, None] + di) % 3) + (_I3[None, :] + dj) % 3
                      for di, dj in ((1, 1), (2, 1), (2, 2), (1, 2))]).reshape(2, 2, 3, 3)
-_RHS_ROW0 = np.array([[3, 7, 11], [0, 1, 2]])
+_ADJ7 = np.concatenate([_ADJ_IDX] + [_ADJ_IDX[..., :1]] * 4, axis=-1)  # (2, 2, 3, 7)
+_FAC7 = np.concatenate([np.repeat((4 * _I3 + 3)[:, None], 3, axis=1),
+                        np.repeat(_I3[:, None], 4, axis=1)], axis=1)  # (3, 7)
+_ADJ6, _FAC6 = _ADJ7[..., :6].copy(), _FAC7[:, :6].copy()
+# The Gauss-Newton Gram matrix of [J | e] (planes (4 columns, 4 rows, N)): the factors
+# (a, r) and (b, r) of each entry (a, b), per row r: (2, 4 rows, 16 entries).
+_GN_FACTORS = np.array([[[4 * a + r for a in range(4) for _ in range(4)] for r in range(4)],
+                        [[4 * b + r for _ in range(4) for b in range(4)] for r in range(4)]])
 _HALF4 = np.full(4, 0.5)
-_PAIRS_LAST = [(0, 1), (0, 1), (1, 2)]  # matmul's core axes: (2, 3, N) @ (3, 3, N) -> (N, 2, 3)
 
 
-def _solve_gram(G: np.ndarray) -> np.ndarray:
-    """x (N, 3) solving G[:3, :3] x = G[:3, 3] for Gram matrices G given column-wise
-    (16, N) (row-major 4x4 each, symmetric positive definite block), in closed form:
-    adj(G3) G[:3, 3] / det(G3). The column layout makes the adjugate's products whole
-    contiguous planes; a handful of array operations, where ``numpy.linalg.solve`` costs
-    several microseconds of call overhead (and LAPACK) for a batch of tiny systems.
-    (``take`` gathers the factors: indexing with an index array costs three times more.)"""
-    F = G.take(_ADJ_IDX, axis=0)  # (2 factors, 2 terms, 3, 3, N)
+def _solve_gram(G: np.ndarray, adj_idx: np.ndarray = _ADJ6, fac_idx: np.ndarray = _FAC6
+                ) -> np.ndarray:
+    """x (3, N) solving G[:3, :3] x = G[:3, 3] for Gram matrices G given as planes (16, N)
+    (row-major 4x4 each, symmetric positive definite block), in closed form:
+    adj(G3) G[:3, 3] / det(G3); with ``_ADJ7``/``_FAC7`` the homogeneous (x, 1) (4, N).
+    Every step is a whole-plane operation (``take`` gathers the factors; indexing with an
+    index array costs three times more), where ``numpy.linalg.solve`` costs several
+    microseconds of call overhead (and LAPACK) for a batch of tiny systems."""
+    F = G.take(adj_idx, axis=0)  # (2 factors, 2 terms, 3, i, N)
     T = F[0] * F[1]
-    adj = T[0] - T[1]  # (3, 3, N), symmetric
-    # rhs' adj and row 0' adj (det at index 0), per pair: (N, 2, 3) (the pairs' axis last
-    # in the operands: matmul's axes say so, cheaper than transposing them)
-    out = np.matmul(G.take(_RHS_ROW0, axis=0), adj, axes=_PAIRS_LAST)
-    return out[:, 0] / out[:, 1, :1]
+    s = (T[0] - T[1]) * G.take(fac_idx, axis=0)  # (3 k, i, N)
+    num = s[0] + s[1]
+    num += s[2]
+    m = len(fac_idx[0]) - 3  # the rows of det
+    return num[:m] / num[3:]
 
 
 def _triangulate_uv(P: np.ndarray, uv: np.ndarray, iterations: int,
@@ -497,23 +526,33 @@ def _triangulate_uv(P: np.ndarray, uv: np.ndarray, iterations: int,
             bad = np.isnan(uv).any(axis=(1, 2))
             uv = np.where(bad[:, None, None], 0.0, uv)
     # DLT: the normal equations of the rows u * p3 - p1, v * p3 - p2 of each view (X_h[3] = 1)
-    X = _solve_gram(tt.basis_t @ tt.coefficients(uv).T)
-    for it in range(iterations + 1):
-        h = (X @ tt.R3 + tt.t3).reshape(n, 2, 3)
-        w = h[..., 2:3]
-        proj = h[..., :2] / w
-        if it == iterations:
-            e = proj - uv
-            break
-        # Gauss-Newton: d proj / dX = (R3[:2] - proj * R3[2]) / w per view, with the
-        # residual as a fourth column: one Gram matrix holds J'J and J'e (J and e are
-        # written into its rows' columns in place, where concatenating them costs more)
-        Je = np.empty((n, 2, 2, 4))
-        np.subtract(proj, uv, out=Je[..., 3])
-        np.divide(tt.p12 - proj[..., None] * tt.p3, w[..., None], out=Je[..., :3])
-        Je = Je.reshape(n, 4, 4)
-        X = X - _solve_gram((Je.transpose(0, 2, 1) @ Je).reshape(n, 16).T)
-    res = np.sqrt((e * e).reshape(n, 4) @ _HALF4)  # RMS over the two views
+    c = tt.coefficients(uv)
+    uvp = c[4:8]  # the pixels as planes (u0, v0, u1, v1)
+    Xh = _solve_gram(tt.basis_t @ c, _ADJ7, _FAC7)  # (x, y, z, 1) planes
+    if iterations:
+        _, num_c, den_c = tt.planes(n)
+        Je = np.empty((16, n))  # [J | e] as (column, row) planes
+        J, e = Je[:12], Je[12:]
+    for _ in range(iterations):
+        # Gauss-Newton: d proj / dX = (P[:3] - proj * P3[:3]) / w per row (u or v of a
+        # view), with the residual as a fourth column: one Gram matrix holds J'J and J'e
+        h = tt.gn_rows @ Xh  # 4 x the numerators, 4 x the denominators
+        proj = h[:16] / h[16:]  # 4 x the projections (u0, v0, u1, v1)
+        np.subtract(proj[:4], uvp, out=e)
+        np.multiply(proj[4:], den_c, out=J)
+        np.subtract(num_c, J, out=J)
+        J /= h[20:]
+        g = Je.take(_GN_FACTORS, axis=0)
+        g = g[0] * g[1]  # (4 rows, 16 entries, N)
+        G = g[0] + g[1]
+        G += g[2]
+        G += g[3]
+        Xh[:3] -= _solve_gram(G)
+    h = tt.proj_rows @ Xh
+    e = h[:4] / h[4:] - uvp
+    e *= e
+    res = np.sqrt(_HALF4 @ e)  # RMS over the two views
+    X = Xh[:3].T.copy()
     if bad is not None:
         X[bad] = np.nan
         res[bad] = np.nan
