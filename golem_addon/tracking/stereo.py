@@ -704,10 +704,13 @@ _PTS_ROWS = _CAND_ROWS.transpose(2, 0, 1).copy()
 # The plane each of the tracks' nine planes is predicted with (``_coefficients``' A): x
 # with v, pxx and pxv with the next covariance term, v and pvv (factor 0) with themselves.
 _PARTNER = np.array([3, 4, 5, 3, 4, 5, 7, 8, 8])
-# Per track, flat in (part, group, hypothesis) order: its bit in ``_planted``'s bits (the
-# feet's tracks), -1 for the hands' (never planted).
-_PLANTED_BIT = tuple(p * 4 + h if g == 1 else -1 for p in (0, 1) for g in (0, 1)
-                     for h in range(4))
+# Indices into ``_coefficients``' [0, a0, a1, 2 a0, 2 a1, a0^2, a1^2] (a_g the age of group
+# g) of A (9, 2, 2, 4) (a for x and pxv, 2a for pxx, 0 for v and pvv) and of a^2 (2, 2, 4).
+_A_IDX = np.zeros((9, 2, 2, 4), dtype=np.int64)
+_A_IDX[0:3, :, 1], _A_IDX[6, :, 1], _A_IDX[7, :, 1] = 2, 4, 2
+_A_IDX[0:3, :, 0], _A_IDX[6, :, 0], _A_IDX[7, :, 0] = 1, 3, 1
+_A2_IDX = np.zeros((2, 2, 4), dtype=np.int64)
+_A2_IDX[:, 0], _A2_IDX[:, 1] = 5, 6
 _ALL = np.ones(N_PARTS, dtype=bool)  # every part (never written to)
 _ALL.flags.writeable = False
 _ALL_BYTES, _NONE_BYTES = _ALL.tobytes(), bytes(N_PARTS)  # a bool mask all true / all false
@@ -744,6 +747,7 @@ class LabelHypotheses:
         self._switch: tuple | None = None  # the last switch costs and their table T
         self._T = [[(0.0,) * 4] * 4] * 2
         self._coef: dict = {}  # prediction coefficients per (ages, planted feet)
+        self._q_idx: dict = {}  # the process terms' indices per planted feet
         self._cap = np.array(config.motion_cap, dtype=np.float64)  # 0-d: cheaper operands
         self._r2_0d = np.array(self._r2)
         self._one = np.array(1.0)
@@ -766,13 +770,13 @@ class LabelHypotheses:
         # planes as the update uses them, and the gains of position and velocity
         self._zg_flat = zgf = np.empty((10, 16))
         zg = zgf.reshape(10, 2, 2, 4)
-        self._zg = (zg[0:3], zg[0:6], zg[6:8], zg[7], zg[8], zg[9])
+        self._zg = (zg[0:3], zg[0:6], zg[6], zg[7], zg[8], zg[9])
         self._k = k = np.empty((2, 2, 2, 4))
         self._k_b, self._kx, self._kv = k[:, None], k[0], k[1]
         # the updated tracks are written into one of two buffers, the one not holding the
         # current tracks (which the step reads), with their views: x and v as (2, 3, ...)
-        # for the gains' product, pxx and pxv, pvv
-        self._bufs = tuple((b, b[0:6], b[0:6].reshape(2, 3, 2, 2, 4), b[6:8], b[8])
+        # for the gains' product, pxx, pxv, pvv
+        self._bufs = tuple((b, b[0:6], b[0:6].reshape(2, 3, 2, 2, 4), b[6], b[7], b[8])
                            for b in (np.empty((9, 2, 2, 4)), np.empty((9, 2, 2, 4))))
         self.reset()
 
@@ -850,23 +854,34 @@ class LabelHypotheses:
         if c is None:
             if len(self._coef) > 256:
                 self._coef.clear()
-            # on plain floats (a frame interval often differs in its last digits from the
-            # last one: this runs on many frames), each plane flat in the tracks' (part,
-            # group, hypothesis) order
+            # the few distinct numbers on plain floats, spread over the planes by one take
+            # each (a frame interval often differs in its last digits from the last one:
+            # this runs on many frames, and numpy converts a long list slowly)
             a0, a1 = age
-            a = [a0] * 4 + [a1] * 4
-            a = a + a  # (2 parts, 2 groups, 4 hypotheses)
-            a2 = [v * v for v in a]
-            q2, q2p = self._q2, self._q2_planted
-            qa2 = [(q2p if b >= 0 and planted >> b & 1 else q2) * v  # q a^2
-                   for b, v in zip(_PLANTED_BIT, a2, strict=True)]
-            zero = [0.0] * 16
-            A = np.array(a * 3 + zero * 3 + [2 * v for v in a] + a + zero).reshape(9, 2, 2, 4)
-            Q = np.array(zero * 6 + [q * (v * 0.25) for q, v in zip(qa2, a2, strict=True)]
-                         + [q * (v * 0.5) for q, v in zip(qa2, a, strict=True)] + qa2
-                         ).reshape(9, 2, 2, 4)
-            c = self._coef[key] = (A, np.array(a2).reshape(2, 2, 4), Q)
+            vals = np.array([0.0, a0, a1, 2 * a0, 2 * a1, a0 * a0, a1 * a1])
+            A, a2 = vals.take(_A_IDX), vals.take(_A2_IDX)
+            # q a^2 of a hand's, a free foot's and a planted foot's track, and the process
+            # terms q a^4 / 4, q a^3 / 2, q a^2 of each
+            qa2 = (self._q2 * (a0 * a0), self._q2 * (a1 * a1), self._q2_planted * (a1 * a1))
+            ages = (a0, a1, a1)
+            Q = np.array([0.0] + [q * ((a * a) * 0.25) for q, a in zip(qa2, ages, strict=True)]
+                         + [q * (a * 0.5) for q, a in zip(qa2, ages, strict=True)]
+                         + list(qa2)).take(self._q_index(planted))
+            c = self._coef[key] = (A, a2, Q)
         return c
+
+    def _q_index(self, planted: int) -> np.ndarray:
+        """Indices (9, 2, 2, 4) into ``_coefficients``' process terms [0, q a^4 / 4 of a
+        hand, a free foot, a planted foot, then q a^3 / 2 and q a^2 of each] for the planted
+        tracks ``planted`` (``_planted``'s bits); kept per bits."""
+        idx = self._q_idx.get(planted)
+        if idx is None:
+            kind = np.zeros((2, 2, 4), dtype=np.int64)  # hand 0, free foot 1, planted 2
+            kind[:, 1] = 1 + ((planted >> np.arange(8)) & 1).reshape(2, 4)
+            idx = np.zeros((9, 2, 2, 4), dtype=np.int64)
+            idx[6], idx[7], idx[8] = 1 + kind, 4 + kind, 7 + kind
+            self._q_idx[planted] = idx
+        return idx
 
     def step(self, pts: np.ndarray, emission, switch, live, dt: float) -> list:
         """One frame: ``pts`` (3, 2 parts, 2 groups, 4 hypotheses) each hypothesis' points
@@ -939,15 +954,20 @@ class LabelHypotheses:
         # each hypothesis' track: its source's predecessor's prediction updated with its
         # points (the mirror's points, exchanged, are its own)
         np.take(self._pz_flat, idx, axis=1, out=self._zg_flat)
-        x, xv, pxx_pxv, pxv, pvv, var = self._zg
-        k = self._k
-        np.divide(pxx_pxv, var, out=k)  # position and velocity gains (2, 2, 2, 4)
+        x, xv, pxx, pxv, pvv, var = self._zg
+        # position and velocity gains (2, 2, 2, 4) (plane by plane: a broadcast operand
+        # costs numpy four times a same-shape one)
+        kx, kv = self._kx, self._kv
+        np.divide(pxx, var, out=kx)
+        np.divide(pxv, var, out=kv)
         y = pts - x
-        new, new_xv, new_xv2, new_p01, new_p2 = self._bufs[self._bufs[0][0] is S]
+        new, new_xv, new_xv2, new_pxx, new_pxv, new_p2 = self._bufs[self._bufs[0][0] is S]
         np.multiply(self._k_b, y, out=new_xv2)  # kx y, kv y
         new_xv += xv
-        np.multiply(pxx_pxv, self._one - self._kx, out=new_p01)
-        np.subtract(pvv, self._kv * pxv, out=new_p2)
+        om = self._one - kx
+        np.multiply(pxx, om, out=new_pxx)
+        np.multiply(pxv, om, out=new_pxv)
+        np.subtract(pvv, kv * pxv, out=new_p2)
         # a group checked for the first time (or after a long gap) starts from the given
         # labels' prior: switching views costs as usual, no track to jump from
         fresh = [live[g] and not alive[g] for g in (0, 1)]
