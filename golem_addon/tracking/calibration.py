@@ -528,7 +528,8 @@ def _triangulate_uv(P: np.ndarray, uv: np.ndarray, iterations: int,
     # DLT: the normal equations of the rows u * p3 - p1, v * p3 - p2 of each view (X_h[3] = 1)
     c = tt.coefficients(uv)
     uvp = c[4:8]  # the pixels as planes (u0, v0, u1, v1)
-    Xh = _solve_gram(tt.basis_t @ c, _ADJ7, _FAC7)  # (x, y, z, 1) planes
+    # (ndarray.dot: the matrix product without matmul's generalised-ufunc machinery)
+    Xh = _solve_gram(tt.basis_t.dot(c), _ADJ7, _FAC7)  # (x, y, z, 1) planes
     if iterations:
         _, num_c, den_c = tt.planes(n)
         Je = np.empty((16, n))  # [J | e] as (column, row) planes
@@ -536,7 +537,7 @@ def _triangulate_uv(P: np.ndarray, uv: np.ndarray, iterations: int,
     for _ in range(iterations):
         # Gauss-Newton: d proj / dX = (P[:3] - proj * P3[:3]) / w per row (u or v of a
         # view), with the residual as a fourth column: one Gram matrix holds J'J and J'e
-        h = tt.gn_rows @ Xh  # 4 x the numerators, 4 x the denominators
+        h = tt.gn_rows.dot(Xh)  # 4 x the numerators, 4 x the denominators
         proj = h[:16] / h[16:]  # 4 x the projections (u0, v0, u1, v1)
         np.subtract(proj[:4], uvp, out=e)
         np.multiply(proj[4:], den_c, out=J)
@@ -548,10 +549,10 @@ def _triangulate_uv(P: np.ndarray, uv: np.ndarray, iterations: int,
         G += g[2]
         G += g[3]
         Xh[:3] -= _solve_gram(G)
-    h = tt.proj_rows @ Xh
+    h = tt.proj_rows.dot(Xh)
     e = h[:4] / h[4:] - uvp
     e *= e
-    res = np.sqrt(_HALF4 @ e)  # RMS over the two views
+    res = np.sqrt(_HALF4.dot(e))  # RMS over the two views
     X = Xh[:3].T.copy()
     if bad is not None:
         X[bad] = np.nan
