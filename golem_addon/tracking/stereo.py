@@ -701,6 +701,10 @@ _XOR_FLAT = tuple(_XOR.ravel().tolist())
 # The tracks' points of each hypothesis as rows of the 9 triangulated pairs, in the layout of
 # LabelHypotheses (part, group, hypothesis): X.T[:, _PTS_ROWS] is (3, 2, 2, 4).
 _PTS_ROWS = _CAND_ROWS.transpose(2, 0, 1).copy()
+# Flat indices spreading the points (3, 2, 2, 4 hypotheses h) and the predicted tracks'
+# positions and variances (planes 0-2 and 9 of (10, 2, 2, 4 tracks h')) over (h, h').
+_PTS_SPREAD = np.arange(48).reshape(3, 2, 2, 4, 1).repeat(4, axis=4)
+_PRED_SPREAD = np.arange(160).reshape(10, 2, 2, 1, 4)[[0, 1, 2, 9]].repeat(4, axis=3)
 # The plane each of the tracks' nine planes is predicted with (``_coefficients``' A): x
 # with v, pxx and pxv with the next covariance term, v and pvv (factor 0) with themselves.
 _PARTNER = np.array([3, 4, 5, 3, 4, 5, 7, 8, 8])
@@ -755,12 +759,15 @@ class LabelHypotheses:
         self.planted_z = 0.07  # m: a foot centre lower than this is planted (set_height)
         # The step's scratch arrays and their views, made once (making a view is a numpy
         # call, and these are used every frame): the predicted tracks (10 planes: x, v,
-        # pxx, pxv, pvv as in ``_s``, then pxx + r2), flat, without plane 9, as the
-        # jumps' broadcast operands
+        # pxx, pxv, pvv as in ``_s``, then pxx + r2), flat, without plane 9; the
+        # predicted positions and variances spread over the points' hypotheses (h, h')
+        # for the jumps (same-shape operands: a broadcast one costs numpy four times as
+        # much as a take)
         self._pz = pz = np.empty((10, 2, 2, 4))
         self._pz_flat, self._pz9, self._pz_var = pz.reshape(10, 16), pz[:9], pz[6]
-        self._pred_b, self._var_b = pz[0:3, :, :, None, :], pz[9, :, :, None, :]
         self._pz_r = pz[9]
+        self._pe = pe = np.empty((4, 2, 2, 4, 4))
+        self._pe_x, self._pe_var = pe[0:3], pe[3]
         # the jumps (3, 2, 2, h, h'), their sum over the coordinates and over the parts
         self._d = d = np.empty((3, 2, 2, 4, 4))
         self._d2 = d2 = np.empty((2, 2, 4, 4))
@@ -917,12 +924,13 @@ class LabelHypotheses:
         # squared, summed over the coordinates, over the variance, capped, summed over the
         # parts (into the scratch arrays, through their views)
         d, d2, total = self._d, self._d2, self._total
-        np.subtract(pts[..., None], self._pred_b, out=d)
+        np.take(self._pz_flat, _PRED_SPREAD, out=self._pe, mode="clip")  # (valid indices)
+        np.subtract(pts.take(_PTS_SPREAD), self._pe_x, out=d)
         d *= d
         dx, dy, dz = self._dv
         np.add(dx, dy, out=d2)
         d2 += dz
-        d2 /= self._var_b
+        d2 /= self._pe_var
         np.minimum(d2, self._cap, out=d2)
         np.add(*self._d2v, out=total)  # (2, h, h')
         # The Viterbi step on plain floats (32 sums, 2 x 4 minima: far too few for numpy
@@ -953,7 +961,7 @@ class LabelHypotheses:
             costs.append(cost_g)
         # each hypothesis' track: its source's predecessor's prediction updated with its
         # points (the mirror's points, exchanged, are its own)
-        np.take(self._pz_flat, idx, axis=1, out=self._zg_flat)
+        np.take(self._pz_flat, idx, axis=1, out=self._zg_flat, mode="clip")  # (valid)
         x, xv, pxx, pxv, pvv, var = self._zg
         # position and velocity gains (2, 2, 2, 4) (plane by plane: a broadcast operand
         # costs numpy four times a same-shape one)
