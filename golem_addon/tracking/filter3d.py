@@ -351,6 +351,8 @@ class BodyModel:
 
     @property
     def lateral(self) -> np.ndarray:
+        if self._lateral is None:  # (made when read: the heading changes every frame)
+            self._lateral = np.array([*self._lxy, 0.0])
         return self._lateral
 
     @lateral.setter
@@ -409,7 +411,7 @@ class BodyModel:
         self._slack = c.side_stride_slack * min(1.0, c.sure_span / max(norm, 1e-9))
         if norm > c.heading_min_span:
             self._lxy = (sx / norm, sy / norm)
-            self._lateral = np.array([*self._lxy, 0.0])
+            self._lateral = None  # np.array([*self._lxy, 0.0]) when read
 
     @property
     def heading_span(self) -> float:

@@ -590,9 +590,12 @@ class StereoSolver:
         # prior cost of a view's 2D tracker exchanging the group's labels this frame
         k = 1.0 / cfg.calm_frames
         sc, dc = cfg.switch_cost, cfg.calm_switch_cost - cfg.switch_cost
-        switch = tuple(cfg.fresh_switch_cost if fr else sc + dc * (min(c, cfg.calm_frames) * k)
-                       for cg, fg in zip(self._calm, self._fresh, strict=True)
-                       for c, fr in zip(cg, fg, strict=True))
+        # (a loop: a generator of nested zips costs more than its arithmetic)
+        switch, fresh_cost, calm_frames = [], cfg.fresh_switch_cost, cfg.calm_frames
+        for cg, fg in zip(self._calm, self._fresh, strict=True):
+            for c, fr in zip(cg, fg, strict=True):
+                switch.append(fresh_cost if fr else sc + dc * (min(c, calm_frames) * k))
+        switch = tuple(switch)
         self.labels.step(X.T.take(_PTS_ROWS, axis=1), emission, switch, checkable, dt)
         cost = [row[:] for row in self.labels._cost_list]
         choices, held = [0, 0], [False, False]
@@ -902,7 +905,8 @@ class LabelHypotheses:
         cfg = self.config
         age = (self.age[0] + dt, self.age[1] + dt)
         self.age = list(age)
-        alive = [self.alive[g] and age[g] <= cfg.hypothesis_gap for g in (0, 1)]
+        gap = cfg.hypothesis_gap
+        alive = [self.alive[0] and age[0] <= gap, self.alive[1] and age[1] <= gap]
         self.alive = alive
         live = (bool(live[0]), bool(live[1]))
         if not (live[0] or live[1]):
@@ -978,7 +982,7 @@ class LabelHypotheses:
         np.subtract(pvv, kv * pxv, out=new_p2)
         # a group checked for the first time (or after a long gap) starts from the given
         # labels' prior: switching views costs as usual, no track to jump from
-        fresh = [live[g] and not alive[g] for g in (0, 1)]
+        fresh = [live[0] and not alive[0], live[1] and not alive[1]]
         if fresh[0] or fresh[1]:
             for g in (0, 1):
                 if fresh[g]:
@@ -993,10 +997,12 @@ class LabelHypotheses:
             self.age = [0.0 if live[g] else age[g] for g in (0, 1)]
         else:
             self.age = [0.0, 0.0]
-        costs = [[c - m for c in cg] for cg, m in ((cg, min(cg)) for cg in costs)]
+        for g, cg in enumerate(costs):
+            m = min(cg)
+            costs[g] = [cg[0] - m, cg[1] - m, cg[2] - m, cg[3] - m]
         self._cost_list = costs
         self._s = new
-        self.alive = [alive[g] or live[g] for g in (0, 1)]
+        self.alive = [alive[0] or live[0], alive[1] or live[1]]
         return costs
 
     def adopt(self, group: int, k: int) -> None:
