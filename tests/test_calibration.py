@@ -19,6 +19,7 @@ from golem_addon.tracking.calibration import (
     decompose_P,
     detect_board,
     detect_board_views,
+    fit_affine,
     load_calibration,
     load_points,
 )
@@ -129,6 +130,23 @@ def test_distorted_camera_triangulates_through_undistortion(cams):
     undistorted = Calibration("projective", (cams[0], cams[1]), (0.1, 0.1))
     Xb, _ = undistorted.triangulate(L.project(Y), R.project(Y))
     assert np.median(np.linalg.norm(Xb - Y, axis=1)) > 0.005  # ignoring distortion is wrong
+
+
+def test_ray_floats_match_the_array_rays(cams):
+    """``ray_floats`` (plain floats, per frame) gives ``ray``'s rays to within their last
+    digits; None where the rays need numpy (distortion, the affine model)."""
+    calib = Calibration("projective", (cams[0], cams[1]), (0.1, 0.1))
+    uv = np.random.default_rng(11).uniform([0, 0], SIZE, (7, 2))
+    for side in (0, 1):
+        o, d = calib.ray(side, uv)
+        origin, dirs = calib.ray_floats(side, uv.tolist())
+        assert np.abs(np.array(origin) - o).max() < 1e-12
+        assert np.abs(np.array(dirs) - d).max() < 1e-12
+    L = Camera(cams[0].K, cams[0].R, cams[0].t, SIZE, dist=np.array([-0.1, 0.0, 0.0, 0.0, 0.0]))
+    distorted = Calibration("projective", (L, cams[1]), (0.1, 0.1))
+    assert distorted.ray_floats(0, []) is None and distorted.ray_floats(1, []) is not None
+    A = [fit_affine(X, c.project(X), SIZE)[0] for X in [_volume(20, seed=12)] for c in cams]
+    assert Calibration("affine", tuple(A), (0.1, 0.1)).ray_floats(0, []) is None
 
 
 # --- the chessboard route on the studio's board views ------------------------------------

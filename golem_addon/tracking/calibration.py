@@ -309,6 +309,13 @@ class Calibration:
             self._tri = _TriangulationTerms(self._P)
             self._centres = (L.centre, R.centre)  # for ``ray`` (per frame)
         self._distorted = bool(L.has_distortion or R.has_distortion)
+        # ``ray_floats``' terms per camera (the centre, K^-1' and R as floats), None where
+        # the rays need numpy (the affine model, a distorted camera)
+        self._ray_terms = tuple(
+            None if self.model == "affine" or cam.has_distortion else
+            (tuple(c.tolist()), np.linalg.inv(cam.K).T.tolist(), cam.R.tolist())
+            for cam, c in zip(self.cameras, self._centres if self.model != "affine"
+                              else (None, None), strict=True))
 
     # --- geometry ---------------------------------------------------------------------
     @property
@@ -361,6 +368,28 @@ class Calibration:
         origin = np.empty((len(uv), 3))
         origin[:] = self._centres[side]  # (np.broadcast_to's Python wrapper costs more)
         return origin, cam.rays(uv)
+
+    def ray_floats(self, side: int, uv: list) -> tuple[tuple, list] | None:
+        """``ray`` on plain floats for a few pixels uv (a list of (u, v)): the rays' common
+        origin (3 floats) and their unit directions (a list of 3 floats each), the
+        arithmetic of ``Camera.rays`` in Python (a handful of rays: numpy's per-call cost
+        would dominate); None when the rays need numpy (the affine model, distortion)."""
+        terms = self._ray_terms[side]
+        if terms is None:
+            return None
+        origin, (k0, k1, k2), (r0, r1, r2) = terms
+        dirs = []
+        for u, v in uv:
+            # (u, v, 1) K^-1' R, normalised
+            a0 = u * k0[0] + v * k1[0] + k2[0]
+            a1 = u * k0[1] + v * k1[1] + k2[1]
+            a2 = u * k0[2] + v * k1[2] + k2[2]
+            d0 = a0 * r0[0] + a1 * r1[0] + a2 * r2[0]
+            d1 = a0 * r0[1] + a1 * r1[1] + a2 * r2[1]
+            d2 = a0 * r0[2] + a1 * r1[2] + a2 * r2[2]
+            n = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            dirs.append((d0 / n, d1 / n, d2 / n))
+        return origin, dirs
 
     # --- checks ----------------------------------------------------------------------
     def check_sizes(self, left: tuple[int, int], right: tuple[int, int]) -> None:

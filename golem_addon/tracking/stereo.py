@@ -643,9 +643,15 @@ class StereoSolver:
         hx, hy = float(head[0]), float(head[1])
         if not (body.heading_span >= cfg.one_view_min_span and hx == hx):
             return 0
-        o, d = self.calibration.ray(side, (cl if side == 0 else cr)[[a, b]])
-        (ox0, oy0, oz0), (ox1, oy1, oz1) = o.tolist()
-        (dx0, dy0, dz0), (dx1, dy1, dz1) = d.tolist()
+        uv = (cl if side == 0 else cr)[[a, b]]
+        rays = self.calibration.ray_floats(side, uv.tolist())
+        if rays is None:
+            o, d = self.calibration.ray(side, uv)
+            (ox0, oy0, oz0), (ox1, oy1, oz1) = o.tolist()
+            (dx0, dy0, dz0), (dx1, dy1, dz1) = d.tolist()
+        else:
+            (ox0, oy0, oz0), ((dx0, dy0, dz0), (dx1, dy1, dz1)) = rays
+            ox1, oy1, oz1 = ox0, oy0, oz0
         if not (dz0 < -0.1 and dz1 < -0.1):  # (also False for NaN) too flat to meet the floor
             return 0
         z = body.dims.foot_z
@@ -674,6 +680,9 @@ class StereoSolver:
         ``va``/``vb``: which views may be used per part. When both may (a pair whose
         residual is over the limit), the view whose ray passes nearer the anchor wins.
         """
+        calib = self.calibration
+        if calib.ray_floats(0, []) is not None and calib.ray_floats(1, []) is not None:
+            return self._single_view_floats(single, va, vb, cl, cr, anchor)
         pred = anchor
         out = np.full((N_PARTS, 3), np.nan)
         dirs = np.zeros((N_PARTS, 3))
@@ -695,6 +704,29 @@ class StereoSolver:
             np.copyto(dirs, d, where=take[:, None])
             np.copyto(best_d, dist, where=take)
         return out, dirs
+
+    def _single_view_floats(self, single, va, vb, cl, cr, anchor):
+        """``_single_view`` on plain floats (a part or two, one ray each: numpy's per-call
+        cost would dominate), for cameras whose rays ``Calibration.ray_floats`` gives; the
+        same arithmetic in the same order (the rays' to within their last digits)."""
+        out = [[math.nan] * 3 for _ in range(N_PARTS)]
+        dirs = [[0.0] * 3 for _ in range(N_PARTS)]
+        best = [math.inf] * N_PARTS
+        sl, pred = single.tolist(), anchor.tolist()
+        for side, v, uv in ((0, va, cl), (1, vb, cr)):
+            parts = [i for i, (s, u) in enumerate(zip(sl, v.tolist(), strict=True)) if s and u]
+            if not parts:
+                continue
+            (ox, oy, oz), ds = self.calibration.ray_floats(side, uv[parts].tolist())
+            for i, (dx, dy, dz) in zip(parts, ds, strict=True):
+                px, py, pz = pred[i]
+                s = (px - ox) * dx + (py - oy) * dy + (pz - oz) * dz
+                qx, qy, qz = ox + s * dx, oy + s * dy, oz + s * dz
+                ex, ey, ez = qx - px, qy - py, qz - pz
+                dist = math.sqrt(ex * ex + ey * ey + ez * ez)
+                if dist < best[i]:  # (never for a NaN distance)
+                    out[i], dirs[i], best[i] = [qx, qy, qz], [dx, dy, dz], dist
+        return np.array(out), np.array(dirs)
 
 
 # XOR table of the candidate labellings (bit 0: left view swapped, bit 1: right view): going
