@@ -101,7 +101,7 @@ class PartFilter:
         X, V = self._xv.reshape(2, 3 * N_PARTS).tolist()
         cmax = self._coast_max
         if cmax is None:
-            cmax = float(self._gc[1].max())
+            cmax = max(self._gc[1].tolist())  # (cheaper than the reduction)
         # max(coast + dt) is max(coast) + dt exactly (rounding is monotonic)
         self._coast_max = cmax + dt
         after = self.config.decay_after
@@ -133,7 +133,7 @@ class PartFilter:
         way). The arithmetic is ``predict``'s, the gate's and ``update``'s, in their order."""
         cmax = self._coast_max
         if cmax is None:
-            cmax = self._coast_max = float(self._gc[1].max())
+            cmax = self._coast_max = max(self._gc[1].tolist())
         if cmax > self.config.decay_after:
             return False
         X, V = self._xv.tolist()
@@ -179,15 +179,17 @@ class PartFilter:
         after ``decay_after`` seconds of only the others (one view's ray) the velocity is
         damped as in a gap."""
         self._coast_max = None  # coast changes below: recomputed by the next predict
-        if mask.all() and self.alive.all():  # the common case: every track measured
+        # (five booleans: Python's all and any on them cost less than numpy's reductions)
+        ms = mask.tolist()
+        if all(ms) and all(self.alive.tolist()):  # the common case: every track measured
             self._fuse(z, sigma * sigma, None)
-            if full is None or full.all():
+            if full is None or all(full.tolist()):
                 self._gc[:] = 0.0
             else:
                 self._gc[0] = 0.0
                 self._gc[1] = np.where(full, 0.0, self._gc[1])
             return
-        if not mask.any():
+        if not any(ms):
             return
         r2 = sigma * sigma
         new = mask & ~self.alive
@@ -240,7 +242,8 @@ class PartFilter:
 
     def expire(self) -> np.ndarray:
         """Drop the tracks unmeasured for longer than ``max_gap``; returns the lost mask."""
-        if self.alive.all() and self._gc[0].max() <= self.config.max_gap:
+        # (on floats: cheaper than numpy's reductions on five numbers)
+        if all(self.alive.tolist()) and max(self._gc[0].tolist()) <= self.config.max_gap:
             return np.zeros(N_PARTS, dtype=bool)  # the common case: every track fresh
         lost = ~self.alive | (self.gap > self.config.max_gap)
         if lost.any():

@@ -360,14 +360,14 @@ class StereoSolver:
             clean = _ALL
             sigma = self._sigma_clean
             single = None
-            if not paired.all():
+            if paired.tobytes() != _ALL_BYTES:  # not paired.all()
                 single = ~paired & f.alive
         else:
             if clean is None:
                 clean = _ALL
             paired, sigma, single = self._classify(qa, qb, r, clean, doubt)
         mask = paired
-        if single is not None and single.any():
+        if single is not None and single.tobytes() != _NONE_BYTES:  # single.any()
             # one usable view (or a garbage pair): the point of that ray nearest the prediction
             # per part (plain floats and bools): clean in one view and merged/predicted in
             # the other (half: only the clean view's ray), and which views may be used
@@ -396,7 +396,7 @@ class StereoSolver:
             f.unobserved(dirs, dt)  # the velocity along the ray is not measurable
             sigma = np.where(single, cfg.sigma_single, sigma)
             mask = paired | (single & ~np.isnan(z[:, 0]))
-        if f.alive.any():
+        if f.alive.tobytes() != _NONE_BYTES:  # f.alive.any()
             mask, paired = self._gate(z, sigma, mask, paired)
         f.update(z, sigma, mask, paired)
         lost = f.expire()
@@ -405,7 +405,7 @@ class StereoSolver:
         pos = f.x.copy() if cfg.smooth else np.where((states == TRACKED)[:, None], z, f.x)
         conf = np.where(paired, np.minimum(qa, qb) * _clip(1.2 - r / self._max_res, 0.0, 1.0),
                         np.where(mask, 0.3, 0.1))
-        if lost.any():
+        if lost.tobytes() != _NONE_BYTES:  # lost.any()
             states[lost] = LOST
             pos[lost] = np.nan
             conf[lost] = 0.0
