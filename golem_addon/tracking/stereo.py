@@ -182,6 +182,10 @@ class StereoSolver:
         self._k = {name: np.array(v, dtype=np.float64) for name, v in (
             ("gate2", cfg.gate_sigmas**2), ("gate_min2", cfg.gate_min**2))}
         self.labels = LabelHypotheses(cfg, self.filter.config)
+        # the one-view rays on plain floats (``Calibration.ray_floats``) where the cameras
+        # allow
+        self._float_rays = (calibration.ray_floats(0, []) is not None
+                            and calibration.ray_floats(1, []) is not None)
         self.labels.planted_z = self.body.dims.foot_z + cfg.planted_margin
         self.reset()
 
@@ -377,22 +381,25 @@ class StereoSolver:
                 half.append(h)
                 va.append(a == 1 if h else a > 0)
                 vb.append(b == 1 if h else b > 0)
-            half, va, vb = np.array(half), np.array(va), np.array(vb)
-            # the point the ray should pass nearest: for a part merged in the other view, the
-            # triangulation with the merged region's centroid (its depth is that of the merged
-            # parts, bounded; the prediction alone drifts along the ray); else the prediction
-            # fused with the prediction by their variances, unless too far from it (a merged
-            # region may hold another part too)
-            var = f.pxx + cfg.sigma_merged**2
-            dz = z - f.x
-            d2 = np.add.reduce(dz * dz, axis=1)  # (np.sum's arithmetic, without its wrapper)
-            near = half & (d2 <= np.maximum(9.0 * var, cfg.merged_gate**2))
-            w = (f.pxx / var)[:, None]
-            anchor = np.where(near[:, None], f.x + w * dz, f.x)
-            zs, dirs = self._single_view(single, va, vb,
-                                         cl[use_l] if use_l is not None else cl,
-                                         cr[use_r] if use_r is not None else cr, anchor)
-            z = np.where(single[:, None], zs, z)
+            cl_u = cl[use_l] if use_l is not None else cl
+            cr_u = cr[use_r] if use_r is not None else cr
+            if self._float_rays:  # the same, on plain floats (a part or two)
+                z, dirs = self._single_floats(z, single.tolist(), half, va, vb, cl_u, cr_u)
+            else:
+                half, va, vb = np.array(half), np.array(va), np.array(vb)
+                # the point the ray should pass nearest: for a part merged in the other
+                # view, the triangulation with the merged region's centroid (its depth is
+                # that of the merged parts, bounded; the prediction alone drifts along the
+                # ray); else the prediction fused with the prediction by their variances,
+                # unless too far from it (a merged region may hold another part too)
+                var = f.pxx + cfg.sigma_merged**2
+                dz = z - f.x
+                d2 = np.add.reduce(dz * dz, axis=1)  # (np.sum's arithmetic, no wrapper)
+                near = half & (d2 <= np.maximum(9.0 * var, cfg.merged_gate**2))
+                w = (f.pxx / var)[:, None]
+                anchor = np.where(near[:, None], f.x + w * dz, f.x)
+                zs, dirs = self._single_view(single, va, vb, cl_u, cr_u, anchor)
+                z = np.where(single[:, None], zs, z)
             f.unobserved(dirs, dt)  # the velocity along the ray is not measurable
             sigma = np.where(single, cfg.sigma_single, sigma)
             mask = paired | (single & ~np.isnan(z[:, 0]))
@@ -680,9 +687,10 @@ class StereoSolver:
         ``va``/``vb``: which views may be used per part. When both may (a pair whose
         residual is over the limit), the view whose ray passes nearer the anchor wins.
         """
-        calib = self.calibration
-        if calib.ray_floats(0, []) is not None and calib.ray_floats(1, []) is not None:
-            return self._single_view_floats(single, va, vb, cl, cr, anchor)
+        if self._float_rays:
+            zs, dirs = self._single_view_lists(single.tolist(), va.tolist(), vb.tolist(), cl, cr,
+                                               anchor.tolist())
+            return np.array(zs), np.array(dirs)
         pred = anchor
         out = np.full((N_PARTS, 3), np.nan)
         dirs = np.zeros((N_PARTS, 3))
@@ -705,28 +713,51 @@ class StereoSolver:
             np.copyto(best_d, dist, where=take)
         return out, dirs
 
-    def _single_view_floats(self, single, va, vb, cl, cr, anchor):
+    def _single_floats(self, z, single, half, va, vb, cl, cr):
+        """The one-view measurements of the general path (``solve``) on plain floats: z
+        (5, 3) with the parts ``single`` replaced by the point of their ray nearest the
+        anchor (see there), and the rays' directions (lists of floats; zero for the
+        others). ``single``, ``half``, ``va``, ``vb``: lists of bools. The arithmetic of
+        the array version, in its order."""
+        f, cfg = self.filter, self.config
+        merged2, gate2 = cfg.sigma_merged**2, cfg.merged_gate**2
+        Z = z.tolist()
+        anchor = []
+        for zi, xi, p, h in zip(Z, f.x.tolist(), f.pxx.tolist(), half, strict=True):
+            var = p + merged2
+            dz0, dz1, dz2 = zi[0] - xi[0], zi[1] - xi[1], zi[2] - xi[2]
+            # (max keeps a NaN first argument, as np.maximum does)
+            if h and dz0 * dz0 + dz1 * dz1 + dz2 * dz2 <= max(9.0 * var, gate2):
+                w = p / var
+                anchor.append([xi[0] + w * dz0, xi[1] + w * dz1, xi[2] + w * dz2])
+            else:
+                anchor.append(xi)
+        zs, dirs = self._single_view_lists(single, va, vb, cl, cr, anchor)
+        return np.array([a if s else b for a, b, s in zip(zs, Z, single, strict=True)]), dirs
+
+    def _single_view_lists(self, single, va, vb, cl, cr, anchor):
         """``_single_view`` on plain floats (a part or two, one ray each: numpy's per-call
-        cost would dominate), for cameras whose rays ``Calibration.ray_floats`` gives; the
-        same arithmetic in the same order (the rays' to within their last digits)."""
+        cost would dominate), for cameras whose rays ``Calibration.ray_floats`` gives:
+        ``single``, ``va``, ``vb`` lists of bools, ``anchor`` a list of points; returns
+        lists. The same arithmetic in the same order (the rays' to within their last
+        digits)."""
         out = [[math.nan] * 3 for _ in range(N_PARTS)]
         dirs = [[0.0] * 3 for _ in range(N_PARTS)]
         best = [math.inf] * N_PARTS
-        sl, pred = single.tolist(), anchor.tolist()
         for side, v, uv in ((0, va, cl), (1, vb, cr)):
-            parts = [i for i, (s, u) in enumerate(zip(sl, v.tolist(), strict=True)) if s and u]
+            parts = [i for i, (s, u) in enumerate(zip(single, v, strict=True)) if s and u]
             if not parts:
                 continue
             (ox, oy, oz), ds = self.calibration.ray_floats(side, uv[parts].tolist())
             for i, (dx, dy, dz) in zip(parts, ds, strict=True):
-                px, py, pz = pred[i]
+                px, py, pz = anchor[i]
                 s = (px - ox) * dx + (py - oy) * dy + (pz - oz) * dz
                 qx, qy, qz = ox + s * dx, oy + s * dy, oz + s * dz
                 ex, ey, ez = qx - px, qy - py, qz - pz
                 dist = math.sqrt(ex * ex + ey * ey + ez * ez)
                 if dist < best[i]:  # (never for a NaN distance)
                     out[i], dirs[i], best[i] = [qx, qy, qz], [dx, dy, dz], dist
-        return np.array(out), np.array(dirs)
+        return out, dirs
 
 
 # XOR table of the candidate labellings (bit 0: left view swapped, bit 1: right view): going
