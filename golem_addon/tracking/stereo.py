@@ -486,7 +486,8 @@ class StereoSolver:
         labels the best hypothesis, not exchanged this frame. ``pos`` the output positions
         (5, 3); the body model gets them as floats."""
         plaus, cost0, lim = self._plaus, self._cost0, self.config.plausible
-        trusted = [checkable[gi] and plaus[gi][0] < lim and cost0[gi] == 0.0 for gi in (0, 1)]
+        trusted = [checkable[0] and plaus[0][0] < lim and cost0[0] == 0.0,
+                   checkable[1] and plaus[1][0] < lim and cost0[1] == 0.0]
         for sw in swaps:
             trusted[0 if sw[1] in HANDS else 1] = False
         hands = feet = vel = None
@@ -585,8 +586,9 @@ class StereoSolver:
         hx, hy, hz = xl[HEAD] if head is None else head.tolist()
         plaus = self.body.cost_lists(hx, hy, hz, xl[1:9])
         self._plaus = plaus
-        total = [[a + b for a, b in zip(ra, pa, strict=True)]
-                 for ra, pa in zip(rs, plaus, strict=True)]
+        (r0, r1), (p0, p1) = rs, plaus  # (written out: comprehensions of zips cost more)
+        total = [[r0[0] + p0[0], r0[1] + p0[1], r0[2] + p0[2], r0[3] + p0[3]],
+                 [r1[0] + p1[0], r1[1] + p1[1], r1[2] + p1[2], r1[3] + p1[3]]]
         return total, rs, plaus
 
     def _check(self, X, res, head, checkable, dt) -> tuple[list[int], list[bool]]:
