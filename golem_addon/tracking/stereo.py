@@ -599,12 +599,9 @@ class StereoSolver:
         # prior cost of a view's 2D tracker exchanging the group's labels this frame
         k = 1.0 / cfg.calm_frames
         sc, dc = cfg.switch_cost, cfg.calm_switch_cost - cfg.switch_cost
-        # (a loop: a generator of nested zips costs more than its arithmetic)
-        switch, fresh_cost, calm_frames = [], cfg.fresh_switch_cost, cfg.calm_frames
-        for cg, fg in zip(self._calm, self._fresh, strict=True):
-            for c, fr in zip(cg, fg, strict=True):
-                switch.append(fresh_cost if fr else sc + dc * (min(c, calm_frames) * k))
-        switch = tuple(switch)
+        switch = tuple(cfg.fresh_switch_cost if fr else sc + dc * (min(c, cfg.calm_frames) * k)
+                       for cg, fg in zip(self._calm, self._fresh, strict=True)
+                       for c, fr in zip(cg, fg, strict=True))
         self.labels.step(X.T.take(_PTS_ROWS, axis=1), emission, switch, checkable, dt)
         cost = [row[:] for row in self.labels._cost_list]
         choices, held = [0, 0], [False, False]
@@ -652,15 +649,9 @@ class StereoSolver:
         hx, hy = float(head[0]), float(head[1])
         if not (body.heading_span >= cfg.one_view_min_span and hx == hx):
             return 0
-        uv = (cl if side == 0 else cr)[[a, b]]
-        rays = self.calibration.ray_floats(side, uv.tolist())
-        if rays is None:
-            o, d = self.calibration.ray(side, uv)
-            (ox0, oy0, oz0), (ox1, oy1, oz1) = o.tolist()
-            (dx0, dy0, dz0), (dx1, dy1, dz1) = d.tolist()
-        else:
-            (ox0, oy0, oz0), ((dx0, dy0, dz0), (dx1, dy1, dz1)) = rays
-            ox1, oy1, oz1 = ox0, oy0, oz0
+        o, d = self.calibration.ray(side, (cl if side == 0 else cr)[[a, b]])
+        (ox0, oy0, oz0), (ox1, oy1, oz1) = o.tolist()
+        (dx0, dy0, dz0), (dx1, dy1, dz1) = d.tolist()
         if not (dz0 < -0.1 and dz1 < -0.1):  # (also False for NaN) too flat to meet the floor
             return 0
         z = body.dims.foot_z
