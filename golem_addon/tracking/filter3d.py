@@ -101,7 +101,7 @@ class PartFilter:
         X, V = self._xv.reshape(2, 3 * N_PARTS).tolist()
         cmax = self._coast_max
         if cmax is None:
-            cmax = float(self._gc[1].max())
+            cmax = max(self._gc[1].tolist())  # (cheaper than the reduction)
         # max(coast + dt) is max(coast) + dt exactly (rounding is monotonic)
         self._coast_max = cmax + dt
         after = self.config.decay_after
@@ -133,7 +133,7 @@ class PartFilter:
         way). The arithmetic is ``predict``'s, the gate's and ``update``'s, in their order."""
         cmax = self._coast_max
         if cmax is None:
-            cmax = self._coast_max = float(self._gc[1].max())
+            cmax = self._coast_max = max(self._gc[1].tolist())
         if cmax > self.config.decay_after:
             return False
         X, V = self._xv.tolist()
@@ -179,15 +179,17 @@ class PartFilter:
         after ``decay_after`` seconds of only the others (one view's ray) the velocity is
         damped as in a gap."""
         self._coast_max = None  # coast changes below: recomputed by the next predict
-        if mask.all() and self.alive.all():  # the common case: every track measured
+        # (five booleans: Python's all and any on them cost less than numpy's reductions)
+        ms = mask.tolist()
+        if all(ms) and all(self.alive.tolist()):  # the common case: every track measured
             self._fuse(z, sigma * sigma, None)
-            if full is None or full.all():
+            if full is None or all(full.tolist()):
                 self._gc[:] = 0.0
             else:
                 self._gc[0] = 0.0
                 self._gc[1] = np.where(full, 0.0, self._gc[1])
             return
-        if not mask.any():
+        if not any(ms):
             return
         r2 = sigma * sigma
         new = mask & ~self.alive
@@ -230,17 +232,26 @@ class PartFilter:
         p[0] *= om
         p[1] *= om
 
-    def unobserved(self, dirs: np.ndarray, dt: float) -> None:
+    def unobserved(self, dirs: np.ndarray | list, dt: float) -> None:
         """Damp the velocity component along unit directions ``dirs`` (5, 3) (zero rows
-        leave a part alone) with time constant ``ray_velocity_tau``: a one-view measurement
-        cannot see motion along its ray, so an old velocity there would drift unchecked."""
+        leave a part alone; an array or a list of rows of floats) with time constant
+        ``ray_velocity_tau``: a one-view measurement cannot see motion along its ray, so
+        an old velocity there would drift unchecked."""
         keep = np.exp(-dt / self.config.ray_velocity_tau)
+        if type(dirs) is list:  # rows of plain floats: the same arithmetic on floats
+            c, out = float(1.0 - keep), []
+            for (v0, v1, v2), (d0, d1, d2) in zip(self._xv[1].tolist(), dirs, strict=True):
+                s = c * (v0 * d0 + v1 * d1 + v2 * d2)
+                out += (v0 - s * d0, v1 - s * d1, v2 - s * d2)
+            self._xv[1] = np.array(out).reshape(N_PARTS, 3)
+            return
         along = (self.v * dirs).sum(axis=1, keepdims=True)
         self.v = self.v - (1.0 - keep) * along * dirs
 
     def expire(self) -> np.ndarray:
         """Drop the tracks unmeasured for longer than ``max_gap``; returns the lost mask."""
-        if self.alive.all() and self._gc[0].max() <= self.config.max_gap:
+        # (on floats: cheaper than numpy's reductions on five numbers)
+        if all(self.alive.tolist()) and max(self._gc[0].tolist()) <= self.config.max_gap:
             return np.zeros(N_PARTS, dtype=bool)  # the common case: every track fresh
         lost = ~self.alive | (self.gap > self.config.max_gap)
         if lost.any():
@@ -351,6 +362,8 @@ class BodyModel:
 
     @property
     def lateral(self) -> np.ndarray:
+        if self._lateral is None:  # (made when read: the heading changes every frame)
+            self._lateral = np.array([*self._lxy, 0.0])
         return self._lateral
 
     @lateral.setter
@@ -409,7 +422,7 @@ class BodyModel:
         self._slack = c.side_stride_slack * min(1.0, c.sure_span / max(norm, 1e-9))
         if norm > c.heading_min_span:
             self._lxy = (sx / norm, sy / norm)
-            self._lateral = np.array([*self._lxy, 0.0])
+            self._lateral = None  # np.array([*self._lxy, 0.0]) when read
 
     @property
     def heading_span(self) -> float:

@@ -203,6 +203,10 @@ class StereoSolver:
         self._k = {name: np.array(v, dtype=np.float64) for name, v in (
             ("gate2", cfg.gate_sigmas**2), ("gate_min2", cfg.gate_min**2))}
         self.labels = LabelHypotheses(cfg, self.filter.config)
+        # the one-view rays on plain floats (``Calibration.ray_floats``) where the cameras
+        # allow
+        self._float_rays = (calibration.ray_floats(0, []) is not None
+                            and calibration.ray_floats(1, []) is not None)
         self.labels.planted_z = self.body.dims.foot_z + cfg.planted_margin
         self.reset()
 
@@ -392,14 +396,14 @@ class StereoSolver:
             clean = _ALL
             sigma = self._sigma_clean
             single = None
-            if not paired.all():
+            if paired.tobytes() != _ALL_BYTES:  # not paired.all()
                 single = ~paired & f.alive
         else:
             if clean is None:
                 clean = _ALL
             paired, sigma, single = self._classify(qa, qb, r, clean, doubt)
         mask = paired
-        if single is not None and single.any():
+        if single is not None and single.tobytes() != _NONE_BYTES:  # single.any()
             # one usable view (or a garbage pair): the point of that ray nearest the prediction
             # per part (plain floats and bools): clean in one view and merged/predicted in
             # the other (half: only the clean view's ray), and which views may be used
@@ -409,26 +413,29 @@ class StereoSolver:
                 half.append(h)
                 va.append(a == 1 if h else a > 0)
                 vb.append(b == 1 if h else b > 0)
-            half, va, vb = np.array(half), np.array(va), np.array(vb)
-            # the point the ray should pass nearest: for a part merged in the other view, the
-            # triangulation with the merged region's centroid (its depth is that of the merged
-            # parts, bounded; the prediction alone drifts along the ray); else the prediction
-            # fused with the prediction by their variances, unless too far from it (a merged
-            # region may hold another part too)
-            var = f.pxx + cfg.sigma_merged**2
-            dz = z - f.x
-            d2 = np.add.reduce(dz * dz, axis=1)  # (np.sum's arithmetic, without its wrapper)
-            near = half & (d2 <= np.maximum(9.0 * var, cfg.merged_gate**2))
-            w = (f.pxx / var)[:, None]
-            anchor = np.where(near[:, None], f.x + w * dz, f.x)
-            zs, dirs = self._single_view(single, va, vb,
-                                         cl[use_l] if use_l is not None else cl,
-                                         cr[use_r] if use_r is not None else cr, anchor)
-            z = np.where(single[:, None], zs, z)
+            cl_u = cl[use_l] if use_l is not None else cl
+            cr_u = cr[use_r] if use_r is not None else cr
+            if self._float_rays:  # the same, on plain floats (a part or two)
+                z, dirs = self._single_floats(z, single.tolist(), half, va, vb, cl_u, cr_u)
+            else:
+                half, va, vb = np.array(half), np.array(va), np.array(vb)
+                # the point the ray should pass nearest: for a part merged in the other
+                # view, the triangulation with the merged region's centroid (its depth is
+                # that of the merged parts, bounded; the prediction alone drifts along the
+                # ray); else the prediction fused with the prediction by their variances,
+                # unless too far from it (a merged region may hold another part too)
+                var = f.pxx + cfg.sigma_merged**2
+                dz = z - f.x
+                d2 = np.add.reduce(dz * dz, axis=1)  # (np.sum's arithmetic, no wrapper)
+                near = half & (d2 <= np.maximum(9.0 * var, cfg.merged_gate**2))
+                w = (f.pxx / var)[:, None]
+                anchor = np.where(near[:, None], f.x + w * dz, f.x)
+                zs, dirs = self._single_view(single, va, vb, cl_u, cr_u, anchor)
+                z = np.where(single[:, None], zs, z)
             f.unobserved(dirs, dt)  # the velocity along the ray is not measurable
             sigma = np.where(single, cfg.sigma_single, sigma)
             mask = paired | (single & ~np.isnan(z[:, 0]))
-        if f.alive.any():
+        if f.alive.tobytes() != _NONE_BYTES:  # f.alive.any()
             mask, paired = self._gate(z, sigma, mask, paired)
         f.update(z, sigma, mask, paired)
         lost = f.expire()
@@ -437,7 +444,7 @@ class StereoSolver:
         pos = f.x.copy() if cfg.smooth else np.where((states == TRACKED)[:, None], z, f.x)
         conf = np.where(paired, np.minimum(qa, qb) * _clip(1.2 - r / self._max_res, 0.0, 1.0),
                         np.where(mask, 0.3, 0.1))
-        if lost.any():
+        if lost.tobytes() != _NONE_BYTES:  # lost.any()
             states[lost] = LOST
             pos[lost] = np.nan
             conf[lost] = 0.0
@@ -511,7 +518,8 @@ class StereoSolver:
         labels the best hypothesis, not exchanged this frame. ``pos`` the output positions
         (5, 3); the body model gets them as floats."""
         plaus, cost0, lim = self._plaus, self._cost0, self.config.plausible
-        trusted = [checkable[gi] and plaus[gi][0] < lim and cost0[gi] == 0.0 for gi in (0, 1)]
+        trusted = [checkable[0] and plaus[0][0] < lim and cost0[0] == 0.0,
+                   checkable[1] and plaus[1][0] < lim and cost0[1] == 0.0]
         for sw in swaps:
             trusted[0 if sw[1] in HANDS else 1] = False
         hands = feet = vel = None
@@ -610,8 +618,9 @@ class StereoSolver:
         hx, hy, hz = xl[HEAD] if head is None else head.tolist()
         plaus = self.body.cost_lists(hx, hy, hz, xl[1:9])
         self._plaus = plaus
-        total = [[a + b for a, b in zip(ra, pa, strict=True)]
-                 for ra, pa in zip(rs, plaus, strict=True)]
+        (r0, r1), (p0, p1) = rs, plaus  # (written out: comprehensions of zips cost more)
+        total = [[r0[0] + p0[0], r0[1] + p0[1], r0[2] + p0[2], r0[3] + p0[3]],
+                 [r1[0] + p1[0], r1[1] + p1[1], r1[2] + p1[2], r1[3] + p1[3]]]
         return total, rs, plaus
 
     def _check(self, X, res, head, checkable, followed, dt) -> tuple[list[int], list[bool]]:
@@ -748,6 +757,10 @@ class StereoSolver:
         ``va``/``vb``: which views may be used per part. When both may (a pair whose
         residual is over the limit), the view whose ray passes nearer the anchor wins.
         """
+        if self._float_rays:
+            zs, dirs = self._single_view_lists(single.tolist(), va.tolist(), vb.tolist(), cl, cr,
+                                               anchor.tolist())
+            return np.array(zs), np.array(dirs)
         pred = anchor
         out = np.full((N_PARTS, 3), np.nan)
         dirs = np.zeros((N_PARTS, 3))
@@ -770,6 +783,52 @@ class StereoSolver:
             np.copyto(best_d, dist, where=take)
         return out, dirs
 
+    def _single_floats(self, z, single, half, va, vb, cl, cr):
+        """The one-view measurements of the general path (``solve``) on plain floats: z
+        (5, 3) with the parts ``single`` replaced by the point of their ray nearest the
+        anchor (see there), and the rays' directions (lists of floats; zero for the
+        others). ``single``, ``half``, ``va``, ``vb``: lists of bools. The arithmetic of
+        the array version, in its order."""
+        f, cfg = self.filter, self.config
+        merged2, gate2 = cfg.sigma_merged**2, cfg.merged_gate**2
+        Z = z.tolist()
+        anchor = []
+        for zi, xi, p, h in zip(Z, f.x.tolist(), f.pxx.tolist(), half, strict=True):
+            var = p + merged2
+            dz0, dz1, dz2 = zi[0] - xi[0], zi[1] - xi[1], zi[2] - xi[2]
+            # (max keeps a NaN first argument, as np.maximum does)
+            if h and dz0 * dz0 + dz1 * dz1 + dz2 * dz2 <= max(9.0 * var, gate2):
+                w = p / var
+                anchor.append([xi[0] + w * dz0, xi[1] + w * dz1, xi[2] + w * dz2])
+            else:
+                anchor.append(xi)
+        zs, dirs = self._single_view_lists(single, va, vb, cl, cr, anchor)
+        return np.array([a if s else b for a, b, s in zip(zs, Z, single, strict=True)]), dirs
+
+    def _single_view_lists(self, single, va, vb, cl, cr, anchor):
+        """``_single_view`` on plain floats (a part or two, one ray each: numpy's per-call
+        cost would dominate), for cameras whose rays ``Calibration.ray_floats`` gives:
+        ``single``, ``va``, ``vb`` lists of bools, ``anchor`` a list of points; returns
+        lists. The same arithmetic in the same order (the rays' to within their last
+        digits)."""
+        out = [[math.nan] * 3 for _ in range(N_PARTS)]
+        dirs = [[0.0] * 3 for _ in range(N_PARTS)]
+        best = [math.inf] * N_PARTS
+        for side, v, uv in ((0, va, cl), (1, vb, cr)):
+            parts = [i for i, (s, u) in enumerate(zip(single, v, strict=True)) if s and u]
+            if not parts:
+                continue
+            (ox, oy, oz), ds = self.calibration.ray_floats(side, uv[parts].tolist())
+            for i, (dx, dy, dz) in zip(parts, ds, strict=True):
+                px, py, pz = anchor[i]
+                s = (px - ox) * dx + (py - oy) * dy + (pz - oz) * dz
+                qx, qy, qz = ox + s * dx, oy + s * dy, oz + s * dz
+                ex, ey, ez = qx - px, qy - py, qz - pz
+                dist = math.sqrt(ex * ex + ey * ey + ez * ez)
+                if dist < best[i]:  # (never for a NaN distance)
+                    out[i], dirs[i], best[i] = [qx, qy, qz], [dx, dy, dz], dist
+        return out, dirs
+
 
 # XOR table of the candidate labellings (bit 0: left view swapped, bit 1: right view): going
 # from hypothesis i to j exchanges the labels in the views of bits i ^ j.
@@ -778,9 +837,20 @@ _XOR_FLAT = tuple(_XOR.ravel().tolist())
 # The tracks' points of each hypothesis as rows of the 9 triangulated pairs, in the layout of
 # LabelHypotheses (part, group, hypothesis): X.T[:, _PTS_ROWS] is (3, 2, 2, 4).
 _PTS_ROWS = _CAND_ROWS.transpose(2, 0, 1).copy()
+# Flat indices spreading the points (3, 2, 2, 4 hypotheses h) and the predicted tracks'
+# positions and variances (planes 0-2 and 9 of (10, 2, 2, 4 tracks h')) over (h, h').
+_PTS_SPREAD = np.arange(48).reshape(3, 2, 2, 4, 1).repeat(4, axis=4)
+_PRED_SPREAD = np.arange(160).reshape(10, 2, 2, 1, 4)[[0, 1, 2, 9]].repeat(4, axis=3)
 # The plane each of the tracks' nine planes is predicted with (``_coefficients``' A): x
 # with v, pxx and pxv with the next covariance term, v and pvv (factor 0) with themselves.
 _PARTNER = np.array([3, 4, 5, 3, 4, 5, 7, 8, 8])
+# Indices into ``_coefficients``' [0, a0, a1, 2 a0, 2 a1, a0^2, a1^2] (a_g the age of group
+# g) of A (9, 2, 2, 4) (a for x and pxv, 2a for pxx, 0 for v and pvv) and of a^2 (2, 2, 4).
+_A_IDX = np.zeros((9, 2, 2, 4), dtype=np.int64)
+_A_IDX[0:3, :, 1], _A_IDX[6, :, 1], _A_IDX[7, :, 1] = 2, 4, 2
+_A_IDX[0:3, :, 0], _A_IDX[6, :, 0], _A_IDX[7, :, 0] = 1, 3, 1
+_A2_IDX = np.zeros((2, 2, 4), dtype=np.int64)
+_A2_IDX[:, 0], _A2_IDX[:, 1] = 5, 6
 _ALL = np.ones(N_PARTS, dtype=bool)  # every part (never written to)
 _ALL.flags.writeable = False
 _ALL_BYTES, _NONE_BYTES = _ALL.tobytes(), bytes(N_PARTS)  # a bool mask all true / all false
@@ -816,8 +886,9 @@ class LabelHypotheses:
         self._v0 = filter_config.init_speed_sigma**2
         self._init = np.array([0.0] * 3 + [self._r2, 0.0, self._v0])[:, None, None, None]
         self._switch: tuple | None = None  # the last switch costs and their table T
-        self._T = np.zeros((2, 4, 4))
+        self._T = [[(0.0,) * 4] * 4] * 2
         self._coef: dict = {}  # prediction coefficients per (ages, planted feet)
+        self._q_idx: dict = {}  # the process terms' indices per planted feet
         self._cap = np.array(config.motion_cap, dtype=np.float64)  # 0-d: cheaper operands
         self._r2_0d = np.array(self._r2)
         self._one = np.array(1.0)
@@ -825,13 +896,16 @@ class LabelHypotheses:
         self.planted_z = 0.07  # m: a foot centre lower than this is planted (set_height)
         # The step's scratch arrays and their views, made once (making a view is a numpy
         # call, and these are used every frame): the predicted tracks (10 planes: x, v,
-        # pxx, pxv, pvv as in ``_s``, then pxx + r2), flat, without plane 9, as the
-        # jumps' broadcast operands
+        # pxx, pxv, pvv as in ``_s``, then pxx + r2), flat, without plane 9; the
+        # predicted positions and variances spread over the points' hypotheses (h, h')
+        # for the jumps (same-shape operands: a broadcast one costs numpy four times as
+        # much as a take)
         self._pz = pz = np.empty((10, 2, 2, 4))
         self._pz_flat, self._pz9, self._pz_var = pz.reshape(10, 16), pz[:9], pz[6]
-        self._pred_b, self._var_b = pz[0:3, :, :, :, None], pz[9, :, :, :, None]
         self._pz_r = pz[9]
-        # the jumps (3, 2, 2, h', h), their sum over the coordinates and over the parts
+        self._pe = pe = np.empty((4, 2, 2, 4, 4))
+        self._pe_x, self._pe_var = pe[0:3], pe[3]
+        # the jumps (3, 2, 2, h, h'), their sum over the coordinates and over the parts
         self._d = d = np.empty((3, 2, 2, 4, 4))
         self._d2 = d2 = np.empty((2, 2, 4, 4))
         self._total = np.empty((2, 4, 4))
@@ -840,13 +914,13 @@ class LabelHypotheses:
         # planes as the update uses them, and the gains of position and velocity
         self._zg_flat = zgf = np.empty((10, 16))
         zg = zgf.reshape(10, 2, 2, 4)
-        self._zg = (zg[0:3], zg[0:6], zg[6:8], zg[7], zg[8], zg[9])
+        self._zg = (zg[0:3], zg[0:6], zg[6], zg[7], zg[8], zg[9])
         self._k = k = np.empty((2, 2, 2, 4))
         self._k_b, self._kx, self._kv = k[:, None], k[0], k[1]
         # the updated tracks are written into one of two buffers, the one not holding the
         # current tracks (which the step reads), with their views: x and v as (2, 3, ...)
-        # for the gains' product, pxx and pxv, pvv
-        self._bufs = tuple((b, b[0:6], b[0:6].reshape(2, 3, 2, 2, 4), b[6:8], b[8])
+        # for the gains' product, pxx, pxv, pvv
+        self._bufs = tuple((b, b[0:6], b[0:6].reshape(2, 3, 2, 2, 4), b[6], b[7], b[8])
                            for b in (np.empty((9, 2, 2, 4)), np.empty((9, 2, 2, 4))))
         self.reset()
 
@@ -878,21 +952,22 @@ class LabelHypotheses:
     v = property(lambda self: self._s[3:6].transpose(2, 3, 1, 0))
     p = property(lambda self: self._s[6:9].transpose(0, 2, 3, 1))
 
-    def _switch_table(self, switch) -> np.ndarray:
-        """T (2, h', h): the switch cost of going from h' to h, from ``switch`` (the cost of
-        a label exchange per group and view, 4 numbers); kept while they do not change."""
+    def _switch_table(self, switch) -> list:
+        """T[g][h][h']: the switch cost of going from h' to h, from ``switch`` (the cost of
+        a label exchange per group and view, 4 numbers), as tuples of floats (the Viterbi
+        step runs on floats); kept while they do not change."""
         key = switch if type(switch) is tuple else \
             tuple(np.asarray(switch, dtype=np.float64).ravel().tolist())
         if key != self._switch:
-            # T[g, h', h] = left cost * (bit 0 of h' ^ h) + right cost * (bit 1), that is
-            # 0, left, right or left + right (adding 0 leaves a number alone): built on
-            # floats, the switch costs changing every other frame
-            flat = []
+            # T[g][h][h'] = left cost * (bit 0 of h' ^ h) + right cost * (bit 1), that is
+            # 0, left, right or left + right (symmetric in h and h')
+            T = []
             for g in (0, 1):
-                left, right = key[2 * g], key[2 * g + 1]
-                by_xor = (0.0, left, right, left + right)
-                flat += [by_xor[x] for x in _XOR_FLAT]
-            self._T = np.array(flat).reshape(2, 4, 4)
+                b1, b2 = key[2 * g], key[2 * g + 1]
+                b0, b3 = 0.0, b1 + b2
+                T.append(((b0, b1, b2, b3), (b1, b0, b3, b2), (b2, b3, b0, b1),
+                          (b3, b2, b1, b0)))
+            self._T = T
             self._switch = key
         return self._T
 
@@ -923,17 +998,34 @@ class LabelHypotheses:
         if c is None:
             if len(self._coef) > 256:
                 self._coef.clear()
-            a = np.broadcast_to(np.array(age)[None, :, None], (2, 2, 4))
-            a2 = a * a
-            foot = np.zeros((2, 2, 4), dtype=bool)
-            foot[:, 1] = ((planted >> np.arange(8)) & 1).reshape(2, 4).astype(bool)
-            qa2 = np.where(foot, self._q2_planted * a2, self._q2 * a2)  # q a^2
-            A = np.zeros((9, 2, 2, 4))
-            A[0:3], A[6], A[7] = a, 2 * a, a
-            Q = np.zeros((9, 2, 2, 4))
-            Q[6], Q[7], Q[8] = qa2 * (a2 * 0.25), qa2 * (a * 0.5), qa2
-            c = self._coef[key] = (A, np.ascontiguousarray(a2), Q)
+            # the few distinct numbers on plain floats, spread over the planes by one take
+            # each (a frame interval often differs in its last digits from the last one:
+            # this runs on many frames, and numpy converts a long list slowly)
+            a0, a1 = age
+            vals = np.array([0.0, a0, a1, 2 * a0, 2 * a1, a0 * a0, a1 * a1])
+            A, a2 = vals.take(_A_IDX), vals.take(_A2_IDX)
+            # q a^2 of a hand's, a free foot's and a planted foot's track, and the process
+            # terms q a^4 / 4, q a^3 / 2, q a^2 of each
+            qa2 = (self._q2 * (a0 * a0), self._q2 * (a1 * a1), self._q2_planted * (a1 * a1))
+            ages = (a0, a1, a1)
+            Q = np.array([0.0] + [q * ((a * a) * 0.25) for q, a in zip(qa2, ages, strict=True)]
+                         + [q * (a * 0.5) for q, a in zip(qa2, ages, strict=True)]
+                         + list(qa2)).take(self._q_index(planted))
+            c = self._coef[key] = (A, a2, Q)
         return c
+
+    def _q_index(self, planted: int) -> np.ndarray:
+        """Indices (9, 2, 2, 4) into ``_coefficients``' process terms [0, q a^4 / 4 of a
+        hand, a free foot, a planted foot, then q a^3 / 2 and q a^2 of each] for the planted
+        tracks ``planted`` (``_planted``'s bits); kept per bits."""
+        idx = self._q_idx.get(planted)
+        if idx is None:
+            kind = np.zeros((2, 2, 4), dtype=np.int64)  # hand 0, free foot 1, planted 2
+            kind[:, 1] = 1 + ((planted >> np.arange(8)) & 1).reshape(2, 4)
+            idx = np.zeros((9, 2, 2, 4), dtype=np.int64)
+            idx[6], idx[7], idx[8] = 1 + kind, 4 + kind, 7 + kind
+            self._q_idx[planted] = idx
+        return idx
 
     def step(self, pts: np.ndarray, emission, switch, live, dt: float) -> list:
         """One frame: ``pts`` (3, 2 parts, 2 groups, 4 hypotheses) each hypothesis' points
@@ -947,7 +1039,8 @@ class LabelHypotheses:
         cfg = self.config
         age = (self.age[0] + dt, self.age[1] + dt)
         self.age = list(age)
-        alive = [self.alive[g] and age[g] <= cfg.hypothesis_gap for g in (0, 1)]
+        gap = cfg.hypothesis_gap
+        alive = [self.alive[0] and age[0] <= gap, self.alive[1] and age[1] <= gap]
         self.alive = alive
         live = (bool(live[0]), bool(live[1]))
         if not (live[0] or live[1]):
@@ -965,37 +1058,36 @@ class LabelHypotheses:
         self._pz_var += a2 * S[8]
         self._pz9 += Q
         np.add(self._pz_var, self._r2_0d, out=self._pz_r)
-        # the jumps: each hypothesis h's points against each track h' (3, 2, 2, h', h),
+        # the jumps: each hypothesis h's points against each track h' (3, 2, 2, h, h'),
         # squared, summed over the coordinates, over the variance, capped, summed over the
         # parts (into the scratch arrays, through their views)
         d, d2, total = self._d, self._d2, self._total
-        np.subtract(pts[:, :, :, None, :], self._pred_b, out=d)
+        np.take(self._pz_flat, _PRED_SPREAD, out=self._pe, mode="clip")  # (valid indices)
+        np.subtract(pts.take(_PTS_SPREAD), self._pe_x, out=d)
         d *= d
         dx, dy, dz = self._dv
         np.add(dx, dy, out=d2)
         d2 += dz
-        d2 /= self._var_b
+        d2 /= self._pe_var
         np.minimum(d2, self._cap, out=d2)
-        np.add(*self._d2v, out=total)  # (2, h', h)
-        total += T
+        np.add(*self._d2v, out=total)  # (2, h, h')
         # The Viterbi step on plain floats (32 sums, 2 x 4 minima: far too few for numpy
-        # calls to pay), in numpy's order: (jump + switch) + cost, the first minimum.
+        # calls to pay): (jump + switch) + cost, the first minimum (min and index give the
+        # first of equal ones, and keep a NaN in first place, as a loop of "<" would).
         # Hypotheses h and h ^ 3 pair the same points with their names exchanged: they
         # share one track (the better one's, mirrored), so that continuity favours
         # neither on frames where the labels stay put; only a label exchange (a jump
         # under one naming and none under the other) and the layout tell them apart.
         costs, idx = [], [0] * 16
-        for g, (tg, cg, eg) in enumerate(zip(total.tolist(), self._cost_list, emission,
-                                             strict=True)):
+        for g, (tg, sg, cg, eg) in enumerate(zip(total.tolist(), T, self._cost_list,
+                                                 emission, strict=True)):
             prev, cost_g = [], []
-            for h in range(4):
-                best, arg = tg[0][h] + cg[0], 0
-                for hp in (1, 2, 3):
-                    v = tg[hp][h] + cg[hp]
-                    if v < best:
-                        best, arg = v, hp
-                prev.append(arg)  # hypothesis h's best predecessor
-                cost_g.append(best + eg[h])
+            c0, c1, c2, c3 = cg
+            for (j0, j1, j2, j3), (s0, s1, s2, s3), e in zip(tg, sg, eg, strict=True):
+                v = ((j0 + s0) + c0, (j1 + s1) + c1, (j2 + s2) + c2, (j3 + s3) + c3)
+                best = min(v)
+                prev.append(v.index(best))  # hypothesis h's best predecessor
+                cost_g.append(best + e)
             for h in range(4):
                 # the source of h's track: h or its mirror h ^ 3 (parts exchanged), and
                 # the source's predecessor; flat index of (part, group, h) in a plane
@@ -1007,24 +1099,28 @@ class LabelHypotheses:
             costs.append(cost_g)
         # each hypothesis' track: its source's predecessor's prediction updated with its
         # points (the mirror's points, exchanged, are its own)
-        np.take(self._pz_flat, idx, axis=1, out=self._zg_flat)
-        x, xv, pxx_pxv, pxv, pvv, var = self._zg
-        k = self._k
-        np.divide(pxx_pxv, var, out=k)  # position and velocity gains (2, 2, 2, 4)
+        np.take(self._pz_flat, idx, axis=1, out=self._zg_flat, mode="clip")  # (valid)
+        x, xv, pxx, pxv, pvv, var = self._zg
+        # position and velocity gains (2, 2, 2, 4) (plane by plane: a broadcast operand
+        # costs numpy four times a same-shape one)
+        kx, kv = self._kx, self._kv
+        np.divide(pxx, var, out=kx)
+        np.divide(pxv, var, out=kv)
         y = pts - x
-        new, new_xv, new_xv2, new_p01, new_p2 = self._bufs[self._bufs[0][0] is S]
+        new, new_xv, new_xv2, new_pxx, new_pxv, new_p2 = self._bufs[self._bufs[0][0] is S]
         np.multiply(self._k_b, y, out=new_xv2)  # kx y, kv y
         new_xv += xv
-        np.multiply(pxx_pxv, self._one - self._kx, out=new_p01)
-        np.subtract(pvv, self._kv * pxv, out=new_p2)
+        om = self._one - kx
+        np.multiply(pxx, om, out=new_pxx)
+        np.multiply(pxv, om, out=new_pxv)
+        np.subtract(pvv, kv * pxv, out=new_p2)
         # a group checked for the first time (or after a long gap) starts from the given
         # labels' prior: switching views costs as usual, no track to jump from
-        fresh = [live[g] and not alive[g] for g in (0, 1)]
+        fresh = [live[0] and not alive[0], live[1] and not alive[1]]
         if fresh[0] or fresh[1]:
-            T0 = T[:, 0].tolist()
             for g in (0, 1):
                 if fresh[g]:
-                    costs[g] = [t + e for t, e in zip(T0[g], emission[g], strict=True)]
+                    costs[g] = [t + e for t, e in zip(T[g][0], emission[g], strict=True)]
             init = np.concatenate((pts, np.broadcast_to(self._init, (6,) + pts.shape[1:])))
             new = np.where(np.array(fresh)[:, None], init, new)
         if not (live[0] and live[1]):
@@ -1035,10 +1131,12 @@ class LabelHypotheses:
             self.age = [0.0 if live[g] else age[g] for g in (0, 1)]
         else:
             self.age = [0.0, 0.0]
-        costs = [[c - m for c in cg] for cg, m in ((cg, min(cg)) for cg in costs)]
+        for g, cg in enumerate(costs):
+            m = min(cg)
+            costs[g] = [cg[0] - m, cg[1] - m, cg[2] - m, cg[3] - m]
         self._cost_list = costs
         self._s = new
-        self.alive = [alive[g] or live[g] for g in (0, 1)]
+        self.alive = [alive[0] or live[0], alive[1] or live[1]]
         return costs
 
     def adopt(self, group: int, k: int) -> None:
