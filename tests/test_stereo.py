@@ -225,6 +225,20 @@ def test_feet_exchanged_in_the_only_clean_view_are_put_back(calib, cams, swapped
     assert (trk[0].perm == np.arange(5)).all() == feedback  # told, or not
 
 
+def test_no_floor_evidence_while_a_foot_counts_as_lifted(calib, cams):
+    """The floor-point case above, with every foot track counting as lifted (the lifted
+    height set below the floor): a lifted foot's floor point lies off along its ray, so no
+    frame is evidence and the feet stay exchanged."""
+    err = ErrorModel(noise_px=0.5, swaps=[(40, 0, "feet")])
+    parts, height = truth("wave")
+    config = StereoConfig(anchor_near=0.0, one_view_lifted=-1.0)
+    solver = StereoSolver(calib, config, height=height)
+    pos, _, res, _ = run(calib, cams, "wave", err, frames=90, edit=_merge_feet(1, 40),
+                         solver=solver)
+    assert not any(r.swaps for r in res)
+    assert label_errors(pos, parts[:90])[45:].all()
+
+
 @pytest.mark.parametrize("motion, group", [("side_steps", "feet"), ("wave", "hands")])
 def test_consistent_swap_in_both_views_is_undone(calib, cams, motion, group):
     """Both trackers start with the pair exchanged: the 3D is self-consistent (residuals and,

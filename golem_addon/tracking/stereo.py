@@ -748,7 +748,7 @@ class StereoSolver:
             if other < near and own > max(far, ratio * other):
                 exchanged = True
             elif own < near and other > max(far, ratio * own):
-                return False  # the planted feet disagree
+                return False  # a planted foot is on its own ray: no exchange
         return exchanged
 
     def _single_view(self, single, va, vb, cl, cr, anchor) -> np.ndarray:
