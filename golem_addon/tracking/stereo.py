@@ -756,11 +756,8 @@ class StereoSolver:
 
         ``va``/``vb``: which views may be used per part. When both may (a pair whose
         residual is over the limit), the view whose ray passes nearer the anchor wins.
+        (Cameras whose rays ``Calibration.ray_floats`` gives take ``_single_floats``.)
         """
-        if self._float_rays:
-            zs, dirs = self._single_view_lists(single.tolist(), va.tolist(), vb.tolist(), cl, cr,
-                                               anchor.tolist())
-            return np.array(zs), np.array(dirs)
         pred = anchor
         out = np.full((N_PARTS, 3), np.nan)
         dirs = np.zeros((N_PARTS, 3))
