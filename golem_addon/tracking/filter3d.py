@@ -47,10 +47,10 @@ class PartFilter:
     Storage: ``x`` and ``v`` are views of one (2, 5, 3) array and ``pxx``, ``pxv``, ``pvv``
     of one (3, 5) array (``gap`` and ``coast`` of one (2, 5) array), so that a frame's
     update is a handful of whole-array operations (the arrays are tiny: the cost is the
-    number of numpy calls, not the arithmetic); ``predict`` and ``predict_fuse_all`` (the
-    common frame) run in plain floats and replace the arrays (a view taken before them is
-    stale after). Write into them in place (``f.x[i] = ...``); assigning an attribute
-    copies into the storage.
+    number of numpy calls, not the arithmetic); ``predict``, ``predict_fuse_all`` (the
+    common frame) and ``update`` run in plain floats and replace the arrays (``update``
+    ``alive`` too: a view taken before them is stale after). Write into them in place
+    (``f.x[i] = ...``); assigning an attribute copies into the storage.
     """
 
     def __init__(self, config: FilterConfig | None = None):
@@ -171,66 +171,69 @@ class PartFilter:
         self._coast_max = 0.0
         return True
 
-    def update(self, z: np.ndarray, sigma: np.ndarray, mask: np.ndarray,
-               full: np.ndarray | None = None) -> None:
+    def update(self, z, sigma, mask, full=None) -> None:
         """Fuse position measurements z (5, 3) with std ``sigma`` (5,) m where ``mask``.
 
         ``full`` marks the measurements that fix all three coordinates (a stereo pair);
         after ``decay_after`` seconds of only the others (one view's ray) the velocity is
-        damped as in a gap."""
-        self._coast_max = None  # coast changes below: recomputed by the next predict
-        # (five booleans: Python's all and any on them cost less than numpy's reductions)
-        ms = mask.tolist()
-        if all(ms) and all(self.alive.tolist()):  # the common case: every track measured
-            self._fuse(z, sigma * sigma, None)
-            if full is None or all(full.tolist()):
-                self._gc[:] = 0.0
-            else:
-                self._gc[0] = 0.0
-                self._gc[1] = np.where(full, 0.0, self._gc[1])
-            return
+        damped as in a gap. The arguments are arrays or lists (z: rows of floats); the
+        update runs on plain floats (5 parts: numpy's per-call cost would dominate) with
+        ``update_all``'s arithmetic, in its order, and replaces the arrays."""
+        ms = mask.tolist() if type(mask) is np.ndarray else mask
         if not any(ms):
+            self._coast_max = None  # (as when coast changes: recomputed by the next predict)
             return
-        r2 = sigma * sigma
-        new = mask & ~self.alive
-        if new.any():  # start new tracks at the measurement
-            self.x[new] = z[new]
-            self.v[new] = 0.0
-            self.pxx[new] = r2[new]
-            self.pxv[new] = 0.0
-            self.pvv[new] = self.config.init_speed_sigma**2
-            self.alive[new] = True
-            self.coast[new] = 0.0
-            old = mask & ~new
-        else:
-            old = mask
-        self._fuse(z, r2, old)
-        gc = self._gc
-        gc[0] = np.where(mask, 0.0, gc[0])
-        gc[1] = np.where(mask if full is None else full, 0.0, gc[1])
+        fl = ms if full is None else (full.tolist() if type(full) is np.ndarray else full)
+        Z = z.tolist() if type(z) is np.ndarray else z
+        S = sigma.tolist() if type(sigma) is np.ndarray else sigma
+        X, V = self._xv.tolist()
+        pxx, pxv, pvv = self._p.tolist()
+        gap, coast = self._gc.tolist()
+        alive = self.alive.tolist()
+        pvv0 = self.config.init_speed_sigma**2  # a new track's
+        for i, (m, zi, s) in enumerate(zip(ms, Z, S, strict=True)):
+            if not m:
+                continue
+            r2 = s * s
+            if alive[i]:
+                a, b = pxx[i], pxv[i]
+                den = a + r2
+                kx, kv = a / den, b / den
+                (x0, x1, x2), (v0, v1, v2), (z0, z1, z2) = X[i], V[i], zi
+                y0, y1, y2 = z0 - x0, z1 - x1, z2 - x2
+                X[i] = [x0 + kx * y0, x1 + kx * y1, x2 + kx * y2]
+                V[i] = [v0 + kv * y0, v1 + kv * y1, v2 + kv * y2]
+                pvv[i] -= kv * b
+                om = 1 - kx
+                pxx[i], pxv[i] = a * om, b * om
+            else:  # start a new track at the measurement
+                X[i], V[i] = list(zi), [0.0, 0.0, 0.0]
+                pxx[i], pxv[i], pvv[i] = r2, 0.0, pvv0
+                alive[i] = True
+                coast[i] = 0.0
+            gap[i] = 0.0
+            if fl[i]:
+                coast[i] = 0.0
+        # (flat lists: numpy builds an array from them at half the cost of nested ones)
+        self._xv = np.array([c for row in X + V for c in row]).reshape(2, N_PARTS, 3)
+        self._p = np.array(pxx + pxv + pvv).reshape(3, N_PARTS)
+        self._gc = np.array(gap + coast).reshape(2, N_PARTS)
+        self.alive = np.array(alive)
+        self._coast_max = max(coast)
 
     def update_all(self, z: np.ndarray, r2: np.ndarray, y: np.ndarray) -> None:
         """``update`` of every track (all alive) by a stereo pair: z (5, 3) with variance
-        r2 (5,), ``y = z - x`` already computed (the solver's gate needs it too)."""
-        self._fuse(z, r2, None, y)
-        self._gc[:] = 0.0
-        self._coast_max = 0.0
-
-    def _fuse(self, z: np.ndarray, r2: np.ndarray, old: np.ndarray | None,
-              y: np.ndarray | None = None) -> None:
-        """The Kalman update of the tracks ``old`` (None: all) with z (5, 3), variance r2."""
+        r2 (5,), ``y = z - x`` already computed (the solver's gate needs it too), as
+        whole-array operations (the Kalman update)."""
         p, xv = self._p, self._xv
         k = p[:2] / (p[0] + r2)  # (2, 5): position and velocity gains
-        if y is None:
-            y = z - xv[0]
-        if old is not None:
-            k = np.where(old, k, 0.0)
-            y = np.where(old[:, None], y, 0.0)
         xv += k[:, :, None] * y
         p[2] -= k[1] * p[1]
         om = 1 - k[0]
         p[0] *= om
         p[1] *= om
+        self._gc[:] = 0.0
+        self._coast_max = 0.0
 
     def unobserved(self, dirs: np.ndarray | list, dt: float) -> None:
         """Damp the velocity component along unit directions ``dirs`` (5, 3) (zero rows

@@ -150,15 +150,16 @@ class StereoResult:
 _QUALITY = (1.0, 0.25, 0.0, 0.5, 0.25, 0.0)
 
 
-_ONES = np.ones(N_PARTS)  # the quality of a clean view (never written to)
-_ONES.flags.writeable = False
+_ONES = (1.0,) * N_PARTS  # the qualities of a clean view
+_ALL_LIST = (True,) * N_PARTS  # every part (the general path's masks are lists)
 
 
-def _quality(obs: ViewObservation) -> np.ndarray:
-    """Per part: 1 clean measurement, 0.5 merged region, 0.25 2D prediction, 0 nothing."""
-    # five parts: plain numbers (a NaN centroid: nothing)
-    return np.array([_QUALITY[s + 3 * (m >= 0)] if c == c else 0.0 for s, m, c in zip(
-        obs.states.tolist(), obs.merged.tolist(), obs.centroids[:, 0].tolist(), strict=True)])
+def _quality(obs: ViewObservation) -> list[float]:
+    """Per part: 1 clean measurement, 0.5 merged region, 0.25 2D prediction, 0 nothing.
+    Five parts: a list of floats (the general path of ``solve`` works on lists)."""
+    # (a NaN centroid: nothing)
+    return [_QUALITY[s + 3 * (m >= 0)] if c == c else 0.0 for s, m, c in zip(
+        obs.states.tolist(), obs.merged.tolist(), obs.centroids[:, 0].tolist(), strict=True)]
 
 
 _NO_MERGE_INT8 = np.full(N_PARTS, -1, dtype=np.int8).tobytes()
@@ -258,7 +259,7 @@ class StereoSolver:
         else:
             ql, qr = _quality(left), _quality(right)
             if self.own_labels:
-                ql, qr = ql[pl], qr[pr]
+                ql, qr = [ql[i] for i in pl.tolist()], [qr[i] for i in pr.tolist()]
         X, res = self.calibration.triangulate_pairs(cc.take(_PAIR_ROWS, axis=0),
                                                     finite=all_clean)
         t = 0.5 * (left.timestamp + right.timestamp)
@@ -278,11 +279,12 @@ class StereoSolver:
                 row[1] += 1.0
             head = None  # X[HEAD]
         else:
-            qq = ql * qr  # 1: clean in both views
-            clean = qq == 1
-            # per group, on plain floats (2 x 2 parts): checkable (clean in both views) and
-            # the group's quality in each view (the lower of its parts')
-            cq, qs = clean.tolist(), (ql.tolist(), qr.tolist())
+            # (five parts: plain floats and bools, as the rest of the general path)
+            qq = [a * b for a, b in zip(ql, qr, strict=True)]  # 1: clean in both views
+            clean = cq = [v == 1 for v in qq]
+            # per group (2 x 2 parts): checkable (clean in both views) and the group's
+            # quality in each view (the lower of its parts')
+            qs = (ql, qr)
             checkable = tuple(cq[a] and cq[b] for a, b in _GROUP_PARTS_LIST)
             # the hypotheses' tracks also follow a group clean in one view and merged (one
             # region, both parts measured) in the other: the merged view cannot tell its
@@ -335,8 +337,8 @@ class StereoSolver:
                 if held[gi] and self._doubt[gi] < cfg.max_doubt_frames:
                     self._doubt[gi] += 1
                     if doubt is None:
-                        doubt = np.zeros(N_PARTS, dtype=bool)
-                    doubt[[a, b]] = True
+                        doubt = [False] * N_PARTS
+                    doubt[a] = doubt[b] = True
                 else:
                     self._doubt[gi] = 0
                 continue
@@ -373,8 +375,9 @@ class StereoSolver:
         if rows is None:
             z, r, qa, qb = X[:N_PARTS], res[:N_PARTS], ql, qr
         else:
-            z, r, qa, qb = X[rows], res[rows], ql[use_l], qr[use_r]
-            clean = None if all_clean else (qa * qb) == 1
+            z, r = X[rows], res[rows]
+            qa, qb = [ql[i] for i in use_l.tolist()], [qr[i] for i in use_r.tolist()]
+            clean = None if all_clean else [a * b == 1 for a, b in zip(qa, qb, strict=True)]
         if doubt is None and clean is None and \
                 (max(self._res_list[:N_PARTS]) if rows is None else r.max()) <= self._max_res \
                 and f.alive.tobytes() == _ALL_BYTES:
@@ -391,24 +394,19 @@ class StereoSolver:
             return self._solve_clean(left.index, t, dt, z, r, swaps, relabelled, events)
         if deferred:
             f.predict(dt)
-        if doubt is None and clean is None:  # five clean pairs
-            paired = r <= self._max_res
-            clean = _ALL
-            sigma = self._sigma_clean
-            single = None
-            if paired.tobytes() != _ALL_BYTES:  # not paired.all()
-                single = ~paired & f.alive
-        else:
-            if clean is None:
-                clean = _ALL
-            paired, sigma, single = self._classify(qa, qb, r, clean, doubt)
+        # The general frame on plain floats and bools, per part (five parts: numpy's
+        # per-call cost would dominate), the measurements as rows of floats Z.
+        Z, R = z.tolist(), r.tolist()
+        if clean is None:  # five clean pairs
+            clean = _ALL_LIST
+        paired, sigma, single = self._classify(qa, qb, R, clean, doubt)
         mask = paired
-        if single is not None and single.tobytes() != _NONE_BYTES:  # single.any()
+        if any(single):
             # one usable view (or a garbage pair): the point of that ray nearest the prediction
-            # per part (plain floats and bools): clean in one view and merged/predicted in
-            # the other (half: only the clean view's ray), and which views may be used
+            # per part: clean in one view and merged/predicted in the other (half: only the
+            # clean view's ray), and which views may be used
             half, va, vb = [], [], []
-            for a, b, c in zip(qa.tolist(), qb.tolist(), clean.tolist(), strict=True):
+            for a, b, c in zip(qa, qb, clean, strict=True):
                 h = not c and max(a, b) == 1 and min(a, b) > 0
                 half.append(h)
                 va.append(a == 1 if h else a > 0)
@@ -416,9 +414,10 @@ class StereoSolver:
             cl_u = cl[use_l] if use_l is not None else cl
             cr_u = cr[use_r] if use_r is not None else cr
             if self._float_rays:  # the same, on plain floats (a part or two)
-                z, dirs = self._single_floats(z, single.tolist(), half, va, vb, cl_u, cr_u)
+                Z, dirs = self._single_floats(Z, single, half, va, vb, cl_u, cr_u)
             else:
-                half, va, vb = np.array(half), np.array(va), np.array(vb)
+                single_a, half, va, vb = (np.array(single), np.array(half), np.array(va),
+                                          np.array(vb))
                 # the point the ray should pass nearest: for a part merged in the other
                 # view, the triangulation with the merged region's centroid (its depth is
                 # that of the merged parts, bounded; the prediction alone drifts along the
@@ -430,29 +429,47 @@ class StereoSolver:
                 near = half & (d2 <= np.maximum(9.0 * var, cfg.merged_gate**2))
                 w = (f.pxx / var)[:, None]
                 anchor = np.where(near[:, None], f.x + w * dz, f.x)
-                zs, dirs = self._single_view(single, va, vb, cl_u, cr_u, anchor)
-                z = np.where(single[:, None], zs, z)
+                zs, dirs = self._single_view(single_a, va, vb, cl_u, cr_u, anchor)
+                Z = np.where(single_a[:, None], zs, z).tolist()
             f.unobserved(dirs, dt)  # the velocity along the ray is not measurable
-            sigma = np.where(single, cfg.sigma_single, sigma)
-            mask = paired | (single & ~np.isnan(z[:, 0]))
+            s1 = cfg.sigma_single
+            sigma = [s1 if s else v for s, v in zip(single, sigma, strict=True)]
+            # (a NaN point: no ray)
+            mask = [p or (s and zi[0] == zi[0]) for p, s, zi in zip(paired, single, Z,
+                                                                    strict=True)]
         if f.alive.tobytes() != _NONE_BYTES:  # f.alive.any()
-            mask, paired = self._gate(z, sigma, mask, paired)
-        f.update(z, sigma, mask, paired)
+            mask, paired = self._gate(Z, sigma, mask, paired)
+        f.update(Z, sigma, mask, paired)
         lost = f.expire()
 
-        states = np.where(paired & clean, TRACKED, PREDICTED).astype(np.int8)
-        pos = f.x.copy() if cfg.smooth else np.where((states == TRACKED)[:, None], z, f.x)
-        conf = np.where(paired, np.minimum(qa, qb) * _clip(1.2 - r / self._max_res, 0.0, 1.0),
-                        np.where(mask, 0.3, 0.1))
+        # outputs: confidence 1.2 - r / max_res within [0, 1] times the lower quality for
+        # a pair (numpy's clip: a NaN stays), else 0.3 measured by one view, 0.1 not
+        mr, nan3 = self._max_res, [math.nan] * 3
+        states, conf, residuals, raw = [], [], [], []
+        for p, c, m, a, b, v, zi in zip(paired, clean, mask, qa, qb, R, Z, strict=True):
+            states.append(TRACKED if p and c else PREDICTED)
+            if p:
+                k = 1.2 - v / mr
+                conf.append(min(a, b) * (0.0 if k < 0.0 else (1.0 if k > 1.0 else k)))
+                residuals.append(v)
+            else:
+                conf.append(0.3 if m else 0.1)
+                residuals.append(math.nan)
+            raw += zi if m else nan3
+        if cfg.smooth:
+            pos = f.x.copy()
+        else:
+            pos = np.array([zi if s == TRACKED else xi for s, zi, xi in zip(
+                states, Z, f.x.tolist(), strict=True)])
         if lost.tobytes() != _NONE_BYTES:  # lost.any()
-            states[lost] = LOST
+            for i in np.flatnonzero(lost).tolist():
+                states[i], conf[i] = LOST, 0.0
             pos[lost] = np.nan
-            conf[lost] = 0.0
-        self._follow_heading(dt, checkable, [v == TRACKED for v in states.tolist()], pos, swaps)
-        body = BodyPoints(index=left.index, timestamp=t, positions=pos, states=states,
-                          residuals=np.where(paired, r, np.nan))
-        raw = np.where(mask[:, None], z, np.nan)
-        return StereoResult(body=body, raw=raw, confidence=conf, swaps=tuple(swaps),
+        self._follow_heading(dt, checkable, [v == TRACKED for v in states], pos, swaps)
+        body = BodyPoints(index=left.index, timestamp=t, positions=pos,
+                          states=np.array(states, dtype=np.int8), residuals=np.array(residuals))
+        return StereoResult(body=body, raw=np.array(raw).reshape(N_PARTS, 3),
+                            confidence=np.array(conf), swaps=tuple(swaps),
                             relabelled=tuple(relabelled), events=events)
 
     def _solve_clean(self, index, t, dt, z, r, swaps, relabelled, events) -> StereoResult:
@@ -533,23 +550,31 @@ class StereoSolver:
         if hands is not None or feet is not None or vel is not None:
             self.body.observe_body(dt, hands=hands, feet=feet, velocity=vel)
 
-    def _gate(self, z, sigma, mask, paired):
+    def _gate(self, Z, sigma, mask, paired):
         """Innovation gating: a measurement far outside its prediction's uncertainty (a 2D
         tracker's wrong region, which the residual cannot see along an epipolar line) is
-        not fused; if it persists for ``gate_frames`` frames the track restarts there."""
-        cfg = self.config
+        not fused; if it persists for ``gate_frames`` frames the track restarts there.
+        Five parts: ``Z`` rows of floats, ``sigma``, ``mask``, ``paired`` lists (returned
+        as lists); the arithmetic of ``_solve_clean``'s array gate, in its order (max keeps
+        a NaN limit, as np.maximum does)."""
         f = self.filter
-        dz = z - f.x
-        d2 = np.add.reduce(dz * dz, axis=1)  # (np.sum's arithmetic, without its wrapper)
-        limit = np.maximum(cfg.gate_sigmas**2 * (f.pxx + sigma * sigma), cfg.gate_min**2)
-        out = mask & f.alive & (d2 > limit)
-        if out.tobytes() == _NONE_BYTES:  # not out.any()
+        g2, gmin2 = self._gate2, self._gate_min2
+        out = []
+        for zi, xi, p, s, m, alive in zip(Z, f.x.tolist(), f.pxx.tolist(), sigma, mask,
+                                          f.alive.tolist(), strict=True):
+            if m and alive:
+                d0, d1, d2 = zi[0] - xi[0], zi[1] - xi[1], zi[2] - xi[2]
+                out.append(d0 * d0 + d1 * d1 + d2 * d2 > max(g2 * (p + s * s), gmin2))
+            else:
+                out.append(False)
+        if not any(out):
             if self._any_outliers:
                 self._outliers[:] = 0
                 self._any_outliers = False
             return mask, paired
-        reject = self._reject(out)
-        return mask & ~reject, paired & ~reject
+        reject = self._reject(np.array(out)).tolist()
+        return ([m and not j for m, j in zip(mask, reject, strict=True)],
+                [p and not j for p, j in zip(paired, reject, strict=True)])
 
     def _reject(self, out: np.ndarray) -> np.ndarray:
         """Count the consecutive gated frames of the parts ``out`` of their gates; those
@@ -565,15 +590,16 @@ class StereoSolver:
 
     def _classify(self, qa, qb, r, clean, doubt):
         """Which parts are measured by their pair, with what std, and which fall back to a
-        single view (see the module doc, step 4). Five parts: plain floats and bools (the
-        qualities are never NaN; a NaN residual is never within its limit, as in numpy)."""
+        single view (see the module doc, step 4). Five parts: plain floats and bools in
+        lists, in and out (the qualities are never NaN; a NaN residual is never within its
+        limit, as in numpy); ``doubt`` None: no part held."""
         cfg = self.config
         max_res, merged_res = self._max_res, self._merged_res
         s_clean, s_merged, s_pred = cfg.sigma_tracked, cfg.sigma_merged, cfg.sigma_predicted2d
         paired, sigma, single = [], [], []
         for a, b, res, c, alive, held in zip(
-                qa.tolist(), qb.tolist(), r.tolist(), clean.tolist(), self.filter.alive.tolist(),
-                (False,) * N_PARTS if doubt is None else doubt.tolist(), strict=True):
+                qa, qb, r, clean, self.filter.alive.tolist(),
+                (False,) * N_PARTS if doubt is None else doubt, strict=True):
             lo = min(a, b)
             pair = a > 0 and b > 0 and res <= (max_res if c else merged_res)
             # a part clean in one view and merged/predicted in the other: the clean view's
@@ -584,7 +610,7 @@ class StereoSolver:
             paired.append(pair)
             sigma.append(s_clean if c else (s_merged if lo >= 0.5 else s_pred))
             single.append(not pair and (a > 0 or b > 0) and alive and not held)
-        return np.array(paired), np.array(sigma), np.array(single)
+        return paired, sigma, single
 
     # --- label checks ----------------------------------------------------------------
     def scores(self, X: np.ndarray, res: np.ndarray, head: np.ndarray
@@ -780,15 +806,14 @@ class StereoSolver:
             np.copyto(best_d, dist, where=take)
         return out, dirs
 
-    def _single_floats(self, z, single, half, va, vb, cl, cr):
-        """The one-view measurements of the general path (``solve``) on plain floats: z
-        (5, 3) with the parts ``single`` replaced by the point of their ray nearest the
-        anchor (see there), and the rays' directions (lists of floats; zero for the
-        others). ``single``, ``half``, ``va``, ``vb``: lists of bools. The arithmetic of
-        the array version, in its order."""
+    def _single_floats(self, Z, single, half, va, vb, cl, cr):
+        """The one-view measurements of the general path (``solve``) on plain floats: the
+        rows Z (5 lists of 3 floats) with the parts ``single`` replaced by the point of
+        their ray nearest the anchor (see there), and the rays' directions (lists of
+        floats; zero for the others). ``single``, ``half``, ``va``, ``vb``: lists of bools.
+        The arithmetic of the array version, in its order."""
         f, cfg = self.filter, self.config
         merged2, gate2 = cfg.sigma_merged**2, cfg.merged_gate**2
-        Z = z.tolist()
         anchor = []
         for zi, xi, p, h in zip(Z, f.x.tolist(), f.pxx.tolist(), half, strict=True):
             var = p + merged2
@@ -800,7 +825,7 @@ class StereoSolver:
             else:
                 anchor.append(xi)
         zs, dirs = self._single_view_lists(single, va, vb, cl, cr, anchor)
-        return np.array([a if s else b for a, b, s in zip(zs, Z, single, strict=True)]), dirs
+        return [a if s else b for a, b, s in zip(zs, Z, single, strict=True)], dirs
 
     def _single_view_lists(self, single, va, vb, cl, cr, anchor):
         """``_single_view`` on plain floats (a part or two, one ray each: numpy's per-call
