@@ -374,6 +374,11 @@ class BodyModel:
         self._lateral = np.asarray(v, dtype=np.float64)
         self._lxy = tuple(self._lateral[:2].tolist())  # as floats (read on every frame)
 
+    @property
+    def lateral_xy(self) -> tuple[float, float]:
+        """``lateral``'s horizontal components as floats (read on every frame)."""
+        return self._lxy
+
     def reset(self) -> None:
         self.lateral = np.array([1.0, 0.0, 0.0])
         w = 2 * self.dims.hip_half

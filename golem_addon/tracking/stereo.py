@@ -712,7 +712,14 @@ class StereoSolver:
         side = 0 if clean[0] else 1
         if state[0] != side:
             state = self._one_view = [side, 0]
-        o, d = self.calibration.ray(side, (cl if side == 0 else cr)[[a, b]])
+        # the feet's rays as lists of floats: on floats where the cameras allow
+        # (``Calibration.ray_floats``: a numpy call costs more than a ray's arithmetic)
+        uv = (cl if side == 0 else cr)[[a, b]]
+        if self._float_rays:
+            origin, d = self.calibration.ray_floats(side, uv.tolist())
+            o = [origin, origin]
+        else:
+            o, d = (v.tolist() for v in self.calibration.ray(side, uv))
         if self._anchored(o, d):
             state[1] = 0
             return 1 + side, True
@@ -720,8 +727,8 @@ class StereoSolver:
         hx, hy = float(head[0]), float(head[1])
         if not (body.heading_span >= cfg.one_view_min_span and hx == hx):
             return 0, False
-        (ox0, oy0, oz0), (ox1, oy1, oz1) = o.tolist()
-        (dx0, dy0, dz0), (dx1, dy1, dz1) = d.tolist()
+        (ox0, oy0, oz0), (ox1, oy1, oz1) = o
+        (dx0, dy0, dz0), (dx1, dy1, dz1) = d
         if not (dz0 < -0.1 and dz1 < -0.1):  # (also False for NaN) too flat to meet the floor
             return 0, False
         if max(self.filter.x[FEET, 2].tolist()) > self.labels.planted_z + cfg.one_view_lifted:
@@ -733,7 +740,7 @@ class StereoSolver:
         reach = cfg.one_view_reach
         if max(math.hypot(p0[0] - hx, p0[1] - hy), math.hypot(p1[0] - hx, p1[1] - hy)) > reach:
             return 0, False
-        lx, ly = body.lateral.tolist()[:2]
+        lx, ly = body.lateral_xy
         ex, ey = p0[0] - p1[0], p0[1] - p1[1]  # left foot minus right foot
         lat, fwd = ex * lx + ey * ly, abs(ey * lx - ex * ly)
         margin = body.config.feet_side_margin + cfg.one_view_stride_slack * fwd
@@ -748,7 +755,8 @@ class StereoSolver:
 
     def _anchored(self, o, d) -> bool:
         """Whether the planted feet say the clean view's foot rays (origins o, unit
-        directions d, (2, 3), as labelled) are exchanged: a planted foot's track lies
+        directions d, 2 rows of 3 floats each, as labelled) are exchanged: a planted foot's
+        track lies
         within ``anchor_near`` of the other foot's ray and beyond ``anchor_far`` (and
         ``anchor_ratio`` times as far) of its own, and no planted foot's track lies on
         its own ray in the same way. (Only evidence for an exchange: tracks that
@@ -758,15 +766,15 @@ class StereoSolver:
         s2, var = cfg.planted_speed**2, cfg.anchor_sigma**2
         near, far, ratio = cfg.anchor_near, cfg.anchor_far, cfg.anchor_ratio
         exchanged = False
-        rays = o.tolist(), d.tolist()
+        alive, pxx, X, V = f.alive.tolist(), f.pxx.tolist(), f.x.tolist(), f.v.tolist()
         for k, part in enumerate(FEET):
-            if not f.alive[part] or f.pxx[part] > var:
+            if not alive[part] or pxx[part] > var:
                 continue
-            (x, y, z), (vx, vy, _) = f.x[part].tolist(), f.v[part].tolist()
+            (x, y, z), (vx, vy, _) = X[part], V[part]
             if not (z < lim_z and vx * vx + vy * vy < s2):
                 continue
             dist = []
-            for (ox, oy, oz), (dx, dy, dz) in zip(*rays, strict=True):
+            for (ox, oy, oz), (dx, dy, dz) in zip(o, d, strict=True):
                 px, py, pz = x - ox, y - oy, z - oz
                 t = px * dx + py * dy + pz * dz
                 dist.append(math.sqrt(max(px * px + py * py + pz * pz - t * t, 0.0)))
