@@ -59,6 +59,7 @@ class PartFilter:
         q[HEAD] = self.config.accel_sigma_head
         self._q2 = q**2
         self._q2_list = self._q2.tolist()
+        self._keeps: dict[float, tuple[float, float]] = {}  # ``_keep`` per dt
         self.reset()
 
     def reset(self) -> None:
@@ -84,6 +85,20 @@ class PartFilter:
         self._gc[1] = a
         self._coast_max = None
 
+    def _keep(self, dt: float) -> tuple[float, float]:
+        """The velocity's factors over dt: numpy's exp of ``-velocity_decay dt`` (a gap)
+        and of ``-dt / ray_velocity_tau`` (along a one-view ray), as floats; kept per dt
+        (frame intervals take few distinct values, and numpy's exp of one number costs
+        more than the look-up)."""
+        k = self._keeps.get(dt)
+        if k is None:
+            if len(self._keeps) > 256:
+                self._keeps.clear()
+            c = self.config
+            k = self._keeps[dt] = (float(np.exp(-c.velocity_decay * dt)),
+                                   float(np.exp(-dt / c.ray_velocity_tau)))
+        return k
+
     def step_dt(self, t: float) -> float:
         """Seconds since the last frame (``dt_default`` when time does not advance)."""
         dt = self.config.dt_default if self.t is None else t - self.t
@@ -106,7 +121,7 @@ class PartFilter:
         self._coast_max = cmax + dt
         after = self.config.decay_after
         if cmax > after:  # no stereo fix lately: damp the velocity
-            keep = float(np.exp(-self.config.velocity_decay * dt))  # numpy's exp
+            keep = self._keep(dt)[0]
             for i, c in enumerate(self._gc[1].tolist()):
                 if c > after:
                     V[3 * i:3 * i + 3] = [v * keep for v in V[3 * i:3 * i + 3]]
@@ -240,9 +255,9 @@ class PartFilter:
         leave a part alone; an array or a list of rows of floats) with time constant
         ``ray_velocity_tau``: a one-view measurement cannot see motion along its ray, so
         an old velocity there would drift unchecked."""
-        keep = np.exp(-dt / self.config.ray_velocity_tau)
+        keep = self._keep(dt)[1]
         if type(dirs) is list:  # rows of plain floats: the same arithmetic on floats
-            c, out = float(1.0 - keep), []
+            c, out = 1.0 - keep, []
             for (v0, v1, v2), (d0, d1, d2) in zip(self._xv[1].tolist(), dirs, strict=True):
                 s = c * (v0 * d0 + v1 * d1 + v2 * d2)
                 out += (v0 - s * d0, v1 - s * d1, v2 - s * d2)

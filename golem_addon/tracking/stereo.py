@@ -247,13 +247,13 @@ class StereoSolver:
         else:
             cl, cr = left.centroids, right.centroids
         cc = np.concatenate((cl, cr))
+        # NaN if a centroid is (a float sum of 20 numbers: cheaper than a dot product or
+        # the triangulation's own check; +inf and -inf would give NaN too, and the general
+        # path the same numbers)
+        total = sum(cc.ravel().tolist())
+        finite = total == total
         # every part clean in both views (and no NaN centroid): all qualities are 1
-        all_clean = _all_tracked(left) and _all_tracked(right)
-        if all_clean:
-            # NaN if a centroid is (a float sum of 20 numbers: cheaper than a dot product;
-            # +inf and -inf would give NaN too, and the general path the same numbers)
-            total = sum(cc.ravel().tolist())
-            all_clean = total == total
+        all_clean = finite and _all_tracked(left) and _all_tracked(right)
         if all_clean:
             ql = qr = _ONES
         else:
@@ -261,7 +261,7 @@ class StereoSolver:
             if self.own_labels:
                 ql, qr = [ql[i] for i in pl.tolist()], [qr[i] for i in pr.tolist()]
         X, res = self.calibration.triangulate_pairs(cc.take(_PAIR_ROWS, axis=0),
-                                                    finite=all_clean)
+                                                    finite=finite)
         t = 0.5 * (left.timestamp + right.timestamp)
         dt = f.step_dt(t)
         if not all_clean:
@@ -823,7 +823,11 @@ class StereoSolver:
         f, cfg = self.filter, self.config
         merged2, gate2 = cfg.sigma_merged**2, cfg.merged_gate**2
         anchor = []
-        for zi, xi, p, h in zip(Z, f.x.tolist(), f.pxx.tolist(), half, strict=True):
+        for zi, xi, p, h, s in zip(Z, f.x.tolist(), f.pxx.tolist(), half, single,
+                                   strict=True):
+            if not s:  # (only the single parts' anchors are used)
+                anchor.append(None)
+                continue
             var = p + merged2
             dz0, dz1, dz2 = zi[0] - xi[0], zi[1] - xi[1], zi[2] - xi[2]
             # (max keeps a NaN first argument, as np.maximum does)
