@@ -403,3 +403,59 @@ def test_closed_form_triangulation_matches_a_linear_algebra_reference(calib, cam
         e = h[:, :2] / h[:, 2:] - uv[i]
         np.testing.assert_allclose(got[i], x, atol=1e-9)
         np.testing.assert_allclose(res[i], np.sqrt(0.5 * (e * e).sum()), atol=1e-9)
+
+
+def test_filter_update_on_floats_equals_the_array_kalman_update():
+    """PartFilter.update (plain floats) gives update_all's numbers (whole arrays) when
+    every track is measured, and for a partial mask the masked tracks' Kalman update, new
+    tracks started at their measurement, the others untouched; lists and arrays alike."""
+    rng = np.random.default_rng(7)
+
+    def filt():
+        f = PartFilter()
+        f.predict(f.step_dt(0.0))
+        f.update(rng.normal(size=(5, 3)), np.full(5, 0.012), np.ones(5, bool))
+        for k in range(1, 4):
+            f.predict(f.step_dt(k / 30))
+        return f
+
+    a = filt()
+    b, c = PartFilter(), PartFilter()
+    for f in (b, c):
+        f._xv, f._p, f._gc, f.alive = a._xv.copy(), a._p.copy(), a._gc.copy(), a.alive.copy()
+    z = a.x + rng.normal(scale=0.01, size=(5, 3))
+    sigma = np.full(5, 0.012)
+    b.update(z, sigma, np.ones(5, bool))
+    c.update_all(z, sigma * sigma, z - c.x)
+    for name in ("x", "v", "pxx", "pxv", "pvv", "gap", "coast"):
+        np.testing.assert_array_equal(getattr(b, name), getattr(c, name), err_msg=name)
+
+    # partial: part 0 unmeasured, part 1 dead (a new track), parts 2-4 fused, 3 by one view
+    d = filt()
+    d.alive[1] = False
+    d.x[1] = np.nan
+    mask = np.array([False, True, True, True, True])
+    full = np.array([False, True, True, False, True])
+    sigma = np.array([0.012, 0.05, 0.012, 0.05, 0.08])
+    ref = {n: getattr(d, n).copy() for n in ("x", "v", "pxx", "pxv", "pvv", "gap", "coast")}
+    r2 = sigma * sigma
+    kx, kv = ref["pxx"] / (ref["pxx"] + r2), ref["pxv"] / (ref["pxx"] + r2)
+    y = z - ref["x"]
+    for i in (2, 3, 4):
+        ref["x"][i] += kx[i] * y[i]
+        ref["v"][i] += kv[i] * y[i]
+        ref["pvv"][i] -= kv[i] * ref["pxv"][i]
+        ref["pxx"][i] *= 1 - kx[i]
+        ref["pxv"][i] *= 1 - kx[i]
+    ref["x"][1], ref["v"][1] = z[1], 0.0
+    ref["pxx"][1], ref["pxv"][1], ref["pvv"][1] = r2[1], 0.0, 1.0
+    ref["gap"][mask] = 0.0
+    ref["coast"][full] = 0.0
+    e = PartFilter()
+    e._xv, e._p, e._gc, e.alive = d._xv.copy(), d._p.copy(), d._gc.copy(), d.alive.copy()
+    d.update(z, sigma, mask, full)
+    e.update(z.tolist(), sigma.tolist(), mask.tolist(), full.tolist())
+    for f in (d, e):
+        assert f.alive.all()
+        for name, want in ref.items():
+            np.testing.assert_array_equal(getattr(f, name), want, err_msg=name)
