@@ -163,7 +163,6 @@ def _quality(obs: ViewObservation) -> list[float]:
 
 
 _NO_MERGE_INT8 = np.full(N_PARTS, -1, dtype=np.int8).tobytes()
-_clip = np.core.umath.clip  # the ufunc (np.clip adds a Python wrapper's overhead)
 
 
 def _all_tracked(obs: ViewObservation) -> bool:
@@ -885,9 +884,8 @@ _A_IDX[0:3, :, 1], _A_IDX[6, :, 1], _A_IDX[7, :, 1] = 2, 4, 2
 _A_IDX[0:3, :, 0], _A_IDX[6, :, 0], _A_IDX[7, :, 0] = 1, 3, 1
 _A2_IDX = np.zeros((2, 2, 4), dtype=np.int64)
 _A2_IDX[:, 0], _A2_IDX[:, 1] = 5, 6
-_ALL = np.ones(N_PARTS, dtype=bool)  # every part (never written to)
-_ALL.flags.writeable = False
-_ALL_BYTES, _NONE_BYTES = _ALL.tobytes(), bytes(N_PARTS)  # a bool mask all true / all false
+# the bytes of a bool mask (5,) all true / all false
+_ALL_BYTES, _NONE_BYTES = np.ones(N_PARTS, dtype=bool).tobytes(), bytes(N_PARTS)
 
 
 class LabelHypotheses:
