@@ -573,9 +573,10 @@ def _triangulate_uv(P: np.ndarray, uv: np.ndarray, iterations: int,
         np.subtract(num_c, J, out=J)
         J /= h[20:]
         g = Je.take(_GN_FACTORS, axis=0)
-        # (4 rows, 16 entries, N) summed over the rows: a reduction over the first axis
-        # adds them in order, ((g0 + g1) + g2) + g3, in one call
-        G = np.add.reduce(g[0] * g[1], 0)
+        g = g[0] * g[1]  # (4 rows, 16 entries, N)
+        G = g[0] + g[1]
+        G += g[2]
+        G += g[3]
         Xh[:3] -= _solve_gram(G)
     h = tt.proj_rows.dot(Xh)
     e = h[:4] / h[4:] - uvp
