@@ -163,6 +163,7 @@ def _quality(obs: ViewObservation) -> list[float]:
 
 
 _NO_MERGE_INT8 = np.full(N_PARTS, -1, dtype=np.int8).tobytes()
+_NAN3, _ZERO3 = (math.nan,) * 3, (0.0,) * 3  # rows of floats: no point, no ray
 
 
 def _all_tracked(obs: ViewObservation) -> bool:
@@ -443,7 +444,7 @@ class StereoSolver:
 
         # outputs: confidence 1.2 - r / max_res within [0, 1] times the lower quality for
         # a pair (numpy's clip: a NaN stays), else 0.3 measured by one view, 0.1 not
-        mr, nan3 = self._max_res, [math.nan] * 3
+        mr = self._max_res
         states, conf, residuals, raw = [], [], [], []
         for p, c, m, a, b, v, zi in zip(paired, clean, mask, qa, qb, R, Z, strict=True):
             states.append(TRACKED if p and c else PREDICTED)
@@ -454,7 +455,7 @@ class StereoSolver:
             else:
                 conf.append(0.3 if m else 0.1)
                 residuals.append(math.nan)
-            raw += zi if m else nan3
+            raw += zi if m else _NAN3
         if cfg.smooth:
             pos = f.x.copy()
         else:
@@ -844,14 +845,15 @@ class StereoSolver:
         ``single``, ``va``, ``vb`` lists of bools, ``anchor`` a list of points; returns
         lists. The same arithmetic in the same order (the rays' to within their last
         digits)."""
-        out = [[math.nan] * 3 for _ in range(N_PARTS)]
-        dirs = [[0.0] * 3 for _ in range(N_PARTS)]
+        # (rows left as they are: tuples, shared, never written to)
+        out, dirs = [_NAN3] * N_PARTS, [_ZERO3] * N_PARTS
         best = [math.inf] * N_PARTS
         for side, v, uv in ((0, va, cl), (1, vb, cr)):
             parts = [i for i, (s, u) in enumerate(zip(single, v, strict=True)) if s and u]
             if not parts:
                 continue
-            (ox, oy, oz), ds = self.calibration.ray_floats(side, uv[parts].tolist())
+            uvl = uv.tolist()
+            (ox, oy, oz), ds = self.calibration.ray_floats(side, [uvl[i] for i in parts])
             for i, (dx, dy, dz) in zip(parts, ds, strict=True):
                 px, py, pz = anchor[i]
                 s = (px - ox) * dx + (py - oy) * dy + (pz - oz) * dz
