@@ -124,7 +124,10 @@ class PartFilter:
             keep = self._keep(dt)[0]
             for i, c in enumerate(self._gc[1].tolist()):
                 if c > after:
-                    V[3 * i:3 * i + 3] = [v * keep for v in V[3 * i:3 * i + 3]]
+                    j = 3 * i
+                    V[j] *= keep
+                    V[j + 1] *= keep
+                    V[j + 2] *= keep
         nx = [x + v * dt for x, v in zip(X, V, strict=True)]
         dt2 = dt * dt
         dt_2, c4, c3 = 2 * dt, dt2 * dt2 / 4, dt2 * dt / 2

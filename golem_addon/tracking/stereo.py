@@ -282,30 +282,25 @@ class StereoSolver:
             # (five parts: plain floats and bools, as the rest of the general path)
             qq = [a * b for a, b in zip(ql, qr, strict=True)]  # 1: clean in both views
             clean = cq = [v == 1 for v in qq]
-            # per group (2 x 2 parts): checkable (clean in both views) and the group's
-            # quality in each view (the lower of its parts')
-            qs = (ql, qr)
+            # per group (2 x 2 parts): the group's quality in each view (the lower of its
+            # parts') and checkable (clean in both views)
+            gq = [(min(ql[a], ql[b]), min(qr[a], qr[b])) for a, b in _GROUP_PARTS_LIST]
             checkable = tuple(cq[a] and cq[b] for a, b in _GROUP_PARTS_LIST)
             # the hypotheses' tracks also follow a group clean in one view and merged (one
             # region, both parts measured) in the other: the merged view cannot tell its
             # labels, but the clean view's rays keep the tracks on the parts through the
             # merge, so that a part leaving it elsewhere than it was heading shows
-            followed = tuple(
-                c or (fo and min(qs[0][a], qs[0][b], qs[1][a], qs[1][b]) == 0.5
-                      and max(min(qs[0][a], qs[0][b]), min(qs[1][a], qs[1][b])) == 1)
-                for c, fo, (a, b) in zip(checkable, cfg.follow_merged, _GROUP_PARTS_LIST,
-                                         strict=True))
+            followed = tuple(c or (fo and min(q) == 0.5 and max(q) == 1) for c, fo, q in zip(
+                checkable, cfg.follow_merged, gq, strict=True))
             # A 2D tracker mislabels right after a merge or an occlusion of the group in
             # its view: count, per group and view, the frames since that last happened.
-            for gi in (0, 1):
-                a, b = _GROUP_PARTS_LIST[gi]
-                for side in (0, 1):
-                    q = min(qs[side][a], qs[side][b])
-                    calm[gi][side] = calm[gi][side] + 1.0 if q == 1 else 0.0
+            for cg, fg, qg in zip(calm, fresh, gq, strict=True):
+                for side, q in enumerate(qg):
+                    cg[side] = cg[side] + 1.0 if q == 1 else 0.0
                     # a view that lost a part of the group starts its labels afresh:
                     # nothing is known of them until the group is checked against the
                     # other view
-                    fresh[gi][side] = fresh[gi][side] or q == 0
+                    fg[side] = fg[side] or q == 0
             head = None if qq[HEAD] > 0 else f.x[HEAD]  # None: X[HEAD]
         choices, held = self._check(X, res, head, checkable, followed, dt)
         one_view = False
