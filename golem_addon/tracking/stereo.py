@@ -750,12 +750,11 @@ class StereoSolver:
 
     def _anchored(self, o, d) -> bool:
         """Whether the planted feet say the clean view's foot rays (origins o, unit
-        directions d, 2 rows of 3 floats each, as labelled) are exchanged: a planted foot's
-        track lies
-        within ``anchor_near`` of the other foot's ray and beyond ``anchor_far`` (and
-        ``anchor_ratio`` times as far) of its own, and no planted foot's track lies on
-        its own ray in the same way. (Only evidence for an exchange: tracks that
-        followed a consistent mislabelling would defend it.)"""
+        directions d, 2 rows of 3 floats each, as labelled) are exchanged: a planted
+        foot's track lies within ``anchor_near`` of the other foot's ray and beyond
+        ``anchor_far`` (and ``anchor_ratio`` times as far) of its own, and no planted
+        foot's track lies on its own ray in the same way. (Only evidence for an exchange:
+        tracks that followed a consistent mislabelling would defend it.)"""
         cfg, f = self.config, self.filter
         lim_z = self.labels.planted_z
         s2, var = cfg.planted_speed**2, cfg.anchor_sigma**2
