@@ -134,7 +134,8 @@ def test_distorted_camera_triangulates_through_undistortion(cams):
 
 def test_ray_floats_match_the_array_rays(cams):
     """``ray_floats`` (plain floats, per frame) gives ``ray``'s rays to within their last
-    digits; None where the rays need numpy (distortion, the affine model)."""
+    digits; None where the rays need numpy (a distorted camera's raw pixels, the affine
+    model)."""
     calib = Calibration("projective", (cams[0], cams[1]), (0.1, 0.1))
     uv = np.random.default_rng(11).uniform([0, 0], SIZE, (7, 2))
     for side in (0, 1):
@@ -144,7 +145,24 @@ def test_ray_floats_match_the_array_rays(cams):
         assert np.abs(np.array(dirs) - d).max() < 1e-12
     L = Camera(cams[0].K, cams[0].R, cams[0].t, SIZE, dist=np.array([-0.1, 0.0, 0.0, 0.0, 0.0]))
     distorted = Calibration("projective", (L, cams[1]), (0.1, 0.1))
+    assert distorted.distorted and not calib.distorted
     assert distorted.ray_floats(0, []) is None and distorted.ray_floats(1, []) is not None
+    # a distorted camera's pixels undistorted once (``undistort_views``) give the same rays
+    # and the same triangulation as its raw pixels
+    ideal_l, ideal_r = distorted.undistort_views(uv, uv[::-1])
+    assert np.abs(ideal_l - uv).max() > 1.0 and (ideal_r == uv[::-1]).all()
+    o, d = distorted.ray(0, uv)
+    origin, dirs = distorted.ray_floats(0, ideal_l.tolist(), ideal=True)
+    assert np.abs(np.array(origin) - o).max() < 1e-12
+    assert np.abs(np.array(dirs) - d).max() < 1e-12
+    pairs = np.stack([uv, uv[::-1]], axis=1)
+    pairs[2, 0] = np.nan  # a NaN pixel stays NaN
+    X, res = distorted.triangulate_pairs(pairs)
+    il, ir = distorted.undistort_views(pairs[:, 0], pairs[:, 1])
+    Xi, ri = distorted.triangulate_pairs(np.stack([il, ir], axis=1), ideal=True)
+    np.testing.assert_array_equal(Xi, X)
+    np.testing.assert_array_equal(ri, res)
+    assert np.isnan(X[2]).all() and np.isfinite(np.delete(X, 2, axis=0)).all()
     A = [fit_affine(X, c.project(X), SIZE)[0] for X in [_volume(20, seed=12)] for c in cams]
     assert Calibration("affine", tuple(A), (0.1, 0.1)).ray_floats(0, []) is None
 

@@ -309,10 +309,11 @@ class Calibration:
             self._tri = _TriangulationTerms(self._P)
             self._centres = (L.centre, R.centre)  # for ``ray`` (per frame)
         self._distorted = bool(L.has_distortion or R.has_distortion)
-        # ``ray_floats``' terms per camera (the centre, K^-1' and R as floats), None where
-        # the rays need numpy (the affine model, a distorted camera)
+        # ``ray_floats``' terms per camera (the centre, K^-1' and R as floats: the ideal
+        # camera's, which a distorted camera's pixels reach through ``undistort_views``),
+        # None for the affine model
         self._ray_terms = tuple(
-            None if self.model == "affine" or cam.has_distortion else
+            None if self.model == "affine" else
             (tuple(c.tolist()), np.linalg.inv(cam.K).T.tolist(), cam.R.tolist())
             for cam, c in zip(self.cameras, self._centres if self.model != "affine"
                               else (None, None), strict=True))
@@ -346,13 +347,25 @@ class Calibration:
             ur = self.cameras[1].undistort(ur)
         return triangulate_projective(self._P, ul, ur, iterations=1 if refine else 0)
 
-    def triangulate_pairs(self, uv: np.ndarray, finite: bool = False
+    @property
+    def distorted(self) -> bool:
+        """Whether a camera has lens distortion (its pixels need ``undistort_views``)."""
+        return self._distorted
+
+    def undistort_views(self, uv_left, uv_right) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels (..., 2) of each view to those its ideal (distortion-free) camera sees:
+        what ``triangulate_pairs`` and ``ray_floats`` take with ``ideal``. Once per frame
+        for all of its points, where each use would undistort its own (NaN stays NaN)."""
+        return self.cameras[0].undistort(uv_left), self.cameras[1].undistort(uv_right)
+
+    def triangulate_pairs(self, uv: np.ndarray, finite: bool = False, ideal: bool = False
                           ) -> tuple[np.ndarray, np.ndarray]:
         """``triangulate`` for pixel pairs given as one array (N, 2 views, 2); ``finite``:
-        the caller knows that no pixel is NaN (the check is skipped)."""
+        the caller knows that no pixel is NaN (the check is skipped); ``ideal``: the pixels
+        are already undistorted (``undistort_views``)."""
         if self.model == "affine":
             return self.triangulate(uv[:, 0], uv[:, 1])
-        if self._distorted:
+        if self._distorted and not ideal:
             uv = np.stack([self.cameras[0].undistort(uv[:, 0]),
                            self.cameras[1].undistort(uv[:, 1])], axis=1)
             finite = False
@@ -369,13 +382,16 @@ class Calibration:
         origin[:] = self._centres[side]  # (np.broadcast_to's Python wrapper costs more)
         return origin, cam.rays(uv)
 
-    def ray_floats(self, side: int, uv: list) -> tuple[tuple, list] | None:
+    def ray_floats(self, side: int, uv: list, ideal: bool = False
+                   ) -> tuple[tuple, list] | None:
         """``ray`` on plain floats for a few pixels uv (a list of (u, v)): the rays' common
         origin (3 floats) and their unit directions (a list of 3 floats each), the
         arithmetic of ``Camera.rays`` in Python (a handful of rays: numpy's per-call cost
-        would dominate); None when the rays need numpy (the affine model, distortion)."""
+        would dominate). ``ideal``: the pixels are already undistorted (``undistort_views``).
+        None when the rays need numpy (the affine model, or a distorted camera's raw
+        pixels)."""
         terms = self._ray_terms[side]
-        if terms is None:
+        if terms is None or (not ideal and self.cameras[side].has_distortion):
             return None
         origin, (k0, k1, k2), (r0, r1, r2) = terms
         dirs = []

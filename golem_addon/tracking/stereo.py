@@ -206,8 +206,12 @@ class StereoSolver:
         self.labels = LabelHypotheses(cfg, self.filter.config)
         # the one-view rays on plain floats (``Calibration.ray_floats``) where the cameras
         # allow
-        self._float_rays = (calibration.ray_floats(0, []) is not None
-                            and calibration.ray_floats(1, []) is not None)
+        self._float_rays = (calibration.ray_floats(0, [], ideal=True) is not None
+                            and calibration.ray_floats(1, [], ideal=True) is not None)
+        # a projective model with lens distortion: each frame's centroids are undistorted
+        # once, on arrival (``Calibration.undistort_views``), and the geometry after that
+        # (triangulation, one-view rays) takes the ideal cameras' pixels
+        self._ideal = calibration.model != "affine" and calibration.distorted
         self.labels.planted_z = self.body.dims.foot_z + cfg.planted_margin
         self.reset()
 
@@ -246,6 +250,8 @@ class StereoSolver:
             cl, cr = left.centroids[pl], right.centroids[pr]
         else:
             cl, cr = left.centroids, right.centroids
+        if self._ideal:
+            cl, cr = self.calibration.undistort_views(cl, cr)
         cc = np.concatenate((cl, cr))
         # NaN if a centroid is (a float sum of 20 numbers: cheaper than a dot product or
         # the triangulation's own check; +inf and -inf would give NaN too, and the general
@@ -261,7 +267,7 @@ class StereoSolver:
             if self.own_labels:
                 ql, qr = [ql[i] for i in pl.tolist()], [qr[i] for i in pr.tolist()]
         X, res = self.calibration.triangulate_pairs(cc.take(_PAIR_ROWS, axis=0),
-                                                    finite=finite)
+                                                    finite=finite, ideal=self._ideal)
         t = 0.5 * (left.timestamp + right.timestamp)
         dt = f.step_dt(t)
         if not all_clean:
@@ -711,7 +717,7 @@ class StereoSolver:
         # (``Calibration.ray_floats``: a numpy call costs more than a ray's arithmetic)
         uv = (cl if side == 0 else cr)[[a, b]]
         if self._float_rays:
-            origin, d = self.calibration.ray_floats(side, uv.tolist())
+            origin, d = self.calibration.ray_floats(side, uv.tolist(), ideal=True)
             o = [origin, origin]
         else:
             o, d = (v.tolist() for v in self.calibration.ray(side, uv))
@@ -847,7 +853,8 @@ class StereoSolver:
             if not parts:
                 continue
             uvl = uv.tolist()
-            (ox, oy, oz), ds = self.calibration.ray_floats(side, [uvl[i] for i in parts])
+            (ox, oy, oz), ds = self.calibration.ray_floats(side, [uvl[i] for i in parts],
+                                                           ideal=True)
             for i, (dx, dy, dz) in zip(parts, ds, strict=True):
                 px, py, pz = anchor[i]
                 s = (px - ox) * dx + (py - oy) * dy + (pz - oz) * dz
