@@ -416,7 +416,7 @@ class StereoSolver:
             cr_u = cr[use_r] if use_r is not None else cr
             if self._float_rays:  # the same, on plain floats (a part or two)
                 Z, dirs = self._single_floats(Z, single, half, va, vb, cl_u, cr_u)
-            else:
+            else:  # (the affine model: its rays need numpy)
                 single_a, half, va, vb = (np.array(single), np.array(half), np.array(va),
                                           np.array(vb))
                 # the point the ray should pass nearest: for a part merged in the other
@@ -713,8 +713,9 @@ class StereoSolver:
         side = 0 if clean[0] else 1
         if state[0] != side:
             state = self._one_view = [side, 0]
-        # the feet's rays as lists of floats: on floats where the cameras allow
-        # (``Calibration.ray_floats``: a numpy call costs more than a ray's arithmetic)
+        # the feet's rays as lists of floats: on floats where the cameras allow (every
+        # projective calibration, ``Calibration.ray_floats``: a numpy call costs more than
+        # a ray's arithmetic), through numpy for the affine model
         uv = (cl if side == 0 else cr)[[a, b]]
         if self._float_rays:
             origin, d = self.calibration.ray_floats(side, uv.tolist(), ideal=True)
