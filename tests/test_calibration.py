@@ -134,26 +134,29 @@ def test_distorted_camera_triangulates_through_undistortion(cams):
 
 def test_ray_floats_match_the_array_rays(cams):
     """``ray_floats`` (plain floats, per frame) gives ``ray``'s rays to within their last
-    digits; None where the rays need numpy (a distorted camera's raw pixels, the affine
-    model)."""
+    digits, for the projective and the affine model; None for a distorted camera's raw
+    pixels."""
     calib = Calibration("projective", (cams[0], cams[1]), (0.1, 0.1))
     uv = np.random.default_rng(11).uniform([0, 0], SIZE, (7, 2))
-    for side in (0, 1):
-        o, d = calib.ray(side, uv)
-        origin, dirs = calib.ray_floats(side, uv.tolist())
-        assert np.abs(np.array(origin) - o).max() < 1e-12
-        assert np.abs(np.array(dirs) - d).max() < 1e-12
+    A = [fit_affine(X, c.project(X), SIZE)[0] for X in [_volume(20, seed=12)] for c in cams]
+    affine = Calibration("affine", tuple(A), (0.1, 0.1))
+    for c in (calib, affine):
+        for side in (0, 1):
+            o, d = c.ray(side, uv)
+            origins, dirs = c.ray_floats(side, uv.tolist())
+            assert np.abs(np.array(origins) - o).max() < 1e-9
+            assert np.abs(np.array(dirs) - d).max() < 1e-12
     L = Camera(cams[0].K, cams[0].R, cams[0].t, SIZE, dist=np.array([-0.1, 0.0, 0.0, 0.0, 0.0]))
     distorted = Calibration("projective", (L, cams[1]), (0.1, 0.1))
     assert distorted.distorted and not calib.distorted
-    assert distorted.ray_floats(0, []) is None and distorted.ray_floats(1, []) is not None
+    assert distorted.ray_floats(0, []) is None and distorted.ray_floats(1, []) == ([], [])
     # a distorted camera's pixels undistorted once (``undistort_views``) give the same rays
     # and the same triangulation as its raw pixels
     ideal_l, ideal_r = distorted.undistort_views(uv, uv[::-1])
     assert np.abs(ideal_l - uv).max() > 1.0 and (ideal_r == uv[::-1]).all()
     o, d = distorted.ray(0, uv)
-    origin, dirs = distorted.ray_floats(0, ideal_l.tolist(), ideal=True)
-    assert np.abs(np.array(origin) - o).max() < 1e-12
+    origins, dirs = distorted.ray_floats(0, ideal_l.tolist(), ideal=True)
+    assert np.abs(np.array(origins) - o).max() < 1e-12
     assert np.abs(np.array(dirs) - d).max() < 1e-12
     pairs = np.stack([uv, uv[::-1]], axis=1)
     pairs[2, 0] = np.nan  # a NaN pixel stays NaN
@@ -163,8 +166,6 @@ def test_ray_floats_match_the_array_rays(cams):
     np.testing.assert_array_equal(Xi, X)
     np.testing.assert_array_equal(ri, res)
     assert np.isnan(X[2]).all() and np.isfinite(np.delete(X, 2, axis=0)).all()
-    A = [fit_affine(X, c.project(X), SIZE)[0] for X in [_volume(20, seed=12)] for c in cams]
-    assert Calibration("affine", tuple(A), (0.1, 0.1)).ray_floats(0, []) is None
 
 
 # --- the chessboard route on the studio's board views ------------------------------------

@@ -309,14 +309,17 @@ class Calibration:
             self._tri = _TriangulationTerms(self._P)
             self._centres = (L.centre, R.centre)  # for ``ray`` (per frame)
         self._distorted = bool(L.has_distortion or R.has_distortion)
-        # ``ray_floats``' terms per camera (the centre, K^-1' and R as floats: the ideal
-        # camera's, which a distorted camera's pixels reach through ``undistort_views``),
-        # None for the affine model
-        self._ray_terms = tuple(
-            None if self.model == "affine" else
-            (tuple(c.tolist()), np.linalg.inv(cam.K).T.tolist(), cam.R.tolist())
-            for cam, c in zip(self.cameras, self._centres if self.model != "affine"
-                              else (None, None), strict=True))
+        # ``ray_floats``' terms per camera, as floats: the centre, K^-1' and R (the ideal
+        # camera's, which a distorted camera's pixels reach through ``undistort_views``);
+        # for the affine model A's last column, pinv(A[:, :3])' and the rays' direction
+        if self.model == "affine":
+            self._ray_terms = tuple(
+                (tuple(cam.A[:, 3].tolist()), cam._pinv_t.tolist(),
+                 tuple(cam.direction.tolist())) for cam in self.cameras)
+        else:
+            self._ray_terms = tuple(
+                (tuple(c.tolist()), np.linalg.inv(cam.K).T.tolist(), cam.R.tolist())
+                for cam, c in zip(self.cameras, self._centres, strict=True))
 
     # --- geometry ---------------------------------------------------------------------
     @property
@@ -383,17 +386,19 @@ class Calibration:
         return origin, cam.rays(uv)
 
     def ray_floats(self, side: int, uv: list, ideal: bool = False
-                   ) -> tuple[tuple, list] | None:
-        """``ray`` on plain floats for a few pixels uv (a list of (u, v)): the rays' common
-        origin (3 floats) and their unit directions (a list of 3 floats each), the
-        arithmetic of ``Camera.rays`` in Python (a handful of rays: numpy's per-call cost
-        would dominate). ``ideal``: the pixels are already undistorted (``undistort_views``).
-        None when the rays need numpy (the affine model, or a distorted camera's raw
-        pixels)."""
-        terms = self._ray_terms[side]
-        if terms is None or (not ideal and self.cameras[side].has_distortion):
+                   ) -> tuple[list, list] | None:
+        """``ray`` on plain floats for a few pixels uv (a list of (u, v)): the rays'
+        origins and unit directions (lists of 3 floats each), the arithmetic of
+        ``Camera.rays`` and ``AffineCamera.ray_origins`` in Python (a handful of rays:
+        numpy's per-call cost would dominate). ``ideal``: the pixels are already
+        undistorted (``undistort_views``); None for a distorted camera's raw pixels."""
+        if not ideal and self.cameras[side].has_distortion:
             return None
-        origin, (k0, k1, k2), (r0, r1, r2) = terms
+        if self.model == "affine":
+            (b0, b1), (p0, p1), d = self._ray_terms[side]
+            return ([((u - b0) * p0[0] + (v - b1) * p1[0], (u - b0) * p0[1] + (v - b1) * p1[1],
+                      (u - b0) * p0[2] + (v - b1) * p1[2]) for u, v in uv], [d] * len(uv))
+        origin, (k0, k1, k2), (r0, r1, r2) = self._ray_terms[side]
         dirs = []
         for u, v in uv:
             # (u, v, 1) K^-1' R, normalised
@@ -405,7 +410,7 @@ class Calibration:
             d2 = a0 * r0[2] + a1 * r1[2] + a2 * r2[2]
             n = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
             dirs.append((d0 / n, d1 / n, d2 / n))
-        return origin, dirs
+        return [origin] * len(uv), dirs
 
     # --- checks ----------------------------------------------------------------------
     def check_sizes(self, left: tuple[int, int], right: tuple[int, int]) -> None:

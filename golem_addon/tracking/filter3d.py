@@ -253,21 +253,16 @@ class PartFilter:
         self._gc[:] = 0.0
         self._coast_max = 0.0
 
-    def unobserved(self, dirs: np.ndarray | list, dt: float) -> None:
-        """Damp the velocity component along unit directions ``dirs`` (5, 3) (zero rows
-        leave a part alone; an array or a list of rows of floats) with time constant
-        ``ray_velocity_tau``: a one-view measurement cannot see motion along its ray, so
-        an old velocity there would drift unchecked."""
-        keep = self._keep(dt)[1]
-        if type(dirs) is list:  # rows of plain floats: the same arithmetic on floats
-            c, out = 1.0 - keep, []
-            for (v0, v1, v2), (d0, d1, d2) in zip(self._xv[1].tolist(), dirs, strict=True):
-                s = c * (v0 * d0 + v1 * d1 + v2 * d2)
-                out += (v0 - s * d0, v1 - s * d1, v2 - s * d2)
-            self._xv[1] = np.array(out).reshape(N_PARTS, 3)
-            return
-        along = (self.v * dirs).sum(axis=1, keepdims=True)
-        self.v = self.v - (1.0 - keep) * along * dirs
+    def unobserved(self, dirs, dt: float) -> None:
+        """Damp the velocity component along unit directions ``dirs`` (5 rows of 3 floats;
+        zero rows leave a part alone) with time constant ``ray_velocity_tau``: a one-view
+        measurement cannot see motion along its ray, so an old velocity there would drift
+        unchecked. On plain floats (five parts: numpy's per-call cost would dominate)."""
+        c, out = 1.0 - self._keep(dt)[1], []
+        for (v0, v1, v2), (d0, d1, d2) in zip(self._xv[1].tolist(), dirs, strict=True):
+            s = c * (v0 * d0 + v1 * d1 + v2 * d2)
+            out += (v0 - s * d0, v1 - s * d1, v2 - s * d2)
+        self._xv[1] = np.array(out).reshape(N_PARTS, 3)
 
     def expire(self) -> np.ndarray:
         """Drop the tracks unmeasured for longer than ``max_gap``; returns the lost mask."""

@@ -204,10 +204,6 @@ class StereoSolver:
         self._k = {name: np.array(v, dtype=np.float64) for name, v in (
             ("gate2", cfg.gate_sigmas**2), ("gate_min2", cfg.gate_min**2))}
         self.labels = LabelHypotheses(cfg, self.filter.config)
-        # the one-view rays on plain floats (``Calibration.ray_floats``) where the cameras
-        # allow
-        self._float_rays = (calibration.ray_floats(0, [], ideal=True) is not None
-                            and calibration.ray_floats(1, [], ideal=True) is not None)
         # a projective model with lens distortion: each frame's centroids are undistorted
         # once, on arrival (``Calibration.undistort_views``), and the geometry after that
         # (triangulation, one-view rays) takes the ideal cameras' pixels
@@ -414,24 +410,7 @@ class StereoSolver:
                 vb.append(b == 1 if h else b > 0)
             cl_u = cl[use_l] if use_l is not None else cl
             cr_u = cr[use_r] if use_r is not None else cr
-            if self._float_rays:  # the same, on plain floats (a part or two)
-                Z, dirs = self._single_floats(Z, single, half, va, vb, cl_u, cr_u)
-            else:  # (the affine model: its rays need numpy)
-                single_a, half, va, vb = (np.array(single), np.array(half), np.array(va),
-                                          np.array(vb))
-                # the point the ray should pass nearest: for a part merged in the other
-                # view, the triangulation with the merged region's centroid (its depth is
-                # that of the merged parts, bounded; the prediction alone drifts along the
-                # ray); else the prediction fused with the prediction by their variances,
-                # unless too far from it (a merged region may hold another part too)
-                var = f.pxx + cfg.sigma_merged**2
-                dz = z - f.x
-                d2 = np.add.reduce(dz * dz, axis=1)  # (np.sum's arithmetic, no wrapper)
-                near = half & (d2 <= np.maximum(9.0 * var, cfg.merged_gate**2))
-                w = (f.pxx / var)[:, None]
-                anchor = np.where(near[:, None], f.x + w * dz, f.x)
-                zs, dirs = self._single_view(single_a, va, vb, cl_u, cr_u, anchor)
-                Z = np.where(single_a[:, None], zs, z).tolist()
+            Z, dirs = self._single_floats(Z, single, half, va, vb, cl_u, cr_u)
             f.unobserved(dirs, dt)  # the velocity along the ray is not measurable
             s1 = cfg.sigma_single
             sigma = [s1 if s else v for s, v in zip(single, sigma, strict=True)]
@@ -713,15 +692,10 @@ class StereoSolver:
         side = 0 if clean[0] else 1
         if state[0] != side:
             state = self._one_view = [side, 0]
-        # the feet's rays as lists of floats: on floats where the cameras allow (every
-        # projective calibration, ``Calibration.ray_floats``: a numpy call costs more than
-        # a ray's arithmetic), through numpy for the affine model
-        uv = (cl if side == 0 else cr)[[a, b]]
-        if self._float_rays:
-            origin, d = self.calibration.ray_floats(side, uv.tolist(), ideal=True)
-            o = [origin, origin]
-        else:
-            o, d = (v.tolist() for v in self.calibration.ray(side, uv))
+        # the feet's rays on floats (``Calibration.ray_floats``: a numpy call costs more
+        # than a ray's arithmetic)
+        o, d = self.calibration.ray_floats(side, (cl if side == 0 else cr)[[a, b]].tolist(),
+                                           ideal=True)
         if self._anchored(o, d):
             state[1] = 0
             return 1 + side, True
@@ -786,41 +760,18 @@ class StereoSolver:
                 return False  # a planted foot is on its own ray: no exchange
         return exchanged
 
-    def _single_view(self, single, va, vb, cl, cr, anchor) -> np.ndarray:
-        """For parts usable in one view: the point on that view's ray nearest ``anchor``.
-
-        ``va``/``vb``: which views may be used per part. When both may (a pair whose
-        residual is over the limit), the view whose ray passes nearer the anchor wins.
-        (Cameras whose rays ``Calibration.ray_floats`` gives take ``_single_floats``.)
-        """
-        pred = anchor
-        out = np.full((N_PARTS, 3), np.nan)
-        dirs = np.zeros((N_PARTS, 3))
-        best_d = np.full(N_PARTS, np.inf)
-        # (np.add.reduce and sqrt are np.sum's and np.linalg.norm's own arithmetic without
-        # their Python wrappers; a NaN or infinite distance is never below best_d, which
-        # starts infinite; copyto with a mask is one call where masked assignment is two)
-        for side, v, uv in ((0, va, cl), (1, vb, cr)):
-            m = single & v
-            if m.tobytes() == _NONE_BYTES:  # not m.any()
-                continue
-            o, d = self.calibration.ray(side, np.where(m[:, None], uv, 0.0))
-            s = np.add.reduce((pred - o) * d, axis=1)
-            p = o + s[:, None] * d
-            e = p - pred
-            dist = np.sqrt(np.add.reduce(e * e, axis=1))
-            take = m & (dist < best_d)
-            np.copyto(out, p, where=take[:, None])
-            np.copyto(dirs, d, where=take[:, None])
-            np.copyto(best_d, dist, where=take)
-        return out, dirs
-
     def _single_floats(self, Z, single, half, va, vb, cl, cr):
-        """The one-view measurements of the general path (``solve``) on plain floats: the
-        rows Z (5 lists of 3 floats) with the parts ``single`` replaced by the point of
-        their ray nearest the anchor (see there), and the rays' directions (lists of
-        floats; zero for the others). ``single``, ``half``, ``va``, ``vb``: lists of bools.
-        The arithmetic of the array version, in its order."""
+        """The one-view measurements of the general path (``solve``), on plain floats (a
+        part or two: numpy's per-call cost would dominate): the rows Z (5 lists of 3
+        floats) with the parts ``single`` replaced by the point of their ray nearest an
+        anchor, and the rays' directions (lists of floats; zero for the others).
+        ``single``, ``half``, ``va``, ``vb``: lists of bools.
+
+        The anchor: for a part merged in the other view (``half``), its triangulation
+        with the merged region's centroid (whose depth is that of the merged parts,
+        bounded; the prediction alone drifts along the ray) fused with the prediction by
+        their variances, unless too far from it (a merged region may hold another part
+        too); else the prediction."""
         f, cfg = self.filter, self.config
         merged2, gate2 = cfg.sigma_merged**2, cfg.merged_gate**2
         anchor = []
@@ -841,11 +792,11 @@ class StereoSolver:
         return [a if s else b for a, b, s in zip(zs, Z, single, strict=True)], dirs
 
     def _single_view_lists(self, single, va, vb, cl, cr, anchor):
-        """``_single_view`` on plain floats (a part or two, one ray each: numpy's per-call
-        cost would dominate), for cameras whose rays ``Calibration.ray_floats`` gives:
-        ``single``, ``va``, ``vb`` lists of bools, ``anchor`` a list of points; returns
-        lists. The same arithmetic in the same order (the rays' to within their last
-        digits)."""
+        """For parts usable in one view: the point on that view's ray nearest ``anchor``
+        (a list of points), and the ray's direction; ``single``, ``va``, ``vb`` (which
+        views may be used per part) lists of bools; returns lists. When both views may (a
+        pair whose residual is over the limit), the view whose ray passes nearer the
+        anchor wins."""
         # (rows left as they are: tuples, shared, never written to)
         out, dirs = [_NAN3] * N_PARTS, [_ZERO3] * N_PARTS
         best = [math.inf] * N_PARTS
@@ -854,9 +805,9 @@ class StereoSolver:
             if not parts:
                 continue
             uvl = uv.tolist()
-            (ox, oy, oz), ds = self.calibration.ray_floats(side, [uvl[i] for i in parts],
-                                                           ideal=True)
-            for i, (dx, dy, dz) in zip(parts, ds, strict=True):
+            origins, ds = self.calibration.ray_floats(side, [uvl[i] for i in parts],
+                                                      ideal=True)
+            for i, (ox, oy, oz), (dx, dy, dz) in zip(parts, origins, ds, strict=True):
                 px, py, pz = anchor[i]
                 s = (px - ox) * dx + (py - oy) * dy + (pz - oz) * dz
                 qx, qy, qz = ox + s * dx, oy + s * dy, oz + s * dz
