@@ -821,7 +821,6 @@ class StereoSolver:
 # XOR table of the candidate labellings (bit 0: left view swapped, bit 1: right view): going
 # from hypothesis i to j exchanges the labels in the views of bits i ^ j.
 _XOR = np.arange(4)[:, None] ^ np.arange(4)[None, :]
-_XOR_FLAT = tuple(_XOR.ravel().tolist())
 # The tracks' points of each hypothesis as rows of the 9 triangulated pairs, in the layout of
 # LabelHypotheses (part, group, hypothesis): X.T[:, _PTS_ROWS] is (3, 2, 2, 4).
 _PTS_ROWS = _CAND_ROWS.transpose(2, 0, 1).copy()
