@@ -12,8 +12,10 @@
    frames of the distance to the truth part centres.
 2. **Label errors and recovery** under injected 2D tracker errors: after every merge the
    labels come out exchanged with probability 0.3, plus spontaneous one-view swaps every
-   ~4 s, over five seeds of the error model. Swapped frames (hands or feet exchanged in
-   3D) and hand-hand occlusion events recovered within 30 frames.
+   ~4 s, over five seeds of the error model; merged parts are reported as ``Tracker2D``
+   reports them (PREDICTED, with their region's ``merged`` id) at the region's centroid.
+   Swapped frames (hands or feet exchanged in 3D) and hand-hand occlusion events
+   recovered within 30 frames.
 3. **End to end**: studio takes written as lossless videos and run through
    ``golem track``'s pipeline (sources -> real 2D tracker -> stereo): error against the
    truth centres (the tracker measures the *visible* region's centroid, which biases 3D a
@@ -218,7 +220,8 @@ def run(quick: bool = False) -> list:
         rates, injected, ok, events, err = [], 0, 0, 0, []
         for seed in LABEL_SEEDS:
             trk = make_trackers(cams, truth, FPS, ErrorModel(
-                noise_px=0.5, merge=True, p_swap_after_merge=0.3, swaps=swaps, seed=seed))
+                noise_px=0.5, merge=True, tracker2d_merges=True, p_swap_after_merge=0.3,
+                swaps=swaps, seed=seed))
             out = _solve(calibs["projective (markers)"], height, trk, n, timing)[0][m0:]
             k, e = _recovery(cams, tm, out)
             ok, events = ok + k, events + e
@@ -242,6 +245,9 @@ def run(quick: bool = False) -> list:
                   "position error (tens of cm), not the solver's label decisions"]
     lab.notes += ["targets: swapped frames <= 0.5 %; hand-hand occlusions recovered within "
                   "30 frames in 100 % of events",
+                  "merged parts come as Tracker2D reports them (PREDICTED, with the region's "
+                  "merged id), both at the region's centroid (the real tracker gives each its "
+                  "own estimate inside the region: these merges are the harder case)",
                   f"error seeds {', '.join(map(str, LABEL_SEEDS))} (which merges come out "
                   "exchanged); injected, events and recovered are summed over the seeds, "
                   "all (cm) is the median of the seeds' medians"]

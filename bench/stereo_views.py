@@ -7,9 +7,10 @@ errors are then injected on purpose, with known ground truth):
 * pixel noise on every centroid (and, when given, the studio's visible-region centroids in
   place of the projected part centres, which is what a real tracker measures);
 * merges: two parts whose image regions overlap (``PART_RADIUS``) share one region
-  (both report its centroid with a common ``merged`` id); when they separate, the labels
-  come out exchanged with probability ``p_swap_after_merge`` (the 2D tracker's first
-  recovery system failing);
+  (both report its centroid with a common ``merged`` id, state TRACKED, or PREDICTED as
+  ``Tracker2D`` reports a shared region's parts with ``tracker2d_merges``); when they
+  separate, the labels come out exchanged with probability ``p_swap_after_merge`` (the
+  2D tracker's first recovery system failing);
 * spontaneous swaps of the hands (or feet) in one view at given frames;
 * parts dropped from one view (``states`` lost) for a few frames.
 
@@ -42,6 +43,7 @@ PART_RADIUS = np.array([0.10, 0.05, 0.05, 0.05, 0.05])
 class ErrorModel:
     noise_px: float = 0.7
     merge: bool = False  # merge parts whose image regions overlap (PART_RADIUS)
+    tracker2d_merges: bool = False  # merged parts PREDICTED (Tracker2D's report), not TRACKED
     p_swap_after_merge: float = 0.0
     swaps: list[tuple[int, int, str]] = field(default_factory=list)  # (frame, side, group)
     drops: list[tuple[int, int, int, int]] = field(default_factory=list)  # frame, side, part, n
@@ -99,6 +101,10 @@ class SyntheticTracker:
                     meas[a] = meas[b] = m
                     merged[a] = merged[b] = gid
                     gid += 1
+                    if e.tracker2d_merges:
+                        for p in (a, b):
+                            if states[p] == PartState.TRACKED:
+                                states[p] = PartState.PREDICTED
                 elif self._was_merged.get((a, b)) and a != HEAD and \
                         self.rng.random() < e.p_swap_after_merge:
                     self._exchange(a, b, index, "swap after merge")

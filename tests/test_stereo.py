@@ -141,9 +141,10 @@ def test_one_view_swap_of_the_hands_is_undone_at_once(calib, cams, side):
     assert (trk[side].perm == np.arange(5)).all()  # the tracker was told
 
 
-@pytest.mark.parametrize("follow", [True, False])
+@pytest.mark.parametrize("follow, merges", [(True, "synthetic"), (True, "tracker2d"),
+                                            (False, "synthetic"), (False, "tracker2d")])
 def test_hands_exchanged_coming_out_of_a_merge_at_one_height_are_put_back(calib, cams,
-                                                                        follow):
+                                                                        follow, merges):
     """Crossing at one height, the hands merge in the left view (frames 28-30, while the
     right view sees them apart) and its tracker lets them out exchanged. The exchanged
     pairs triangulate as well as the right ones (same height, same epipolar line) and their
@@ -151,12 +152,15 @@ def test_hands_exchanged_coming_out_of_a_merge_at_one_height_are_put_back(calib,
     follow the hands through the merge on the right view's rays, and on the first clean
     frame the ghosts leave the merge elsewhere than the hands were heading. The labels
     are put back on that frame. Without that (``follow_merged`` off) the tracks coast
-    through the merge, and the ghosts, drawn as hands, stay for 40 frames."""
+    through the merge, and the ghosts, drawn as hands, stay for 40 frames. The same holds
+    whether the merged hands come TRACKED (the synthetic views) or PREDICTED (as
+    ``Tracker2D`` reports a shared region's parts)."""
     parts, height = truth("hands_cross")
     config = StereoConfig(follow_merged=(follow, False))
     solver = StereoSolver(calib, config, height=height)
     pos, _, res, trk = run(calib, cams, "hands_cross",
-                           ErrorModel(noise_px=0.5, merge=True, swaps=[(30, 0, "hands")]),
+                           ErrorModel(noise_px=0.5, merge=True, swaps=[(30, 0, "hands")],
+                                      tracker2d_merges=merges == "tracker2d"),
                            solver=solver)
     fixed = [i for i, r in enumerate(res) if r.swaps]
     err = np.linalg.norm(pos[:, HANDS] - parts[:, HANDS], axis=-1)

@@ -166,6 +166,17 @@ _NO_MERGE_INT8 = np.full(N_PARTS, -1, dtype=np.int8).tobytes()
 _NAN3, _ZERO3 = (math.nan,) * 3, (0.0,) * 3  # rows of floats: no point, no ray
 
 
+def _follows(ql, qr, ml, mr, a, b) -> bool:
+    """Whether group (a, b) is clean in one view and has regions in the other, one of them
+    merged: the label hypotheses' tracks can follow it on the clean view's rays."""
+    for qc, qm, mm in ((ql, qr, mr), (qr, ql, ml)):
+        if qc[a] == 1 and qc[b] == 1 and qm[a] > 0 and qm[b] > 0 and \
+                (mm[a] >= 0 or mm[b] >= 0) and (qm[a] == 1 or mm[a] >= 0) and \
+                (qm[b] == 1 or mm[b] >= 0):
+            return True
+    return False
+
+
 def _all_tracked(obs: ViewObservation) -> bool:
     """Every part tracked on its own region (quality 1, if its centroid is a number).
     Compared as bytes: far cheaper than two array reductions on five numbers."""
@@ -292,8 +303,15 @@ class StereoSolver:
             # region, both parts measured) in the other: the merged view cannot tell its
             # labels, but the clean view's rays keep the tracks on the parts through the
             # merge, so that a part leaving it elsewhere than it was heading shows
-            followed = tuple(c or (fo and min(q) == 0.5 and max(q) == 1) for c, fo, q in zip(
-                checkable, cfg.follow_merged, gq, strict=True))
+            # (a merged part: quality 0.5 if the 2D tracker reports it TRACKED, as the
+            # synthetic views do, 0.25 if PREDICTED at its estimate inside the shared
+            # region, as ``Tracker2D`` does: both have a region)
+            ml, mr = left.merged.tolist(), right.merged.tolist()
+            if self.own_labels:
+                ml, mr = [ml[i] for i in pl.tolist()], [mr[i] for i in pr.tolist()]
+            followed = tuple(c or (fo and _follows(ql, qr, ml, mr, a, b)) for c, fo, (a, b)
+                             in zip(checkable, cfg.follow_merged, _GROUP_PARTS_LIST,
+                                    strict=True))
             # A 2D tracker mislabels right after a merge or an occlusion of the group in
             # its view: count, per group and view, the frames since that last happened.
             for cg, fg, qg in zip(calm, fresh, gq, strict=True):
