@@ -13,7 +13,9 @@
 2. **Label errors and recovery** under injected 2D tracker errors: after every merge the
    labels come out exchanged with probability 0.3, plus spontaneous one-view swaps every
    ~4 s, over five seeds of the error model; merged parts are reported as ``Tracker2D``
-   reports them (PREDICTED, with their region's ``merged`` id) at the region's centroid.
+   reports them (PREDICTED, with their region's ``merged`` id), once both at the region's
+   centroid and once each at its own position (2 px noise), as ``Tracker2D`` estimates
+   them.
    Swapped frames (hands or feet exchanged in 3D) and hand-hand occlusion events
    recovered within 30 frames.
 3. **End to end**: studio takes written as lossless videos and run through
@@ -190,7 +192,8 @@ def run(quick: bool = False) -> list:
                 ["motion", "depth", "calibration", "head", "hands", "feet", "all", "swaps %"])
     lab = Table("Label errors under injected 2D errors (swap after merge p=0.3, one-view "
                 f"swaps), projective (markers), {len(LABEL_SEEDS)} error seeds",
-                ["motion", "frames", "injected", "swapped frames % (seed 2)",
+                ["motion", "merged parts at", "frames", "injected",
+                 "swapped frames % (seed 2)",
                  "mean % (seeds)", "worst seed %", "hand-hand events",
                  "recovered <= 30 frames", "all (cm)"])
     board = _board_calibration(config) if "accuracy" in sections else None
@@ -217,19 +220,20 @@ def run(quick: bool = False) -> list:
             continue
         swaps = [(f, s, g) for k, f in enumerate(range(m0 + 30, n, 120))
                  for s, g in [((k % 2), ("hands", "feet")[(k // 2) % 2])]]
-        rates, injected, ok, events, err = [], 0, 0, 0, []
-        for seed in LABEL_SEEDS:
-            trk = make_trackers(cams, truth, FPS, ErrorModel(
-                noise_px=0.5, merge=True, tracker2d_merges=True, p_swap_after_merge=0.3,
-                swaps=swaps, seed=seed))
-            out = _solve(calibs["projective (markers)"], height, trk, n, timing)[0][m0:]
-            k, e = _recovery(cams, tm, out)
-            ok, events = ok + k, events + e
-            rates.append(100 * float(label_errors(out, tm).mean()))
-            injected += len(trk[0].injected) + len(trk[1].injected)
-            err.append(_errors(out, tm)["all"])
-        lab.add(motion, n - m0, injected, rates[0], float(np.mean(rates)), max(rates), events,
-                f"{ok}/{events}", float(np.median(err)))
+        for where, merged_px in (("centroid", None), ("own (2 px)", 2.0)):
+            rates, injected, ok, events, err = [], 0, 0, 0, []
+            for seed in LABEL_SEEDS:
+                trk = make_trackers(cams, truth, FPS, ErrorModel(
+                    noise_px=0.5, merge=True, tracker2d_merges=True, merged_px=merged_px,
+                    p_swap_after_merge=0.3, swaps=swaps, seed=seed))
+                out = _solve(calibs["projective (markers)"], height, trk, n, timing)[0][m0:]
+                k, e = _recovery(cams, tm, out)
+                ok, events = ok + k, events + e
+                rates.append(100 * float(label_errors(out, tm).mean()))
+                injected += len(trk[0].injected) + len(trk[1].injected)
+                err.append(_errors(out, tm)["all"])
+            lab.add(motion, where, n - m0, injected, rates[0], float(np.mean(rates)),
+                    max(rates), events, f"{ok}/{events}", float(np.median(err)))
     acc.notes += ["paper Table 2 (affine): 3.3-3.6 cm at constant depth, 10.3-11.0 cm at "
                   "varying depth", "targets: projective <= 2 cm constant / <= 3 cm varying "
                   "depth; affine <= 3.5 cm constant depth",
@@ -246,8 +250,10 @@ def run(quick: bool = False) -> list:
     lab.notes += ["targets: swapped frames <= 0.5 %; hand-hand occlusions recovered within "
                   "30 frames in 100 % of events",
                   "merged parts come as Tracker2D reports them (PREDICTED, with the region's "
-                  "merged id), both at the region's centroid (the real tracker gives each its "
-                  "own estimate inside the region: these merges are the harder case)",
+                  "merged id): both at the region's centroid, or each at its own position "
+                  "with 2 px noise (Tracker2D's own estimate inside the region); the two "
+                  "draw different noise, so their seeds differ in which merges come out "
+                  "exchanged",
                   f"error seeds {', '.join(map(str, LABEL_SEEDS))} (which merges come out "
                   "exchanged); injected, events and recovered are summed over the seeds, "
                   "all (cm) is the median of the seeds' medians"]

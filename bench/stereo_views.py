@@ -7,10 +7,11 @@ errors are then injected on purpose, with known ground truth):
 * pixel noise on every centroid (and, when given, the studio's visible-region centroids in
   place of the projected part centres, which is what a real tracker measures);
 * merges: two parts whose image regions overlap (``PART_RADIUS``) share one region
-  (both report its centroid with a common ``merged`` id, state TRACKED, or PREDICTED as
-  ``Tracker2D`` reports a shared region's parts with ``tracker2d_merges``); when they
-  separate, the labels come out exchanged with probability ``p_swap_after_merge`` (the
-  2D tracker's first recovery system failing);
+  (both report its centroid with a common ``merged`` id, or with ``merged_px`` each its
+  own position with that much noise, as ``Tracker2D`` estimates each part inside the
+  region; state TRACKED, or PREDICTED as ``Tracker2D`` reports a shared region's parts
+  with ``tracker2d_merges``); when they separate, the labels come out exchanged with
+  probability ``p_swap_after_merge`` (the 2D tracker's first recovery system failing);
 * spontaneous swaps of the hands (or feet) in one view at given frames;
 * parts dropped from one view (``states`` lost) for a few frames.
 
@@ -44,6 +45,7 @@ class ErrorModel:
     noise_px: float = 0.7
     merge: bool = False  # merge parts whose image regions overlap (PART_RADIUS)
     tracker2d_merges: bool = False  # merged parts PREDICTED (Tracker2D's report), not TRACKED
+    merged_px: float | None = None  # merged parts at their own position, this noise (px)
     p_swap_after_merge: float = 0.0
     swaps: list[tuple[int, int, str]] = field(default_factory=list)  # (frame, side, group)
     drops: list[tuple[int, int, int, int]] = field(default_factory=list)  # frame, side, part, n
@@ -97,8 +99,12 @@ class SyntheticTracker:
                 reach = PART_RADIUS[a] + PART_RADIUS[b]
                 close = bool(np.linalg.norm(true[a] - true[b]) < reach * self.scale[index, b])
                 if close:
-                    m = 0.5 * (meas[a] + meas[b])
-                    meas[a] = meas[b] = m
+                    if e.merged_px is None:  # both at the region's centroid
+                        m = 0.5 * (meas[a] + meas[b])
+                        meas[a] = meas[b] = m
+                    else:  # each at its own position (an estimate inside the region)
+                        meas[a] = true[a] + self.rng.normal(0.0, e.merged_px, 2)
+                        meas[b] = true[b] + self.rng.normal(0.0, e.merged_px, 2)
                     merged[a] = merged[b] = gid
                     gid += 1
                     if e.tracker2d_merges:
