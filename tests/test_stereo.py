@@ -172,6 +172,35 @@ def test_hands_exchanged_coming_out_of_a_merge_at_one_height_are_put_back(calib,
         assert fixed and fixed[0] > 60 and err[31:].max() > 0.3
 
 
+def test_a_step_started_inside_a_merge_exchanges_no_labels(calib, cams):
+    """mocap_07_01 as the studio renders it (reference pose, transition, walk): the feet
+    merge in the left view for two frames (35-36) just as the performer pushes off. Both
+    feet were planted, so their label hypotheses' tracks expect a stance foot to stay put
+    (``planted_accel``); at 1 m/s^2 the feet's 9 cm of motion through the merge looked
+    like a jump of the given labels, the left view's were exchanged (frame 37), and nine
+    frames later the stride, read against a heading still turning, made the second
+    recovery system exchange both views: the whole walk had its feet swapped."""
+    config = StudioConfig()
+    pm = resolve_motion("mocap_07_01", config, None)
+    joints = np.concatenate([np.repeat(pm.reference[None], int(config.reference_frames), 0),
+                             pm.transition, pm.motion])
+    parts = part_centres(joints, pm.height)
+    trk = make_trackers(cams, parts, 30.0, ErrorModel(noise_px=0.5, merge=True, seed=6,
+                                                      tracker2d_merges=True, merged_px=2.0))
+    solver = StereoSolver(calib, height=pm.height)
+    pos, merged, events = np.full(parts.shape, np.nan), [], []
+    for i in range(len(parts)):
+        obs = trk[0].track(i), trk[1].track(i)
+        merged.append(obs[0].merged[list(FEET)].tolist())
+        r = solver.solve(*obs)
+        for side, a, b in r.swaps:
+            trk[side].swap_labels(a, b)
+        pos[i], events = r.body.positions, events + r.events
+    assert merged[35] == merged[36] == [0, 0] and merged[34] == merged[37] == [-1, -1]
+    assert not any(e.startswith("feet") for e in events)
+    assert not label_errors(pos, parts).any()
+
+
 def test_one_view_swap_of_the_feet_is_undone(calib, cams):
     pos, _, res, _ = run(calib, cams, "walk_depth", _swap_events("walk_depth", cams, 0,
                                                                    "feet", 80))

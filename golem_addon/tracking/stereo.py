@@ -93,7 +93,9 @@ class StereoConfig:
     motion_sigma: float = 0.02  # m, std of a triangulated part about its track's prediction
     hypothesis_accel: float = 8.0  # m/s^2, acceleration noise of a hypothesis' track
     planted_margin: float = 0.03  # m above its standing height a foot counts as planted
-    planted_accel: float = 1.0  # m/s^2, acceleration noise of a foot on the floor ...
+    # m/s^2, acceleration noise of a foot on the floor (a stance foot may push off in an
+    # unchecked frame: at 1 m/s^2 a step started inside a two-frame merge read as a jump) ...
+    planted_accel: float = 3.0
     planted_speed: float = 0.4  # m/s ... moving slower than this (a stance foot)
     switch_cost: float = 3.0  # prior cost of a 2D tracker exchanging a group's labels in a
     #                           view right after trouble with the group (merge, occlusion) ...
