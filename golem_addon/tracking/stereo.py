@@ -25,7 +25,9 @@ of one frame pair and returns a ``StereoResult`` holding ``BodyPoints``:
    where planted feet are, and feet crossing the performer's left-right axis there for
    ``one_view_frames`` frames are exchanged in that view. Through a merge of the hands in
    one view, the label hypotheses' tracks follow the hands on the clean view's rays, so
-   that ghosts (the pairs exchanged in one view) leaving the merge show as jumps.
+   that ghosts (the pairs exchanged in one view) leaving the merge show as jumps; the
+   clean view's labels are exchanged as soon as the labellings that exchange them lead
+   (``follow_margin``), before the merged view is clean again.
 4. **3D filter** (``filter3d.PartFilter``): a part seen cleanly in both views is
    ``tracked``; a part whose 2D region is merged with another, or predicted by the 2D
    tracker, is a low-weight measurement and ``predicted``; a part seen in one view only is
@@ -101,6 +103,9 @@ class StereoConfig:
     fresh_switch_cost: float = 0.5  # ... and while its labels are new (a part was lost)
     calm_frames: float = 30.0
     adopt_margin: float = 6.0  # cost by which another labelling must beat the given one
+    # ... and, for a group followed through a merge in one view (``follow_merged``), by
+    # which the labellings exchanged in the clean view must beat those as given there
+    follow_margin: float = 4.5
     doubt_margin: float = 3.0  # above this, the tracks stop following the given labels ...
     max_doubt_frames: int = 6  # ... for at most this many frames
     hypothesis_gap: float = 1.0  # s without a check after which a group's hypotheses restart
@@ -294,6 +299,7 @@ class StereoSolver:
             # merge, so that a part leaving it elsewhere than it was heading shows
             followed = tuple(c or (fo and min(q) == 0.5 and max(q) == 1) for c, fo, q in zip(
                 checkable, cfg.follow_merged, gq, strict=True))
+            self._gq = gq
             # A 2D tracker mislabels right after a merge or an occlusion of the group in
             # its view: count, per group and view, the frames since that last happened.
             for cg, fg, qg in zip(calm, fresh, gq, strict=True):
@@ -649,6 +655,17 @@ class StereoSolver:
         choices, held = [0, 0], [False, False]
         for gi in (0, 1):
             if not checkable[gi]:
+                if followed[gi]:
+                    # clean in one view, merged in the other: the merged view cannot tell
+                    # its labels (its hypotheses pair off, equal but for their priors),
+                    # the clean view can: exchange them there when every labelling that
+                    # does is well ahead of every one that does not
+                    k = 1 if self._gq[gi][0] == 1 else 2
+                    c = cost[gi]
+                    if min(c[0], c[3 - k]) - min(c[k], c[3]) > cfg.follow_margin:
+                        choices[gi] = k
+                        self.labels.adopt(gi, k)
+                        cost[gi] = self.labels._cost_list[gi]
                 continue
             c = cost[gi]
             n = c[0] + c[1] + c[2] + c[3]  # NaN if one is: then numpy's argmin rule
