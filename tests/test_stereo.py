@@ -168,6 +168,35 @@ def test_hands_exchanged_coming_out_of_a_merge_at_one_height_are_put_back(calib,
         assert fixed and fixed[0] > 60 and err[31:].max() > 0.3
 
 
+@pytest.mark.parametrize("both", [False, True])
+def test_hands_leaving_a_merge_exchanged_while_the_other_view_merges_them_are_put_back(
+        calib, cams, both):
+    """Crossing, the hands merge in the right view (frames 85-89) and in the left (88-92).
+    The right view's tracker lets them out exchanged on frame 90, while the left view still
+    merges them: the label check needs both views clean, but the right view's labels are
+    told apart alone (the hypotheses' tracks followed the hands on its rays; the left
+    view's merged region pairs with either hand), and are put back on that frame, not when
+    the left view is clean again. If the left view lets them out exchanged too (``both``:
+    a pass, not a bounce, in both views), its labels are put back when it does."""
+    parts, height = truth("hands_cross")
+    swaps = [(90, 1, "hands")] + ([(93, 0, "hands")] if both else [])
+    merged = {}
+
+    def edit(i, obs):
+        merged[i] = [o.merged[list(HANDS)].tolist() for o in obs]
+
+    pos, _, res, trk = run(calib, cams, "hands_cross",
+                           ErrorModel(noise_px=0.5, merge=True, swaps=swaps), edit=edit)
+    assert merged[90][0][0] == merged[90][0][1] >= 0 and merged[90][1] == [-1, -1]
+    fixed = [i for i, r in enumerate(res) if r.swaps]
+    assert fixed == ([90, 93] if both else [90])
+    assert res[90].swaps == ((1, *HANDS),) and res[90].events == ["hands: swap_right"]
+    if both:
+        assert res[93].swaps == ((0, *HANDS),)
+    assert not label_errors(pos, parts).any()
+    assert (trk[0].perm == np.arange(5)).all() and (trk[1].perm == np.arange(5)).all()
+
+
 def test_one_view_swap_of_the_feet_is_undone(calib, cams):
     pos, _, res, _ = run(calib, cams, "walk_depth", _swap_events("walk_depth", cams, 0,
                                                                    "feet", 80))
