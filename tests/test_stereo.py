@@ -254,6 +254,45 @@ def test_feet_exchanged_in_the_only_clean_view_are_put_back(calib, cams, swapped
     assert (trk[0].perm == np.arange(5)).all() == feedback  # told, or not
 
 
+def _merge_feet_both(start, left_stop, right_stop):
+    """An ``edit``: the feet merged in both views from frame ``start`` (as ``_merge_feet``)
+    until ``left_stop`` in the left view and ``right_stop`` in the right."""
+    def edit(i, obs):
+        for o, stop in zip(obs, (left_stop, right_stop), strict=True):
+            if start <= i < stop:
+                o.centroids[list(FEET)] = o.centroids[list(FEET)].mean(axis=0)
+                o.states[list(FEET)] = PREDICTED
+                o.merged[list(FEET)] = 0
+    return edit
+
+
+@pytest.mark.parametrize("anchors, strong, fixed_at, event", [
+    (3, 0.1, 55, "planted"), (0, 0.1, 55, "floor"), (0, 0.0, 59, "floor")])
+def test_feet_leaving_a_merge_in_both_views_exchanged_are_put_back(calib, cams, anchors,
+                                                                  strong, fixed_at, event):
+    """The performer stands (waving); the feet merge in both views from frame 40 (their 3D
+    tracks drift with the merged regions), the left view sees them apart again from frame
+    55, exchanged, while the right view merges them until 70. Where the planted feet were
+    when the merge began lies on each other's left rays: the labels are put back on frame
+    55. Without that evidence (``merge_anchor_frames`` 0), the left rays' floor points
+    cross the performer's left-right axis by far right after the left view's merge, which
+    also puts them back at once; without that either (``one_view_strong`` 0), after
+    ``one_view_frames`` frames."""
+    parts, height = truth("wave")
+    config = StereoConfig(merge_anchor_frames=anchors, one_view_strong=strong)
+    solver = StereoSolver(calib, config, height=height)
+    pos, _, res, trk = run(calib, cams, "wave", ErrorModel(noise_px=0.5,
+                                                           swaps=[(55, 0, "feet")]),
+                           frames=90, edit=_merge_feet_both(40, 55, 70), solver=solver)
+    fixed = [i for i, r in enumerate(res) if r.swaps]
+    assert fixed == [fixed_at] and res[fixed_at].swaps == ((0, *FEET),)
+    assert res[fixed_at].events == [f"feet: swap_left (one view, {event})"]
+    bad = label_errors(pos, parts[:90])
+    assert not bad[:55].any() and not bad[fixed_at + 1:].any()
+    assert bad[55:fixed_at].any() == (fixed_at > 55)
+    assert (trk[0].perm == np.arange(5)).all()
+
+
 def test_no_floor_evidence_while_a_foot_counts_as_lifted(calib, cams):
     """The floor-point case above, with every foot track counting as lifted (the lifted
     height set below the floor): a lifted foot's floor point lies off along its ray, so no

@@ -23,11 +23,14 @@ of one frame pair and returns a ``StereoResult`` holding ``BodyPoints``:
    their own (``_one_view_feet``): a planted foot's track lying on the other foot's clean
    ray exchanges them in that view at once; otherwise the clean view's rays meet the floor
    where planted feet are, and feet crossing the performer's left-right axis there for
-   ``one_view_frames`` frames are exchanged in that view. Through a merge of the hands in
-   one view, the label hypotheses' tracks follow the hands on the clean view's rays, so
-   that ghosts (the pairs exchanged in one view) leaving the merge show as jumps; the
-   clean view's labels are exchanged as soon as the labellings that exchange them lead
-   (``follow_margin``), before the merged view is clean again.
+   ``one_view_frames`` frames are exchanged in that view (at once when they cross by far
+   right after a merge in that view). Feet that were clean in neither view (merged in
+   both, where their 3D tracks drift with the merged regions) are judged, on their first
+   frames clean in one view, by where the planted feet were when that began. Through a
+   merge of the hands in one view, the label hypotheses' tracks follow the hands on the
+   clean view's rays, so that ghosts (the pairs exchanged in one view) leaving the merge
+   show as jumps; the clean view's labels are exchanged as soon as the labellings that
+   exchange them lead (``follow_margin``), before the merged view is clean again.
 4. **3D filter** (``filter3d.PartFilter``): a part seen cleanly in both views is
    ``tracked``; a part whose 2D region is merged with another, or predicted by the 2D
    tracker, is a low-weight measurement and ``predicted``; a part seen in one view only is
@@ -122,6 +125,10 @@ class StereoConfig:
     # fore-aft span ...
     one_view_stride_slack: float = 0.5
     one_view_frames: int = 5  # ... in this many frames (not undone meanwhile) are exchanged
+    # ... or at once, when crossed by this much more (m) within ``one_view_fresh`` frames
+    # of a merge or an occlusion of the feet in the clean view (where its tracker mislabels)
+    one_view_strong: float = 0.1
+    one_view_fresh: float = 3.0
     one_view_min_span: float = 0.15  # m: only while the heading is this well established
     one_view_reach: float = 0.6  # m: a floor point farther from the head (xy) is no evidence
     # m above a planted foot's height (``planted_margin`` over standing): while a foot's
@@ -138,6 +145,12 @@ class StereoConfig:
     anchor_far: float = 0.10
     anchor_ratio: float = 3.0
     smooth: bool = True  # report the filtered positions (False: the raw triangulation)
+    # The feet clean in neither view (merged in both: the 3D tracks are drawn to the
+    # merged regions' depth) for at most ``hypothesis_gap``, then clean in one: for the
+    # first ``merge_anchor_frames`` frames of that, the planted feet's positions when the
+    # feet stopped being clean in both views are the anchors of the check above (a stance
+    # foot does not move; 0: off)
+    merge_anchor_frames: int = 3
 
 
 @dataclass(slots=True)
@@ -229,6 +242,11 @@ class StereoSolver:
         self._any_outliers = False  # _outliers.any()
         self._plaus = [[0.0] * 4, [0.0] * 4]  # the last implausibilities (2 x 4)
         self._one_view = [-1, 0]  # the feet's one-view check: its view and crossed frames
+        # the feet's planted positions (or None) when they stopped being clean in both
+        # views, and the one-view frames left to use them (``_one_view_feet``)
+        self._merge_anchors: list | None = None
+        self._merge_frames = 0
+        self._merge_age = 0.0  # s the feet have been clean in neither view
         self.body.reset()
 
     def set_height(self, height: float) -> None:
@@ -314,12 +332,14 @@ class StereoSolver:
         one_view = False
         if not checkable[1]:
             choice, anchored = self._one_view_feet(ql, qr, cl, cr,
-                                                   X[HEAD] if head is None else head)
+                                                   X[HEAD] if head is None else head, dt)
             if choice:
                 choices[1], one_view = choice, "planted" if anchored else "floor"
                 self.labels.adopt(1, choice)
         elif self._one_view[0] >= 0:
             self._one_view = [-1, 0]
+        if self._merge_anchors is not None and checkable[1]:
+            self._merge_anchors = None
         deferred = all_clean and choices[0] == 0 and choices[1] == 0
         if all_clean and not deferred:
             f.predict(dt)  # before the tracks restart from the adopted hypotheses
@@ -679,7 +699,7 @@ class StereoSolver:
         self._cost0 = (cost[0][0], cost[1][0])  # = labels.cost[:, 0]
         return choices, held
 
-    def _one_view_feet(self, ql, qr, cl, cr, head) -> tuple[int, bool]:
+    def _one_view_feet(self, ql, qr, cl, cr, head, dt) -> tuple[int, bool]:
         """The feet's label check when they are clean in exactly one view (the other
         merged them, predicts them or lost one): (1 or 2 to exchange the labels in the left
         or the right view, else 0; whether the planted foot's evidence decided, which
@@ -705,6 +725,15 @@ class StereoSolver:
         if clean[0] == clean[1]:
             if state[0] >= 0:
                 self._one_view = [-1, 0]
+            if cfg.merge_anchor_frames and not clean[0]:
+                # clean in neither view: remember where the planted feet were before the
+                # 3D tracks drift with the merged regions
+                if self._merge_anchors is None:
+                    self._merge_anchors, self._merge_age = self._planted_feet(), 0.0
+                self._merge_age += dt
+                # (a stance foot stays put for a step: older positions say nothing)
+                self._merge_frames = cfg.merge_anchor_frames if \
+                    self._merge_age <= cfg.hypothesis_gap else 0
             return 0, False
         side = 0 if clean[0] else 1
         if state[0] != side:
@@ -713,6 +742,14 @@ class StereoSolver:
         # than a ray's arithmetic)
         o, d = self.calibration.ray_floats(side, (cl if side == 0 else cr)[[a, b]].tolist(),
                                            ideal=True)
+        if self._merge_anchors is not None:
+            self._merge_frames -= 1
+            if self._merge_frames < 0:
+                self._merge_anchors = None
+            elif self._anchored(o, d, self._merge_anchors):
+                state[1] = 0
+                self._merge_anchors = None
+                return 1 + side, True
         if self._anchored(o, d):
             state[1] = 0
             return 1 + side, True
@@ -741,30 +778,42 @@ class StereoSolver:
             state[1] = 0
         elif lat < -margin:
             state[1] += 1
-            if state[1] >= cfg.one_view_frames:
+            if state[1] >= cfg.one_view_frames or (
+                    cfg.one_view_strong > 0.0 and lat < -margin - cfg.one_view_strong
+                    and self._calm[1][side] <= cfg.one_view_fresh):
                 state[1] = 0
                 return 1 + side, False
         return 0, False
 
-    def _anchored(self, o, d) -> bool:
+    def _planted_feet(self) -> list:
+        """Per foot, its track's position (3 floats) if planted (on the floor, slower
+        than ``planted_speed``, known to ``anchor_sigma``), else None."""
+        cfg, f = self.config, self.filter
+        lim_z = self.labels.planted_z
+        s2, var = cfg.planted_speed**2, cfg.anchor_sigma**2
+        alive, pxx, X, V = f.alive.tolist(), f.pxx.tolist(), f.x.tolist(), f.v.tolist()
+        out = []
+        for part in FEET:
+            p, (vx, vy, _) = X[part], V[part]
+            ok = alive[part] and not pxx[part] > var and p[2] < lim_z and vx * vx + vy * vy < s2
+            out.append(p if ok else None)
+        return out
+
+    def _anchored(self, o, d, planted: list | None = None) -> bool:
         """Whether the planted feet say the clean view's foot rays (origins o, unit
         directions d, 2 rows of 3 floats each, as labelled) are exchanged: a planted
         foot's track lies within ``anchor_near`` of the other foot's ray and beyond
         ``anchor_far`` (and ``anchor_ratio`` times as far) of its own, and no planted
         foot's track lies on its own ray in the same way. (Only evidence for an exchange:
-        tracks that followed a consistent mislabelling would defend it.)"""
-        cfg, f = self.config, self.filter
-        lim_z = self.labels.planted_z
-        s2, var = cfg.planted_speed**2, cfg.anchor_sigma**2
+        tracks that followed a consistent mislabelling would defend it.) ``planted``: the
+        planted feet's positions to judge (``_planted_feet``; default: the tracks now)."""
+        cfg = self.config
         near, far, ratio = cfg.anchor_near, cfg.anchor_far, cfg.anchor_ratio
         exchanged = False
-        alive, pxx, X, V = f.alive.tolist(), f.pxx.tolist(), f.x.tolist(), f.v.tolist()
-        for k, part in enumerate(FEET):
-            if not alive[part] or pxx[part] > var:
+        for k, p in enumerate(self._planted_feet() if planted is None else planted):
+            if p is None:
                 continue
-            (x, y, z), (vx, vy, _) = X[part], V[part]
-            if not (z < lim_z and vx * vx + vy * vy < s2):
-                continue
+            x, y, z = p
             dist = []
             for (ox, oy, oz), (dx, dy, dz) in zip(o, d, strict=True):
                 px, py, pz = x - ox, y - oy, z - oz
