@@ -230,6 +230,25 @@ def test_hands_leaving_a_merge_exchanged_while_the_other_view_merges_them_are_pu
     assert (trk[0].perm == np.arange(5)).all() and (trk[1].perm == np.arange(5)).all()
 
 
+def test_a_coarse_calibration_waits_for_persistence_to_exchange_the_feet(cams):
+    """The case above with a calibration fitted to pixels 2 px off (RMS over 1 px): its
+    rays, hence the floor points, are not good to the few mm a crossing at once needs
+    (the affine model's err by several cm and exchanged right feet on turn), so the
+    labels are put back after ``one_view_frames`` frames, not on the first."""
+    X = calibration_points()
+    rng = np.random.default_rng(0)
+    uv = [cam.project(X) + rng.normal(0.0, 2.0, (len(X), 2)) for cam in cams]
+    coarse = calibrate_points(X, uv[0], uv[1], (cams[0].size, cams[1].size))
+    assert min(coarse.rms) > 1.0
+    parts, height = truth("wave")
+    solver = StereoSolver(coarse, StereoConfig(merge_anchor_frames=0), height=height)
+    _, _, res, trk = run(coarse, cams, "wave", ErrorModel(noise_px=0.5, swaps=[(55, 0, "feet")]),
+                         frames=90, edit=_merge_feet_both(40, 55, 70), solver=solver)
+    assert [i for i, r in enumerate(res) if r.swaps] == [59]
+    assert res[59].events == ["feet: swap_left (one view, floor)"]
+    assert (trk[0].perm == np.arange(5)).all()
+
+
 def test_one_view_swap_of_the_feet_is_undone(calib, cams):
     pos, _, res, _ = run(calib, cams, "walk_depth", _swap_events("walk_depth", cams, 0,
                                                                    "feet", 80))

@@ -128,7 +128,8 @@ class StereoConfig:
     one_view_stride_slack: float = 0.5
     one_view_frames: int = 5  # ... in this many frames (not undone meanwhile) are exchanged
     # ... or at once, when crossed by this much more (m) within ``one_view_fresh`` frames
-    # of a merge or an occlusion of the feet in the clean view (where its tracker mislabels)
+    # of a merge or an occlusion of the feet in the clean view (where its tracker mislabels;
+    # only with a calibration whose RMS is within 1 px)
     one_view_strong: float = 0.1
     one_view_fresh: float = 3.0
     one_view_min_span: float = 0.15  # m: only while the heading is this well established
@@ -226,6 +227,10 @@ class StereoSolver:
         self._sigma_px = float(np.hypot(cfg.sigma_px, rms))
         self._max_res = cfg.max_residual_px + 3.0 * rms
         self._merged_res = cfg.merged_residual_px + 3.0 * rms
+        # the feet's exchange at once on a strong floor crossing needs rays good to a few
+        # mm: off under a calibration whose RMS is over 1 px (the affine model's floor
+        # points err by several cm; on turn it exchanged right feet for 8 frames)
+        self._one_view_strong = cfg.one_view_strong if rms <= 1.0 else 0.0
         self._sigma_clean = np.full(N_PARTS, cfg.sigma_tracked)
         self._r2_clean = self._sigma_clean * self._sigma_clean
         self._r2_clean_f = cfg.sigma_tracked * cfg.sigma_tracked
@@ -799,7 +804,7 @@ class StereoSolver:
         elif lat < -margin:
             state[1] += 1
             if state[1] >= cfg.one_view_frames or (
-                    cfg.one_view_strong > 0.0 and lat < -margin - cfg.one_view_strong
+                    self._one_view_strong > 0.0 and lat < -margin - self._one_view_strong
                     and self._calm[1][side] <= cfg.one_view_fresh):
                 state[1] = 0
                 return 1 + side, False
