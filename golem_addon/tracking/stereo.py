@@ -167,7 +167,10 @@ class StereoResult:
 
 
 # Quality of a part's 2D data by (state + 3 * merged): tracked 1, predicted by the 2D tracker
-# 0.25, lost 0; a tracked part sharing a merged region 0.5.
+# 0.25, lost 0; a tracked part sharing a merged region 0.5. (``Tracker2D`` reports a shared
+# region's parts PREDICTED, so 0.25 as a prediction: where sharing a region matters, the
+# ``merged`` ids are read too, ``_follows``. Scoring them 0.5 throughout was measured: end
+# to end mocap_07_01 went from 0 to 2.5 % swapped frames.)
 _QUALITY = (1.0, 0.25, 0.0, 0.5, 0.25, 0.0)
 
 
