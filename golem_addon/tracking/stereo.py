@@ -320,6 +320,7 @@ class StereoSolver:
         if all_clean:
             clean = None  # all
             checkable = followed = (True, True)
+            gq = None  # (all 1)
             for row in calm:
                 row[0] += 1.0
                 row[1] += 1.0
@@ -345,7 +346,6 @@ class StereoSolver:
             followed = tuple(c or (fo and _follows(ql, qr, ml, mr, a, b)) for c, fo, (a, b)
                              in zip(checkable, cfg.follow_merged, _GROUP_PARTS_LIST,
                                     strict=True))
-            self._gq = gq
             # A 2D tracker mislabels right after a merge or an occlusion of the group in
             # its view: count, per group and view, the frames since that last happened.
             for cg, fg, qg in zip(calm, fresh, gq, strict=True):
@@ -356,7 +356,7 @@ class StereoSolver:
                     # other view
                     fg[side] = fg[side] or q == 0
             head = None if qq[HEAD] > 0 else f.x[HEAD]  # None: X[HEAD]
-        choices, held = self._check(X, res, head, checkable, followed, dt)
+        choices, held = self._check(X, res, head, checkable, followed, gq, dt)
         one_view = False
         if not checkable[1]:
             choice, anchored = self._one_view_feet(ql, qr, cl, cr,
@@ -683,11 +683,13 @@ class StereoSolver:
                  [r1[0] + p1[0], r1[1] + p1[1], r1[2] + p1[2], r1[3] + p1[3]]]
         return total, rs, plaus
 
-    def _check(self, X, res, head, checkable, followed, dt) -> tuple[list[int], list[bool]]:
+    def _check(self, X, res, head, checkable, followed, gq, dt
+               ) -> tuple[list[int], list[bool]]:
         """Per group: the labelling to adopt now (index into CANDIDATES, 0 = keep) and
         whether the given labels are in doubt (another hypothesis is ahead). The groups
         ``followed`` but not ``checkable`` (merged in one view) only move the hypotheses'
-        tracks: no emission (a merged region's pairs say nothing of the labels)."""
+        tracks: no emission (a merged region's pairs say nothing of the labels); ``gq``
+        the groups' quality per view (None: all clean), which tells their clean view."""
         cfg = self.config
         emission = self._scores(X, res, head)[0]
         if followed != checkable:
@@ -708,7 +710,7 @@ class StereoSolver:
                     # its labels (its hypotheses pair off, equal but for their priors),
                     # the clean view can: exchange them there when every labelling that
                     # does is well ahead of every one that does not
-                    k = 1 if self._gq[gi][0] == 1 else 2
+                    k = 1 if gq[gi][0] == 1 else 2
                     c = cost[gi]
                     if min(c[0], c[3 - k]) - min(c[k], c[3]) > cfg.follow_margin:
                         choices[gi] = k
