@@ -7,7 +7,7 @@ import pytest
 
 from bench.stereo_views import ErrorModel, label_errors, make_trackers
 from golem_addon.body.skeleton import part_centres
-from golem_addon.studio import StudioConfig, studio_cameras
+from golem_addon.studio import StudioConfig
 from golem_addon.studio.calib import calibration_points
 from golem_addon.studio.mocap import resolve_motion
 from golem_addon.tracking.calibration import calibrate_points
@@ -16,18 +16,6 @@ from golem_addon.tracking.stereo import StereoConfig, StereoSolver
 from golem_addon.tracking.types import FEET, HANDS, L_HAND, PartState, ViewObservation
 
 TRACKED, PREDICTED, LOST = PartState.TRACKED, PartState.PREDICTED, PartState.LOST
-
-
-@pytest.fixture(scope="module")
-def cams():
-    return studio_cameras(StudioConfig())
-
-
-@pytest.fixture(scope="module")
-def calib(cams):
-    X = calibration_points()
-    return calibrate_points(X, cams[0].project(X), cams[1].project(X),
-                            (cams[0].size, cams[1].size))
 
 
 _TRUTH = {}

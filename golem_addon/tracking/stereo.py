@@ -164,6 +164,12 @@ class StereoResult:
     swaps: tuple[tuple[int, int, int], ...] = ()  # (side, part_a, part_b) to tell the trackers
     relabelled: tuple[str, ...] = ()  # groups relabelled by the second recovery system
     events: list[str] = field(default_factory=list)
+    # For hindsight over a recorded take (``hindsight.py``): the hands' label hypotheses'
+    # back-pointers this frame (``LabelHypotheses.trace``) and the labelling adopted (0-3),
+    # and every pair's triangulation (9, 3) (rows: ``_PAIR_ROWS``), the exchanged pairs'
+    # included.
+    trace: tuple = (None, 0)
+    pairs: np.ndarray | None = None
 
 
 # Quality of a part's 2D data by (state + 3 * merged): tracked 1, predicted by the 2D tracker
@@ -357,6 +363,8 @@ class StereoSolver:
                     fg[side] = fg[side] or q == 0
             head = None if qq[HEAD] > 0 else f.x[HEAD]  # None: X[HEAD]
         choices, held = self._check(X, res, head, checkable, followed, gq, dt)
+        self._trace = (self.labels.trace[0], choices[0])
+        self._pairs = X
         one_view = False
         if not checkable[1]:
             choice, anchored = self._one_view_feet(ql, qr, cl, cr,
@@ -504,7 +512,8 @@ class StereoSolver:
                           states=np.array(states, dtype=np.int8), residuals=np.array(residuals))
         return StereoResult(body=body, raw=np.array(raw).reshape(N_PARTS, 3),
                             confidence=np.array(conf), swaps=tuple(swaps),
-                            relabelled=tuple(relabelled), events=events)
+                            relabelled=tuple(relabelled), events=events, trace=self._trace,
+                            pairs=X)
 
     def _solve_clean(self, index, t, dt, z, r, swaps, relabelled, events) -> StereoResult:
         """The rest of ``solve`` for the common frame: five clean pairs within the residual
@@ -561,7 +570,8 @@ class StereoSolver:
         body = BodyPoints(index=index, timestamp=t, positions=pos, states=states,
                           residuals=residuals)
         return StereoResult(body=body, raw=raw, confidence=conf, swaps=tuple(swaps),
-                            relabelled=tuple(relabelled), events=events)
+                            relabelled=tuple(relabelled), events=events, trace=self._trace,
+                            pairs=self._pairs)
 
     def _follow_heading(self, dt, checkable, tracked, pos, swaps) -> None:
         """Follow the heading (``BodyModel.observe_body``) from the parts ``tracked``
@@ -917,6 +927,7 @@ class StereoSolver:
 # XOR table of the candidate labellings (bit 0: left view swapped, bit 1: right view): going
 # from hypothesis i to j exchanges the labels in the views of bits i ^ j.
 _XOR = np.arange(4)[:, None] ^ np.arange(4)[None, :]
+_NOT_STEPPED = (None, None)  # ``LabelHypotheses.trace`` of a frame that checked no group
 # The tracks' points of each hypothesis as rows of the 9 triangulated pairs, in the layout of
 # LabelHypotheses (part, group, hypothesis): X.T[:, _PTS_ROWS] is (3, 2, 2, 4).
 _PTS_ROWS = _CAND_ROWS.transpose(2, 0, 1).copy()
@@ -958,6 +969,11 @@ class LabelHypotheses:
     labelling is never borrowed from the right one (or the reverse): the labels the solver
     followed do not bias the check. Costs are kept relative to the best hypothesis.
     When the solver adopts hypothesis k, the hypotheses are renamed (h -> h ^ k).
+
+    ``trace`` holds the last step's back-pointers per group: each hypothesis' best
+    predecessor (4 ints, before any renaming that frame), ``()`` for a group started
+    afresh, None for a group not stepped. Traced back over a recorded take, they give the
+    labels the hypotheses now favour for frames already output (``hindsight.py``).
     """
 
     def __init__(self, config: StereoConfig, filter_config: FilterConfig):
@@ -1021,6 +1037,7 @@ class LabelHypotheses:
 
     def reset(self) -> None:
         self._cost_list = [[0.0] * 4, [0.0] * 4]
+        self.trace: list | tuple = _NOT_STEPPED
         # the tracks, one per part, group and hypothesis: x (3), v (3), pxx, pxv, pvv as
         # planes of one (9, 2 parts, 2 groups, 4 hypotheses) array, so that the step's
         # arithmetic is on contiguous same-shape blocks (numpy's cheapest kind of call)
@@ -1126,6 +1143,7 @@ class LabelHypotheses:
         self.alive = alive
         live = (bool(live[0]), bool(live[1]))
         if not (live[0] or live[1]):
+            self.trace = _NOT_STEPPED
             return self._cost_list
         T = self._switch_table(switch)
         A, a2, Q = self._coefficients(age, self._planted())
@@ -1160,7 +1178,7 @@ class LabelHypotheses:
         # share one track (the better one's, mirrored), so that continuity favours
         # neither on frames where the labels stay put; only a label exchange (a jump
         # under one naming and none under the other) and the layout tell them apart.
-        costs, idx = [], [0] * 16
+        costs, idx, prevs = [], [0] * 16, []
         for g, (tg, sg, cg, eg) in enumerate(zip(total.tolist(), T, self._cost_list,
                                                  emission, strict=True)):
             prev, cost_g = [], []
@@ -1179,6 +1197,7 @@ class LabelHypotheses:
                 idx[g * 4 + h] = (8 if flip else 0) + g * 4 + ps
                 idx[8 + g * 4 + h] = (0 if flip else 8) + g * 4 + ps
             costs.append(cost_g)
+            prevs.append(prev)
         # each hypothesis' track: its source's predecessor's prediction updated with its
         # points (the mirror's points, exchanged, are its own)
         np.take(self._pz_flat, idx, axis=1, out=self._zg_flat, mode="clip")  # (valid)
@@ -1199,16 +1218,19 @@ class LabelHypotheses:
         # a group checked for the first time (or after a long gap) starts from the given
         # labels' prior: switching views costs as usual, no track to jump from
         fresh = [live[0] and not alive[0], live[1] and not alive[1]]
+        self.trace = prevs
         if fresh[0] or fresh[1]:
             for g in (0, 1):
                 if fresh[g]:
                     costs[g] = [t + e for t, e in zip(T[g][0], emission[g], strict=True)]
+                    prevs[g] = ()
             init = np.concatenate((pts, np.broadcast_to(self._init, (6,) + pts.shape[1:])))
             new = np.where(np.array(fresh)[:, None], init, new)
         if not (live[0] and live[1]):
             for g in (0, 1):
                 if not live[g]:
                     costs[g] = self._cost_list[g]
+                    prevs[g] = None
             new = np.where(np.array(live)[:, None], new, S)
             self.age = [0.0 if live[g] else age[g] for g in (0, 1)]
         else:

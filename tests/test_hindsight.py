@@ -1,0 +1,103 @@
+"""Hindsight over a recorded take: the hands' labels traced back through the label
+hypotheses' back-pointers (``golem_addon.tracking.hindsight``)."""
+
+import numpy as np
+
+from bench.bench_stereo import FPS, _truth
+from bench.stereo_views import ErrorModel, label_errors, make_trackers
+from golem_addon.studio import StudioConfig
+from golem_addon.tracking.hindsight import correct_hands, hands_corrections
+from golem_addon.tracking.stereo import StereoConfig, StereoSolver
+from golem_addon.tracking.types import HANDS
+
+KEEP = (0, 1, 2, 3)  # every hypothesis continues itself
+
+
+def test_an_adoption_reaches_back_along_its_chain_and_nothing_else_does():
+    """Frame 6 adopts swap_both; its hypothesis came from hypothesis 3 through an unchecked
+    frame (5) back to frame 3, where it left hypothesis 0 (a 2D exchange): frames 3-5 are
+    corrected, the adoption frame itself was output right. Frame 1's hypothesis 0 came from
+    hypothesis 3, but no adoption follows that chain: the live labels stand."""
+    traces = [((), 0), ((3, 1, 2, 3), 0), (KEEP, 0), ((0, 1, 2, 0), 0), (KEEP, 0),
+              (None, 0), (KEEP, 3), (KEEP, 0)]
+    assert hands_corrections(traces) == [0, 0, 0, 3, 3, 3, 0, 0]
+    # the same take without the adoption: nothing to correct
+    quiet = [(p, 0) for p, _ in traces]
+    assert hands_corrections(quiet) == [0] * len(traces)
+
+
+def test_hypotheses_are_renamed_through_earlier_adoptions():
+    """Frame 4 adopts swap_right; its chain reaches frame 2, which had adopted swap_left:
+    hypothesis 2 after that adoption is 2 ^ 1 = 3 before it, whose predecessor (3) at frame
+    1 came from hypothesis 0 at frame 0. A chain through a fresh start stops there."""
+    traces = [(KEEP, 0), ((0, 1, 2, 0), 0), (KEEP, 1), (KEEP, 0), (KEEP, 2)]
+    assert hands_corrections(traces) == [0, 3, 2, 2, 0]
+    fresh = [(KEEP, 0), ((0, 1, 2, 0), 0), ((), 1), (KEEP, 0), (KEEP, 2)]
+    assert hands_corrections(fresh) == [0, 0, 2, 2, 0]
+
+
+def _solve(calib, solver, trk, n):
+    res = []
+    for i in range(n):
+        r = solver.solve(trk[0].track(i), trk[1].track(i))
+        for side, a, b in r.swaps:
+            trk[side].swap_labels(a, b)
+        res.append(r)
+    return res, np.array([r.body.positions for r in res])
+
+
+def test_ghosts_left_by_a_late_one_view_exchange_are_put_right(calib, cams):
+    """Crossing at one height, the hands leave a merge in the left view exchanged (frame
+    30). Without following them through the merge (``follow_merged`` off) the solver sees
+    it only at frame 73 and outputs the exchanged pairs' ghosts meanwhile (up to 56 cm
+    off). Hindsight gives frames 31-72 the pairs exchanged in the left view: the hands
+    themselves."""
+    parts, height, m0 = _truth("hands_cross", 4.0, StudioConfig())
+    parts = parts[m0:]
+    trk = make_trackers(cams, parts, FPS, ErrorModel(noise_px=0.5, merge=True,
+                                                     swaps=[(30, 0, "hands")]))
+    solver = StereoSolver(calib, StereoConfig(follow_merged=(False, False)), height=height)
+    res, pos = _solve(calib, solver, trk, len(parts))
+    fixed = [i for i, r in enumerate(res) if r.swaps]
+    assert len(fixed) == 1 and fixed[0] > 60
+    err = np.linalg.norm(pos[:, HANDS] - parts[:, HANDS], axis=-1)
+    assert err[31:fixed[0]].max() > 0.3 and label_errors(pos, parts).any()
+    fix = hands_corrections([r.trace for r in res])
+    assert [i for i, k in enumerate(fix) if k] == list(range(31, fixed[0]))
+    assert set(fix[31:fixed[0]]) == {1}
+    bodies, n = correct_hands(res)
+    assert n == fixed[0] - 31
+    off = np.array([b.positions for b in bodies])
+    assert not label_errors(off, parts).any()
+    assert np.linalg.norm(off[:, HANDS] - parts[:, HANDS], axis=-1)[31:].max() < 0.07
+    assert all(b is r.body for b, r, k in zip(bodies, res, fix, strict=True) if not k)
+
+
+def test_hands_exchanged_in_both_views_on_the_face_are_put_right(calib, cams):
+    """mocap_143_33 under the label benchmark's errors (seed 5): the hands rest on the face,
+    merged in both views; the left view's labels are exchanged inside the merge and the
+    right view's as the hands leave it. Both views exchanged are the mirror image of the
+    truth, with the same residuals and continuity; only anatomy tells, once the hands are
+    far apart, and the solver relabels 5 frames late. Hindsight names the hands right on
+    those frames too. (Its chain reaches back into the merge, where the left view's labels
+    exchanged or not give the same points.)"""
+    config = StudioConfig()
+    parts, height, m0 = _truth("mocap_143_33", None, config)
+    n = len(parts)
+    swaps = [(f, k % 2, ("hands", "feet")[(k // 2) % 2])
+             for k, f in enumerate(range(m0 + 30, n, 120))]
+    trk = make_trackers(cams, parts, FPS, ErrorModel(
+        noise_px=0.5, merge=True, tracker2d_merges=True, p_swap_after_merge=0.3,
+        swaps=swaps, seed=5))
+    res, pos = _solve(calib, StereoSolver(calib, height=height), trk, n)
+    bad = np.flatnonzero(label_errors(pos, parts))
+    assert len(bad) >= 4 and any(r.relabelled == ("hands",) for r in res[bad[-1]:])
+    bodies, k = correct_hands(res)
+    off = np.array([b.positions for b in bodies])
+    assert not label_errors(off, parts).any()
+    fix = hands_corrections([r.trace for r in res])
+    assert all(fix[i] for i in bad) and fix[bad[-1] + 1] == 0
+    # once both views see the hands apart, the same points with their names exchanged
+    both = [i for i in bad if fix[i] == 3]
+    assert both and k == sum(1 for v in fix if v)
+    np.testing.assert_array_equal(off[both][:, HANDS], pos[both][:, HANDS[::-1]])
