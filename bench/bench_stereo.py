@@ -60,6 +60,7 @@ from golem_addon.tracking.calibration import (
     calibrate_points,
     detect_board_views,
 )
+from golem_addon.tracking.hindsight import correct_hands
 from golem_addon.tracking.stereo import StereoSolver
 from golem_addon.tracking.types import HANDS, HEAD, L_HAND, R_HAND
 
@@ -126,6 +127,7 @@ def _solve(calib, height, trackers, n, timing=None):
     out = np.full((n, 5, 3), np.nan)
     st = np.zeros((n, 5), np.int8)
     cpu = 0.0
+    results = []
     for i in range(n):
         obs = trackers[0].track(i), trackers[1].track(i)
         t0 = time.thread_time()
@@ -134,9 +136,15 @@ def _solve(calib, height, trackers, n, timing=None):
         for side, a, b in r.swaps:
             trackers[side].swap_labels(a, b)
         out[i], st[i] = r.body.positions, r.body.states
+        results.append(r)
     if timing is not None:
         timing.append((cpu, n))
-    return out, st
+    return out, st, results
+
+
+def _hindsight(results) -> np.ndarray:
+    """The positions (T, 5, 3) ``golem track`` writes: the hands' labels with hindsight."""
+    return np.array([b.positions for b in correct_hands(results)[0]])
 
 
 def _errors(out, truth) -> dict:
@@ -193,9 +201,10 @@ def run(quick: bool = False) -> list:
     lab = Table("Label errors under injected 2D errors (swap after merge p=0.3, one-view "
                 f"swaps), projective (markers), {len(LABEL_SEEDS)} error seeds",
                 ["motion", "merged parts at", "frames", "injected",
-                 "swapped frames % (seed 2)",
+                 "live: swapped frames % (seed 2)",
                  "mean % (seeds)", "worst seed %", "hand-hand events",
-                 "recovered <= 30 frames", "all (cm)"])
+                 "recovered <= 30 frames", "golem track: mean %", "worst %",
+                 "recovered", "all (cm)"])
     board = _board_calibration(config) if "accuracy" in sections else None
     for motion in motions:
         truth, height, m0 = _truth(motion, None if motion.startswith("mocap") else seconds,
@@ -222,18 +231,24 @@ def run(quick: bool = False) -> list:
                  for s, g in [((k % 2), ("hands", "feet")[(k // 2) % 2])]]
         for where, merged_px in (("centroid", None), ("own (2 px)", 2.0)):
             rates, injected, ok, events, err = [], 0, 0, 0, []
+            off_rates, off_ok = [], 0
             for seed in LABEL_SEEDS:
                 trk = make_trackers(cams, truth, FPS, ErrorModel(
                     noise_px=0.5, merge=True, tracker2d_merges=True, merged_px=merged_px,
                     p_swap_after_merge=0.3, swaps=swaps, seed=seed))
-                out = _solve(calibs["projective (markers)"], height, trk, n, timing)[0][m0:]
+                out, _, results = _solve(calibs["projective (markers)"], height, trk, n,
+                                         timing)
+                out, off = out[m0:], _hindsight(results)[m0:]
                 k, e = _recovery(cams, tm, out)
                 ok, events = ok + k, events + e
+                off_ok += _recovery(cams, tm, off)[0]
                 rates.append(100 * float(label_errors(out, tm).mean()))
+                off_rates.append(100 * float(label_errors(off, tm).mean()))
                 injected += len(trk[0].injected) + len(trk[1].injected)
                 err.append(_errors(out, tm)["all"])
             lab.add(motion, where, n - m0, injected, rates[0], float(np.mean(rates)),
-                    max(rates), events, f"{ok}/{events}", float(np.median(err)))
+                    max(rates), events, f"{ok}/{events}", float(np.mean(off_rates)),
+                    max(off_rates), f"{off_ok}/{events}", float(np.median(err)))
     acc.notes += ["paper Table 2 (affine): 3.3-3.6 cm at constant depth, 10.3-11.0 cm at "
                   "varying depth", "targets: projective <= 2 cm constant / <= 3 cm varying "
                   "depth; affine <= 3.5 cm constant depth",
@@ -254,6 +269,11 @@ def run(quick: bool = False) -> list:
                   "with 2 px noise (Tracker2D's own estimate inside the region); the two "
                   "draw different noise, so their seeds differ in which merges come out "
                   "exchanged",
+                  "live: each frame's labels as the solver outputs them when the frame "
+                  "arrives (the Blender panel, the recording); golem track: the whole take "
+                  "known, the hands' labels with hindsight (tracking.hindsight: where the "
+                  "solver changes them, the frames since the 2D trackers exchanged them "
+                  "get the adopted labels too; the feet's stand as output)",
                   f"error seeds {', '.join(map(str, LABEL_SEEDS))} (which merges come out "
                   "exchanged); injected, events and recovered are summed over the seeds, "
                   "all (cm) is the median of the seeds' medians"]

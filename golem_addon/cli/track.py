@@ -56,6 +56,7 @@ class TrackRun:
     times: dict[str, float] = field(default_factory=dict)  # seconds per stage
     wall: float = 0.0  # seconds for the tracked frames (decoding included)
     learn: float = 0.0  # seconds for learning and the reference warm-up
+    hindsight: int = 0  # frames whose hands' labels hindsight put right
     events: str = ""  # the source's summary of dropped frames, skew, ...
     height_problem: str = ""  # why the height could not be measured (then body.height)
 
@@ -71,29 +72,42 @@ def track_source(source, calibration, background: tuple[int, int] | None = None,
                  stereo_config=None, on_start: Callable[[int], None] | None = None) -> TrackRun:
     """Learn from the ranges, then track every frame after the reference range.
 
-    Each result carries its ``pose`` solved by the body stage with ``body``'s smoothing and
-    the height measured in the reference pose (``body.height`` when none could be
-    measured); ``body=None`` skips the poses. ``progress(n)`` is called per tracked pair;
-    ``on_start(first_frame)`` once learning is done (ranges given or detected)."""
+    The whole take is known before anything is written, so the hands' labels get
+    hindsight (``tracking.hindsight``): where the solver changed them later, the frames
+    since the 2D trackers exchanged them are put right too (``TrackRun.hindsight`` counts
+    them). Each result then carries its ``pose`` solved by the body stage with ``body``'s
+    smoothing and the height measured in the reference pose (``body.height`` when none
+    could be measured); ``body=None`` skips the poses. ``progress(n)`` is called per
+    tracked pair; ``on_start(first_frame)`` once learning is done (ranges given or
+    detected)."""
+    from ..tracking.hindsight import correct_hands
     from ..tracking.pipeline import build_pipeline, run
 
     t0 = perf_counter()
     pipe = build_pipeline(source, calibration, background, reference,
                           tracker_config=tracker_config, stereo_config=stereo_config)
-    if body is not None:
-        body = replace(body, height=pipe.height or body.height)
-        pipe.pose_solver = BodyStage(body)
+    pipe.pose_solver = None  # the poses wait for hindsight
     start = pipe.ranges["reference"][1]
     pipe.times = dict.fromkeys(pipe.times, 0.0)
     if on_start is not None:
         on_start(start)
     t1 = perf_counter()
     results = list(run(pipe, source, start, stop, progress))
+    bodies, corrected = correct_hands([r.stereo for r in results])
+    for r, b in zip(results, bodies, strict=True):
+        r.stereo.body = b
+    if body is not None:
+        body = replace(body, height=pipe.height or body.height)
+        stage = BodyStage(body)
+        tp = perf_counter()
+        for r in results:
+            r.pose = stage(r.stereo.body)
+        pipe.times["pose"] += perf_counter() - tp
     t2 = perf_counter()
     return TrackRun(results=results, ranges=dict(pipe.ranges), height=pipe.height, body=body,
                     times=dict(pipe.times), wall=t2 - t1, learn=t1 - t0,
                     events=source.events.summary() if len(source.events) else "",
-                    height_problem=str(pipe.height_problem or ""))
+                    height_problem=str(pipe.height_problem or ""), hindsight=corrected)
 
 
 class _LazyProgress:
@@ -187,6 +201,9 @@ def _run(args) -> int:
            f"{r['reference'][0]}:{r['reference'][1]}")
     if tr.height is not None:
         msg += f"; performer height {tr.height:.2f} m"
+    if tr.hindsight:
+        msg += (f"; hindsight put the hands' left/right labels right in {tr.hindsight} "
+                f"frame{'s' if tr.hindsight != 1 else ''}")
     print(msg)
     if tr.events:
         print(f"golem track: warning: {tr.events}", file=sys.stderr)
