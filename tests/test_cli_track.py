@@ -179,3 +179,36 @@ def test_calibrate_board_from_studio_videos(tmp_path, capsys):
     assert main(["calibrate", "board", str(tmp_path / "left.avi"), str(tmp_path / "right.avi"),
                  "--square", "0.12", "--floor-frame", "99", "-o", str(out)]) != 0
     assert "--floor-frame 99 is beyond the 10 frames" in capsys.readouterr().err
+
+
+def test_track_writes_the_hands_and_solves_the_poses_as_hindsight_gives_them(
+        take, calib_file, tmp_path, capsys, monkeypatch):
+    """``golem track`` writes positions.csv from the bodies hindsight returns and solves the
+    poses from them (not from the live labels): with a hindsight that exchanges the hands
+    on every frame, the CSV's left hand is the truth's right hand and the poses' left wrist
+    lies on the performer's right; the summary line counts the frames."""
+    from golem_addon.tracking import hindsight
+
+    monkeypatch.setattr(hindsight, "hands_corrections", lambda traces: [3] * len(traces))
+    tk, _, _ = take
+    assert _track(take, calib_file, tmp_path, "--background", "0:20", "--reference",
+                  "20:50") == 0
+    out = capsys.readouterr().out
+    n = len(tk) - 50
+    assert f"hindsight put the hands' left/right labels right in {n} frames" in out
+    frames, pos, _ = read_positions(tmp_path / "positions.csv")
+    m0 = tk.ranges["motion"][0]
+    keep = frames >= m0
+    l_hand, r_hand = PARTS.index("l_hand"), PARTS.index("r_hand")
+    crossed = np.linalg.norm(pos[keep, l_hand] - tk.truth.parts[frames[keep], r_hand], axis=-1)
+    assert np.nanmedian(crossed) < 0.02
+    jframes, joints = read_joints(tmp_path / "joints.csv")
+    lw, rw = JOINTS.index("l_radiocarpal"), JOINTS.index("r_radiocarpal")
+    truth_j = tk.truth.joints[jframes]
+    to_own = np.linalg.norm(joints[:, lw] - truth_j[:, lw], axis=-1)
+    to_other = np.linalg.norm(joints[:, lw] - truth_j[:, rw], axis=-1)
+    # (the IK keeps each wrist within its own arm's reach: it stops short of the other's)
+    assert np.median(to_other) < 0.3 < 0.6 < np.median(to_own)
+    # the performer faces -Y: the left wrist is at +X of the right one, here the other way
+    assert np.median(truth_j[:, lw, 0] - truth_j[:, rw, 0]) > 0.5
+    assert np.median(joints[:, lw, 0] - joints[:, rw, 0]) < -0.3
