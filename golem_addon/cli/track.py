@@ -80,8 +80,7 @@ def track_source(source, calibration, background: tuple[int, int] | None = None,
     could be measured); ``body=None`` skips the poses. ``progress(n)`` is called per
     tracked pair; ``on_start(first_frame)`` once learning is done (ranges given or
     detected)."""
-    from ..tracking.hindsight import correct_hands
-    from ..tracking.pipeline import build_pipeline, run
+    from ..tracking.pipeline import build_pipeline, finish_take, run
 
     t0 = perf_counter()
     pipe = build_pipeline(source, calibration, background, reference,
@@ -93,17 +92,12 @@ def track_source(source, calibration, background: tuple[int, int] | None = None,
         on_start(start)
     t1 = perf_counter()
     results = list(run(pipe, source, start, stop, progress))
-    bodies, corrected = correct_hands([r.stereo for r in results])
-    for r, b in zip(results, bodies, strict=True):
-        r.stereo.body = b
     if body is not None:
         body = replace(body, height=pipe.height or body.height)
-        stage = BodyStage(body)
-        tp = perf_counter()
-        for r in results:
-            r.pose = stage(r.stereo.body)
-        pipe.times["pose"] += perf_counter() - tp
+    tp = perf_counter()
+    corrected = finish_take(results, BodyStage(body) if body is not None else None)
     t2 = perf_counter()
+    pipe.times["pose"] += t2 - tp
     return TrackRun(results=results, ranges=dict(pipe.ranges), height=pipe.height, body=body,
                     times=dict(pipe.times), wall=t2 - t1, learn=t1 - t0,
                     events=source.events.summary() if len(source.events) else "",

@@ -301,6 +301,7 @@ class OfflineResult:
     fps: float
     first: int  # first input frame processed
     height: float
+    hindsight: int = 0  # frames whose hands' labels hindsight put right
 
 
 def offline_job(left: str, right: str, calibration_path: str, *, background: str = "",
@@ -313,13 +314,15 @@ def offline_job(left: str, right: str, calibration_path: str, *, background: str
     both ranges are empty, from the learned ones (``background``/``performer`` stems and
     ``height``); with neither, the two ranges are detected at the start of the videos
     (``tracking.pipeline.detect_ranges``). The pipeline is run over the reference frames to
-    start the tracks, then over every frame after them (all frames with learned models).
+    start the tracks, then over every frame after them (all frames with learned models);
+    the take known whole, the hands' labels get hindsight before the poses are solved
+    (``tracking.pipeline.finish_take``, as ``golem track`` does).
     """
     def run(ctl: JobControl) -> OfflineResult:
         from ..body.height import measure_height
         from ..body.stage import BodySettings
         from ..tracking.calibration import load_calibration
-        from ..tracking.pipeline import detect_ranges, learn_models
+        from ..tracking.pipeline import detect_ranges, finish_take, learn_models
         from ..tracking.sources import open_stereo, parse_frame_range
         from .process import FrameProcessor, StereoModels, load_performers
 
@@ -360,18 +363,20 @@ def offline_job(left: str, right: str, calibration_path: str, *, background: str
                                     "give the reference frames, or learn the performer.")
             proc = FrameProcessor(StereoModels(bgs, pfs, calib, h),
                                   BodySettings(height=h, **(body or {})))
-            for pair in warm:  # start the tracks in the reference pose
+            for pair in warm:  # start the tracks (and the poses' smoothing) in the reference
                 proc(pair, False)
+            proc.pipeline.pose_solver = None  # the poses wait for hindsight
             first = reference[1] if reference is not None else 0
-            poses, points = [], []
+            results = []
             total = max(1, n - first)
             for pair in src.frames(first, None):
-                r = proc(pair, False)
-                poses.append(r.pose)
-                points.append(r.points)
-                if len(poses) % 5 == 0 or len(poses) == total:
-                    ctl.progress(0.05 + 0.95 * len(poses) / total,
-                                 f"frame {len(poses)} of {total}")
-            return OfflineResult(poses=poses, points=points, fps=float(src.fps), first=first,
-                                 height=h)
+                results.append(proc.process(pair))
+                if len(results) % 5 == 0 or len(results) == total:
+                    ctl.progress(0.05 + 0.9 * len(results) / total,
+                                 f"frame {len(results)} of {total}")
+            ctl.progress(0.95, "solving the poses ...")
+            fixed = finish_take(results, proc.body)
+            return OfflineResult(poses=[r.pose for r in results],
+                                 points=[r.body for r in results], fps=float(src.fps),
+                                 first=first, height=h, hindsight=fixed)
     return run

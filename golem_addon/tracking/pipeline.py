@@ -8,6 +8,9 @@ Used by ``golem track`` and by the Blender add-on's worker thread alike::
         result.views       # the two ViewObservations
         result.pose        # Pose, when a pose_solver is given (else None)
 
+A recorded take, known whole before anything is written, ends with ``finish_take``: the
+hands' labels with hindsight, then the poses.
+
 Stages: ``FramePair`` -> ``Tracker2D`` per view -> ``ViewObservation`` x 2 ->
 ``StereoSolver`` -> ``BodyPoints`` -> ``pose_solver(body) -> Pose`` (optional hook: any
 callable taking ``BodyPoints`` and returning a ``types.Pose`` or None; the IK stage plugs
@@ -35,6 +38,7 @@ from ..body.height import measure_height
 from ..errors import LearningError, SourceError
 from .calibration import Calibration
 from .filter3d import FilterConfig
+from .hindsight import correct_hands
 from .stereo import StereoConfig, StereoResult, StereoSolver
 from .types import SIDES, BodyPoints, FramePair, ViewObservation
 
@@ -114,6 +118,24 @@ class Pipeline:
         self.frames += 1
         return FrameResult(index=pair.index, timestamp=pair.timestamp, views=(left, right),
                            stereo=stereo, pose=pose)
+
+
+def finish_take(results: list[FrameResult], pose_solver: PoseSolver | None,
+                progress: Callable[[int], None] | None = None) -> int:
+    """A recorded take's last stage, once all its frames are tracked (``golem track``, the
+    add-on's Process Videos): the hands' labels with hindsight (``hindsight.correct_hands``:
+    where the solver changed them, the frames since the 2D trackers exchanged them get the
+    adopted labels too), then each frame's pose solved by ``pose_solver`` (a fresh one:
+    its smoothing runs over the take in order) from those bodies; ``progress(n)`` per pose.
+    The results are updated in place; returns the number of frames corrected."""
+    bodies, corrected = correct_hands([r.stereo for r in results])
+    for r, b in zip(results, bodies, strict=True):
+        r.stereo.body = b
+        if pose_solver is not None:
+            r.pose = pose_solver(b)
+            if progress is not None:
+                progress(1)
+    return corrected
 
 
 def run(pipeline: Pipeline, source, start: int = 0, stop: int | None = None,
