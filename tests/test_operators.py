@@ -605,6 +605,23 @@ def test_process_videos_into_a_take(ready, s, take, videos):
     assert action_frame_range(action, s.armature) == (1.0, float(take.n_frames))
 
 
+def test_process_videos_gives_the_hands_hindsight(ready, s, take, videos, monkeypatch):
+    """Process Videos knows the whole take before it bakes: its bodies go through hindsight
+    (``pipeline.finish_take``, as in ``golem track``) and the status says how many frames
+    it corrected (here a hindsight that exchanges the hands on every frame)."""
+    from golem_addon.tracking import hindsight
+
+    monkeypatch.setattr(hindsight, "hands_corrections", lambda traces: [3] * len(traces))
+    s.offline_left, s.offline_right = (str(p) for p in videos)
+    s.offline_background = "{}:{}".format(*take.ranges["background"])
+    s.offline_reference = "{}:{}".format(*take.ranges["reference"])
+    s.take_name = "Offline, hindsight"
+    assert bpy.ops.golem.process_videos() == {"FINISHED"}
+    n = take.n_frames - take.ranges["reference"][1]
+    assert f"hindsight put the hands' left/right labels right in {n} frames" in \
+        s.recording_status
+
+
 # --- rig, recover, export ------------------------------------------------------------------------
 def journal_of_truth(take, folder: Path, name="Truth take", torn=False) -> Path:
     """A journal holding the take's true part positions (an interrupted recording)."""
