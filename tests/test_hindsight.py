@@ -2,9 +2,12 @@
 hypotheses' back-pointers (``golem_addon.tracking.hindsight``)."""
 
 import numpy as np
+import pytest
 
 from bench.bench_stereo import FPS, _truth
 from bench.stereo_views import ErrorModel, label_errors, make_trackers
+from golem_addon.body.stage import BodySettings, BodyStage
+from golem_addon.live.worker import Recording
 from golem_addon.studio import StudioConfig
 from golem_addon.tracking.hindsight import correct_hands, hands_corrections
 from golem_addon.tracking.stereo import StereoConfig, StereoSolver
@@ -73,14 +76,9 @@ def test_ghosts_left_by_a_late_one_view_exchange_are_put_right(calib, cams):
     assert all(b is r.body for b, r, k in zip(bodies, res, fix, strict=True) if not k)
 
 
-def test_hands_exchanged_in_both_views_on_the_face_are_put_right(calib, cams):
-    """mocap_143_33 under the label benchmark's errors (seed 5): the hands rest on the face,
-    merged in both views; the left view's labels are exchanged inside the merge and the
-    right view's as the hands leave it. Both views exchanged are the mirror image of the
-    truth, with the same residuals and continuity; only anatomy tells, once the hands are
-    far apart, and the solver relabels 5 frames late. Hindsight names the hands right on
-    those frames too. (Its chain reaches back into the merge, where the left view's labels
-    exchanged or not give the same points.)"""
+@pytest.fixture(scope="module")
+def face(calib, cams):
+    """mocap_143_33 under the label benchmark's errors (seed 5): truth, results, outputs."""
     config = StudioConfig()
     parts, height, m0 = _truth("mocap_143_33", None, config)
     n = len(parts)
@@ -90,6 +88,18 @@ def test_hands_exchanged_in_both_views_on_the_face_are_put_right(calib, cams):
         noise_px=0.5, merge=True, tracker2d_merges=True, p_swap_after_merge=0.3,
         swaps=swaps, seed=5))
     res, pos = _solve(calib, StereoSolver(calib, height=height), trk, n)
+    return parts, res, pos, height
+
+
+def test_hands_exchanged_in_both_views_on_the_face_are_put_right(face):
+    """mocap_143_33 under the label benchmark's errors (seed 5): the hands rest on the face,
+    merged in both views; the left view's labels are exchanged inside the merge and the
+    right view's as the hands leave it. Both views exchanged are the mirror image of the
+    truth, with the same residuals and continuity; only anatomy tells, once the hands are
+    far apart, and the solver relabels 5 frames late. Hindsight names the hands right on
+    those frames too. (Its chain reaches back into the merge, where the left view's labels
+    exchanged or not give the same points.)"""
+    parts, res, pos, _ = face
     bad = np.flatnonzero(label_errors(pos, parts))
     assert len(bad) >= 4 and any(r.relabelled == ("hands",) for r in res[bad[-1]:])
     bodies, k = correct_hands(res)
@@ -101,3 +111,29 @@ def test_hands_exchanged_in_both_views_on_the_face_are_put_right(calib, cams):
     both = [i for i in bad if fix[i] == 3]
     assert both and k == sum(1 for v in fix if v)
     np.testing.assert_array_equal(off[both][:, HANDS], pos[both][:, HANDS[::-1]])
+
+
+def test_a_recording_gets_hindsight_and_its_poses_solved_again(face):
+    """A live recording (``live.worker.Recording``) known whole before its bake: its bodies
+    are those hindsight gives and its poses are solved again from them; a recording with
+    nothing to correct, or a frame without a stereo result, keeps what was shown live."""
+    parts, res, pos, height = face
+    settings = BodySettings(height=height)
+    live = BodyStage(settings)
+    rec = Recording("t", None, points=[r.body for r in res],
+                    poses=[live(r.body) for r in res], stereo=list(res))
+    shown = list(rec.poses)
+    assert rec.hindsight(BodyStage(settings)) == correct_hands(res)[1] > 0
+    assert not label_errors(np.array([p.positions for p in rec.points]), parts).any()
+    again = BodyStage(settings)
+    assert all(np.array_equal(p.joints, again(b).joints)
+               for p, b in zip(rec.poses, rec.points, strict=True))
+    assert any(not np.array_equal(p.joints, q.joints) for p, q in zip(rec.poses, shown,
+                                                                     strict=True))
+    # nothing to correct (the first 60 frames), or a frame without its stereo result
+    for stereo in (list(res[:60]), [None] + list(res[1:60])):
+        rec = Recording("t", None, points=[r.body for r in res[:60]], poses=shown[:60],
+                        stereo=stereo)
+        assert rec.hindsight(BodyStage(settings)) == 0
+        assert all(p is q for p, q in zip(rec.poses, shown[:60], strict=True))
+        assert all(p is r.body for p, r in zip(rec.points, res[:60], strict=True))

@@ -444,6 +444,43 @@ def test_record_while_live_bakes_every_frame(ready, s, take, videos):
     assert live().active_session() is None
 
 
+def test_a_live_recording_gets_hindsight_before_the_bake(ready, s, take, videos, monkeypatch):
+    """Stopping a recording, the whole take is known: the hands' labels get hindsight and
+    the poses are solved again from the corrected bodies before the bake (here a hindsight
+    that exchanges the hands on every frame); the status says how many frames."""
+    from golem_addon.body.skeleton import JOINTS
+    from golem_addon.body.stage import BodyStage
+    from golem_addon.tracking import hindsight
+    from golem_addon.tracking.types import HANDS
+
+    monkeypatch.setattr(hindsight, "hands_corrections", lambda traces: [3] * len(traces))
+    use_videos(s, videos, realtime=False)
+    s.take_name = "Hindsight take"
+    assert bpy.ops.golem.live_start() == {"FINISHED"}
+    session = live().active_session()
+    drive(session, until=lambda: session.worker.processed >= 10)
+    assert bpy.ops.golem.record() == {"FINISHED"}
+    rec = session.worker.recording
+    drive(session, until=lambda: rec.frames >= 20)
+    assert bpy.ops.golem.record() == {"FINISHED"}  # stop: hindsight, then the bake
+    n = rec.frames
+    assert session.hindsight == n
+    assert f"hindsight put the hands' left/right labels right in {n} frames" in \
+        s.recording_status
+    # the baked bodies: the live ones with the hands exchanged, and their poses solved again
+    a, b = HANDS
+    assert all(np.array_equal(p.positions[[a, b]], r.body.positions[[b, a]], equal_nan=True)
+               for p, r in zip(rec.points, rec.stereo, strict=True))
+    stage = BodyStage(session.worker.process.body.settings)
+    again = [stage(p) for p in rec.points]
+    assert all(np.array_equal(p.joints, q.joints) for p, q in zip(rec.poses, again,
+                                                                 strict=True))
+    live_l_wrist = np.array([r.body.positions[a] for r in rec.stereo])
+    l_wrist = np.array([p.joints[JOINTS.index("l_radiocarpal")] for p in rec.poses])
+    assert np.nanmedian(np.linalg.norm(l_wrist - live_l_wrist, axis=-1)) > 0.3
+    assert bpy.ops.golem.live_stop() == {"FINISHED"}
+
+
 def test_live_ending_while_recording_bakes_the_take(ready, s, videos):
     use_videos(s, videos, realtime=False)
     s.take_name = "To the end"

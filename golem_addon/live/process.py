@@ -122,4 +122,4 @@ class FrameProcessor:
             from ..tracking.overlay import draw_overlay
 
             overlays = (draw_overlay(pair.left, r.views[0]), draw_overlay(pair.right, r.views[1]))
-        return Processed(points=r.body, pose=r.pose, overlays=overlays)
+        return Processed(points=r.body, pose=r.pose, overlays=overlays, stereo=r.stereo)

@@ -55,6 +55,7 @@ class Processed:
     points: BodyPoints | None
     pose: Pose | None
     overlays: tuple[np.ndarray, np.ndarray] | None = None  # BGR overlay of each view
+    stereo: object | None = None  # the frame's ``StereoResult`` (for a recording's hindsight)
 
 
 @dataclass(slots=True)
@@ -77,17 +78,36 @@ class LiveFrame:
 
 @dataclass
 class Recording:
-    """A take being recorded: its journal and every frame's points and pose."""
+    """A take being recorded: its journal and every frame's points, pose and stereo
+    result (``stereo``: None where the processing gave none)."""
 
     take: str
     journal: JournalWriter | None
     points: list[BodyPoints] = field(default_factory=list)
     poses: list[Pose | None] = field(default_factory=list)
+    stereo: list = field(default_factory=list)
     t_started: float = 0.0
 
     @property
     def frames(self) -> int:
         return len(self.points)
+
+    def hindsight(self, pose_solver: Callable[[BodyPoints], Pose | None]) -> int:
+        """Once recorded, before the bake: the hands' labels with hindsight and the poses
+        solved again from the take's first frame by ``pose_solver`` (a fresh body stage),
+        as ``tracking.pipeline.finish_take`` does for a processed take; nothing changes
+        when no frame needs it (the poses stay those shown live) or when a frame has no
+        stereo result. Returns the number of frames corrected. (The journal keeps the
+        points as they were recorded.)"""
+        from ..tracking.hindsight import correct_hands
+
+        if not self.stereo or any(r is None for r in self.stereo):
+            return 0
+        bodies, fixed = correct_hands(self.stereo)
+        if fixed:
+            self.points = bodies
+            self.poses = [pose_solver(b) for b in bodies]
+        return fixed
 
 
 class LiveWorker:
@@ -250,7 +270,7 @@ class LiveWorker:
             frame = LiveFrame(index=pair.index, timestamp=pair.timestamp,
                               t_captured=t_captured, t_ready=t_ready,
                               points=result.points, pose=result.pose)
-            self._record(frame)
+            self._record(frame, result.stereo)
             self.frames.put(frame)
             if want_overlay and result.overlays is not None:
                 last_preview = t_read
@@ -265,7 +285,7 @@ class LiveWorker:
             last_done = t_ready
         self.state = WorkerState.STOPPED
 
-    def _record(self, frame: LiveFrame) -> None:
+    def _record(self, frame: LiveFrame, stereo) -> None:
         if self._recording is None:
             return
         with self._rec_lock:
@@ -276,3 +296,4 @@ class LiveWorker:
                 rec.journal.append(frame.points)
             rec.points.append(frame.points)
             rec.poses.append(frame.pose)  # aligned with points; None where no pose solved
+            rec.stereo.append(stereo)

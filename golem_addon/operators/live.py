@@ -89,6 +89,7 @@ class LiveSession:
         self._last_redraw = 0.0
         self._latency = None
         self.last_frame = None  # the LiveFrame whose pose was applied last
+        self.hindsight = 0  # frames of the last take whose hands hindsight put right
 
     # --- the per-tick work (main thread) ----------------------------------------------------
     def tick(self, context=None) -> bool:
@@ -153,6 +154,12 @@ class LiveSession:
             if rec.journal is not None:
                 rec.journal.close(finished=False)  # left for Recover Take
             return None
+        self.hindsight = 0
+        body = getattr(getattr(self.worker.process, "body", None), "settings", None)
+        if body is not None:
+            from ..body.stage import BodyStage
+
+            self.hindsight = rec.hindsight(BodyStage(body))
         return bake_recording(rec, self.armature_name, self.take_fps)
 
 
@@ -504,6 +511,9 @@ class GOLEM_OT_record(bpy.types.Operator):
             s.recording_status = str(err)
             return fail(self, err)
         s.recording_status = f"take baked into {action.name!r}"
+        if session.hindsight:
+            s.recording_status += (f"; hindsight put the hands' left/right labels right in "
+                                   f"{session.hindsight} frames")
         s.export_action = action.name
         self.report({"INFO"}, f"Take baked into {action.name!r}")
         return {"FINISHED"}
