@@ -34,6 +34,7 @@ from enum import StrEnum
 import numpy as np
 
 from ..errors import GolemError, SourceError
+from ..tracking.hindsight import correct_hands
 from ..tracking.types import N_PARTS, BodyPoints, FramePair, PartState, Pose
 from .handover import Newest
 from .journal import JournalWriter
@@ -99,8 +100,6 @@ class Recording:
         when no frame needs it (the poses stay those shown live) or when a frame has no
         stereo result. Returns the number of frames corrected. (The journal keeps the
         points as they were recorded.)"""
-        from ..tracking.hindsight import correct_hands
-
         if not self.stereo or any(r is None for r in self.stereo):
             return 0
         bodies, fixed = correct_hands(self.stereo)

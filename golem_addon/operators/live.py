@@ -126,6 +126,11 @@ class LiveSession:
 
     # --- recording -----------------------------------------------------------------------------
     @property
+    def body_settings(self):
+        """The ``BodySettings`` of the worker's body stage (None without one)."""
+        return getattr(getattr(self.worker.process, "body", None), "settings", None)
+
+    @property
     def take_fps(self) -> float:
         """The take's frame rate: what the source delivers (else what was asked for)."""
         return self.worker.source_fps or self.fps
@@ -133,7 +138,7 @@ class LiveSession:
     def start_recording(self, take: str, context) -> Path:
         # The journal records the body settings the worker really uses, so that Recover
         # Take solves the same poses.
-        body = getattr(getattr(self.worker.process, "body", None), "settings", None)
+        body = self.body_settings
         extra = body.header() if body is not None else {
             "height": settings(context).performer_height or None}
         path = journal_path(user_dir("takes"), take)
@@ -154,8 +159,10 @@ class LiveSession:
             if rec.journal is not None:
                 rec.journal.close(finished=False)  # left for Recover Take
             return None
+        # the take known whole: the hands' hindsight, the poses solved again as the worker
+        # solves them (a worker without a body stage gives none to solve with)
         self.hindsight = 0
-        body = getattr(getattr(self.worker.process, "body", None), "settings", None)
+        body = self.body_settings
         if body is not None:
             from ..body.stage import BodyStage
 

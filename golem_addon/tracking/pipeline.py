@@ -120,21 +120,18 @@ class Pipeline:
                            stereo=stereo, pose=pose)
 
 
-def finish_take(results: list[FrameResult], pose_solver: PoseSolver | None,
-                progress: Callable[[int], None] | None = None) -> int:
+def finish_take(results: list[FrameResult], pose_solver: PoseSolver | None) -> int:
     """A recorded take's last stage, once all its frames are tracked (``golem track``, the
     add-on's Process Videos): the hands' labels with hindsight (``hindsight.correct_hands``:
     where the solver changed them, the frames since the 2D trackers exchanged them get the
-    adopted labels too), then each frame's pose solved by ``pose_solver`` (a fresh one:
-    its smoothing runs over the take in order) from those bodies; ``progress(n)`` per pose.
+    adopted labels too), then each frame's pose solved from those bodies by
+    ``pose_solver`` (None: no poses), in the take's order (its smoothing runs over them).
     The results are updated in place; returns the number of frames corrected."""
     bodies, corrected = correct_hands([r.stereo for r in results])
     for r, b in zip(results, bodies, strict=True):
         r.stereo.body = b
         if pose_solver is not None:
             r.pose = pose_solver(b)
-            if progress is not None:
-                progress(1)
     return corrected
 
 
