@@ -60,7 +60,7 @@ from golem_addon.tracking.calibration import (
     calibrate_points,
     detect_board_views,
 )
-from golem_addon.tracking.hindsight import correct_hands
+from golem_addon.tracking.hindsight import correct_labels
 from golem_addon.tracking.stereo import StereoSolver
 from golem_addon.tracking.types import HANDS, HEAD, L_HAND, R_HAND
 
@@ -143,8 +143,8 @@ def _solve(calib, height, trackers, n, timing=None):
 
 
 def _hindsight(results) -> np.ndarray:
-    """The positions (T, 5, 3) ``golem track`` writes: the hands' labels with hindsight."""
-    return np.array([b.positions for b in correct_hands(results)[0]])
+    """The positions (T, 5, 3) ``golem track`` writes: the labels with hindsight."""
+    return np.array([b.positions for b in correct_labels(results)[0]])
 
 
 def _errors(out, truth) -> dict:
@@ -271,9 +271,9 @@ def run(quick: bool = False) -> list:
                   "exchanged",
                   "live: each frame's labels as the solver outputs them when the frame "
                   "arrives (the Blender panel, the recording); golem track: the whole take "
-                  "known, the hands' labels with hindsight (tracking.hindsight: where the "
-                  "solver changes them, the frames since the 2D trackers exchanged them "
-                  "get the adopted labels too; the feet's stand as output)",
+                  "known, the labels with hindsight (tracking.hindsight: where the solver "
+                  "changes them, the frames since the 2D trackers exchanged them get the "
+                  "adopted labels too)",
                   f"error seeds {', '.join(map(str, LABEL_SEEDS))} (which merges come out "
                   "exchanged); injected, events and recovered are summed over the seeds, "
                   "all (cm) is the median of the seeds' medians"]

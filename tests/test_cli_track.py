@@ -195,7 +195,7 @@ def test_track_writes_the_hands_and_solves_the_poses_as_hindsight_gives_them(
                   "20:50") == 0
     out = capsys.readouterr().out
     n = len(tk) - 50
-    assert f"hindsight put the hands' left/right labels right in {n} frames" in out
+    assert f"hindsight corrected the left/right labels in {n} frames" in out
     frames, pos, _ = read_positions(tmp_path / "positions.csv")
     m0 = tk.ranges["motion"][0]
     keep = frames >= m0

@@ -1,5 +1,6 @@
-"""Hindsight over a recorded take: the hands' labels traced back through the label
-hypotheses' back-pointers (``golem_addon.tracking.hindsight``)."""
+"""Hindsight over a recorded take (``golem_addon.tracking.hindsight``): the hands' labels
+traced back through the label hypotheses' back-pointers, the feet's through the stretch
+a one-view exchange says was wrong."""
 
 import numpy as np
 import pytest
@@ -9,9 +10,14 @@ from bench.stereo_views import ErrorModel, label_errors, make_trackers
 from golem_addon.body.stage import BodySettings, BodyStage
 from golem_addon.live.worker import Recording
 from golem_addon.studio import StudioConfig
-from golem_addon.tracking.hindsight import correct_hands, hands_corrections
+from golem_addon.tracking.hindsight import (
+    FEET_BACK,
+    correct_labels,
+    feet_corrections,
+    hands_corrections,
+)
 from golem_addon.tracking.stereo import StereoConfig, StereoSolver
-from golem_addon.tracking.types import HANDS
+from golem_addon.tracking.types import FEET, HANDS
 
 KEEP = (0, 1, 2, 3)  # every hypothesis continues itself
 
@@ -68,7 +74,7 @@ def test_ghosts_left_by_a_late_one_view_exchange_are_put_right(calib, cams):
     fix = hands_corrections([r.trace for r in res])
     assert [i for i, k in enumerate(fix) if k] == list(range(31, fixed[0]))
     assert set(fix[31:fixed[0]]) == {1}
-    bodies, n = correct_hands(res)
+    bodies, n = correct_labels(res)
     assert n == fixed[0] - 31
     off = np.array([b.positions for b in bodies])
     assert not label_errors(off, parts).any()
@@ -102,7 +108,7 @@ def test_hands_exchanged_in_both_views_on_the_face_are_put_right(face):
     parts, res, pos, _ = face
     bad = np.flatnonzero(label_errors(pos, parts))
     assert len(bad) >= 4 and any(r.relabelled == ("hands",) for r in res[bad[-1]:])
-    bodies, k = correct_hands(res)
+    bodies, k = correct_labels(res)
     off = np.array([b.positions for b in bodies])
     assert not label_errors(off, parts).any()
     fix = hands_corrections([r.trace for r in res])
@@ -123,7 +129,7 @@ def test_a_recording_gets_hindsight_and_its_poses_solved_again(face):
     rec = Recording("t", None, points=[r.body for r in res],
                     poses=[live(r.body) for r in res], stereo=list(res))
     shown = list(rec.poses)
-    assert rec.hindsight(BodyStage(settings)) == correct_hands(res)[1] > 0
+    assert rec.hindsight(BodyStage(settings)) == correct_labels(res)[1] > 0
     assert not label_errors(np.array([p.positions for p in rec.points]), parts).any()
     again = BodyStage(settings)
     assert all(np.array_equal(p.joints, again(b).joints)
@@ -137,3 +143,50 @@ def test_a_recording_gets_hindsight_and_its_poses_solved_again(face):
         assert rec.hindsight(BodyStage(settings)) == 0
         assert all(p is q for p, q in zip(rec.poses, shown[:60], strict=True))
         assert all(p is r.body for p, r in zip(rec.points, res[:60], strict=True))
+
+
+def test_a_one_view_exchange_of_the_feet_reaches_back_to_that_views_last_trouble():
+    """Frame 5 exchanges the left view's feet, clean there for 3 frames (3-5): frames 3-4
+    had the left view's labels exchanged. Frame 9 exchanges the right view's, clean for 8
+    frames: frames 2-8 had the right view's exchanged, so 3-4 both views'. A view clean
+    since long reaches at most ``FEET_BACK`` frames back, and not past the solver's last
+    change of that view's labels: exchanged at frames 45 and 50 (clean since long), the
+    left view's labels were wrong before 45 (the first exchange) and on 45-49, output
+    with the first exchange's labels (the second)."""
+    marks = [()] * 5 + [(1, 3)] + [()] * 3 + [(2, 8)] + [()] * 2
+    assert feet_corrections(marks) == [0, 0, 2, 3, 3, 2, 2, 2, 2, 0, 0, 0]
+    far = feet_corrections([()] * 40 + [(2, 1000)])
+    assert far == [0] * (40 - FEET_BACK) + [2] * FEET_BACK + [0]
+    marks = [()] * 45 + [(1, 1000)] + [()] * 4 + [(1, 1000)]
+    changed = [()] * 45 + [(0,)] + [()] * 4 + [(0,)]
+    assert feet_corrections(marks, changed) == [0] * (45 - FEET_BACK) + [1] * FEET_BACK \
+        + [1] * 5 + [0]
+
+
+def test_feet_let_out_of_a_merge_exchanged_in_one_view_are_put_right(calib, cams):
+    """turn under the label benchmark's errors (merged parts at their own estimates, seed
+    3): the feet, merged in both views, leave the merge exchanged in the left view while
+    the right view still merges them; the floor test exchanges them there 9 frames later
+    (frame 483), the feet swapped meanwhile. Hindsight gives those frames the pairs
+    exchanged in the left view."""
+    config = StudioConfig()
+    parts, height, m0 = _truth("turn", 20.0, config)
+    n = len(parts)
+    swaps = [(f, k % 2, ("hands", "feet")[(k // 2) % 2])
+             for k, f in enumerate(range(m0 + 30, n, 120))]
+    trk = make_trackers(cams, parts, FPS, ErrorModel(
+        noise_px=0.5, merge=True, tracker2d_merges=True, merged_px=2.0,
+        p_swap_after_merge=0.3, swaps=swaps, seed=3))
+    res, pos = _solve(calib, StereoSolver(calib, height=height), trk, n)
+    t = 483
+    assert res[t].feet_one_view == (1, 10) and "(one view, floor)" in res[t].events[0]
+    bad = set(np.flatnonzero(label_errors(pos, parts)).tolist())
+    assert set(range(476, t)) <= bad
+    fix = feet_corrections([r.feet_one_view for r in res])
+    assert [i for i in range(t - 15, t + 5) if fix[i]] == list(range(474, t))
+    bodies, _ = correct_labels(res)
+    off = np.array([b.positions for b in bodies])
+    assert not label_errors(off[470:t + 5], parts[470:t + 5]).any()
+    err = np.linalg.norm(off[474:t][:, FEET] - parts[474:t][:, FEET], axis=-1)
+    live = np.linalg.norm(pos[476:t][:, FEET] - parts[476:t][:, FEET], axis=-1)
+    assert np.median(err) < 0.04 < 0.1 < live.min()

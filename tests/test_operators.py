@@ -465,7 +465,7 @@ def test_a_live_recording_gets_hindsight_before_the_bake(ready, s, take, videos,
     assert bpy.ops.golem.record() == {"FINISHED"}  # stop: hindsight, then the bake
     n = rec.frames
     assert session.hindsight == n
-    assert f"hindsight put the hands' left/right labels right in {n} frames" in \
+    assert f"hindsight corrected the left/right labels in {n} frames" in \
         s.recording_status
     # the baked bodies: the live ones with the hands exchanged, and their poses solved again
     a, b = HANDS
@@ -655,7 +655,7 @@ def test_process_videos_gives_the_hands_hindsight(ready, s, take, videos, monkey
     s.take_name = "Offline, hindsight"
     assert bpy.ops.golem.process_videos() == {"FINISHED"}
     n = take.n_frames - take.ranges["reference"][1]
-    assert f"hindsight put the hands' left/right labels right in {n} frames" in \
+    assert f"hindsight corrected the left/right labels in {n} frames" in \
         s.recording_status
 
 

@@ -56,7 +56,7 @@ class TrackRun:
     times: dict[str, float] = field(default_factory=dict)  # seconds per stage
     wall: float = 0.0  # seconds for the tracked frames (decoding included)
     learn: float = 0.0  # seconds for learning and the reference warm-up
-    hindsight: int = 0  # frames whose hands' labels hindsight put right
+    hindsight: int = 0  # frames whose left/right labels hindsight corrected
     events: str = ""  # the source's summary of dropped frames, skew, ...
     height_problem: str = ""  # why the height could not be measured (then body.height)
 
@@ -72,7 +72,7 @@ def track_source(source, calibration, background: tuple[int, int] | None = None,
                  stereo_config=None, on_start: Callable[[int], None] | None = None) -> TrackRun:
     """Learn from the ranges, then track every frame after the reference range.
 
-    The whole take is known before anything is written, so the hands' labels get
+    The whole take is known before anything is written, so the left/right labels get
     hindsight (``tracking.hindsight``): where the solver changed them later, the frames
     since the 2D trackers exchanged them are put right too (``TrackRun.hindsight`` counts
     them). Each result then carries its ``pose`` solved by the body stage with ``body``'s
@@ -196,7 +196,7 @@ def _run(args) -> int:
     if tr.height is not None:
         msg += f"; performer height {tr.height:.2f} m"
     if tr.hindsight:
-        msg += (f"; hindsight put the hands' left/right labels right in {tr.hindsight} "
+        msg += (f"; hindsight corrected the left/right labels in {tr.hindsight} "
                 f"frame{'s' if tr.hindsight != 1 else ''}")
     print(msg)
     if tr.events:

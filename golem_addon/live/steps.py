@@ -301,7 +301,7 @@ class OfflineResult:
     fps: float
     first: int  # first input frame processed
     height: float
-    hindsight: int = 0  # frames whose hands' labels hindsight put right
+    hindsight: int = 0  # frames whose left/right labels hindsight corrected
 
 
 def offline_job(left: str, right: str, calibration_path: str, *, background: str = "",
@@ -315,7 +315,7 @@ def offline_job(left: str, right: str, calibration_path: str, *, background: str
     ``height``); with neither, the two ranges are detected at the start of the videos
     (``tracking.pipeline.detect_ranges``). The pipeline is run over the reference frames to
     start the tracks, then over every frame after them (all frames with learned models);
-    the take known whole, the hands' labels get hindsight before the poses are solved
+    the take known whole, the left/right labels get hindsight before the poses are solved
     (``tracking.pipeline.finish_take``, as ``golem track`` does).
     """
     def run(ctl: JobControl) -> OfflineResult:

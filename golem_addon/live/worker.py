@@ -34,7 +34,7 @@ from enum import StrEnum
 import numpy as np
 
 from ..errors import GolemError, SourceError
-from ..tracking.hindsight import correct_hands
+from ..tracking.hindsight import correct_labels
 from ..tracking.types import N_PARTS, BodyPoints, FramePair, PartState, Pose
 from .handover import Newest
 from .journal import JournalWriter
@@ -94,7 +94,7 @@ class Recording:
         return len(self.points)
 
     def hindsight(self, pose_solver: Callable[[BodyPoints], Pose | None]) -> int:
-        """Once recorded, before the bake: the hands' labels with hindsight and the poses
+        """Once recorded, before the bake: the left/right labels with hindsight and the poses
         solved again from the take's first frame by ``pose_solver`` (a fresh body stage),
         as ``tracking.pipeline.finish_take`` does for a processed take; nothing changes
         when no frame needs it (the poses stay those shown live) or when a frame has no
@@ -102,7 +102,7 @@ class Recording:
         points as they were recorded.)"""
         if not self.stereo or any(r is None for r in self.stereo):
             return 0
-        bodies, fixed = correct_hands(self.stereo)
+        bodies, fixed = correct_labels(self.stereo)
         if fixed:
             self.points = bodies
             self.poses = [pose_solver(b) for b in bodies]

@@ -89,7 +89,7 @@ class LiveSession:
         self._last_redraw = 0.0
         self._latency = None
         self.last_frame = None  # the LiveFrame whose pose was applied last
-        self.hindsight = 0  # frames of the last take whose hands hindsight put right
+        self.hindsight = 0  # frames of the last take whose labels hindsight corrected
 
     # --- the per-tick work (main thread) ----------------------------------------------------
     def tick(self, context=None) -> bool:
@@ -159,7 +159,7 @@ class LiveSession:
             if rec.journal is not None:
                 rec.journal.close(finished=False)  # left for Recover Take
             return None
-        # the take known whole: the hands' hindsight, the poses solved again as the worker
+        # the take known whole: hindsight on its labels, the poses solved again as the worker
         # solves them (a worker without a body stage gives none to solve with)
         self.hindsight = 0
         body = self.body_settings
@@ -519,7 +519,7 @@ class GOLEM_OT_record(bpy.types.Operator):
             return fail(self, err)
         s.recording_status = f"take baked into {action.name!r}"
         if session.hindsight:
-            s.recording_status += (f"; hindsight put the hands' left/right labels right in "
+            s.recording_status += (f"; hindsight corrected the left/right labels in "
                                    f"{session.hindsight} frames")
         s.export_action = action.name
         self.report({"INFO"}, f"Take baked into {action.name!r}")

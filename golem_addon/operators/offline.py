@@ -57,7 +57,7 @@ class GOLEM_OT_process_videos(JobOperator, bpy.types.Operator):
         s.recording_status = (f"processed {len(result.poses)} frames from frame "
                               f"{result.first} into {action.name!r}")
         if result.hindsight:
-            s.recording_status += (f"; hindsight put the hands' left/right labels right in "
+            s.recording_status += (f"; hindsight corrected the left/right labels in "
                                    f"{result.hindsight} frames")
         self.report({"INFO"}, f"Take {action.name!r}: {len(poses)} frames")
         return {"FINISHED"}

@@ -1,27 +1,32 @@
-"""Hindsight over a recorded take: the hands' labels traced back (pure, numpy).
+"""Hindsight over a recorded take: left and right put right on frames already output
+(pure, numpy).
 
 Live, the stereo solver (``stereo.py``) must decide each frame's labels when the frame
-arrives. Its label hypotheses (``LabelHypotheses``) are a Viterbi recursion: when it later
-adopts another labelling of the hands (the evidence, such as the hands parting after a
-merge in both views, came frames after the 2D trackers exchanged them), the adopted
-hypothesis' chain of best predecessors says since when that labelling was the better
-explanation. A take processed as a whole (``golem track``) can use that: the frames on
-the chain before the change get the adopted labels too.
+arrives; the evidence that they were exchanged often comes frames later. A take processed
+as a whole (``golem track``, a stopped recording, Process Videos) can use it:
 
-Per frame, ``StereoResult.trace`` holds the hands' back-pointers and the labelling adopted
-(``LabelHypotheses.trace``), and ``StereoResult.pairs`` every pair's triangulation. Walking
-back from the last frame with the labels as given, each frame's hypothesis is its
-successor's best predecessor (renamed through the adoptions: hypotheses are relative to
-the labels in use). Only stretches that end in an adoption are corrected: elsewhere the
-live labels stand. A correction is ``swap_both`` (the two hands' names exchanged: their
-positions and states exchange) or ``swap_left`` / ``swap_right`` (one view's labels
-exchanged: the hands are then the triangulations of the pairs exchanged in that view).
+* **The hands**: the label hypotheses (``LabelHypotheses``) are a Viterbi recursion. When
+  the solver adopts another labelling (the hands parting after a merge in both views, say),
+  the adopted hypothesis' chain of best predecessors says since when it was the better
+  explanation, and the frames on that chain get it too. Per frame, ``StereoResult.trace``
+  holds the hands' back-pointers and the labelling adopted (``LabelHypotheses.trace``).
+  Walking back from the last frame with the labels as given, each frame's hypothesis is
+  its successor's best predecessor (renamed through the adoptions: hypotheses are relative
+  to the labels in use). Only stretches that end in an adoption are corrected.
+* **The feet**: their label changes also come from checks outside the hypotheses (the
+  one-view floor and planted-foot checks, ``StereoSolver._one_view_feet``), which their
+  chains know nothing of (traced back the same way they made swapped frames of right ones:
+  mocap_07_01 0 -> 0.5 %, turn 0.3 -> 2.5 % on the label benchmark). Those checks exchange
+  the labels of the view that sees the feet apart, and a 2D tracker exchanges labels only
+  when it has trouble with them (a merge, an occlusion): so the labels were exchanged since
+  that view's last trouble with the feet, ``StereoResult.feet_one_view`` = (labelling,
+  frames since), at most ``FEET_BACK`` frames back and not past the solver's own last
+  change of that view's labels.
 
-Only the hands: the feet's label changes also come from checks outside the hypotheses (the
-one-view floor and planted-foot checks, ``StereoSolver._one_view_feet``), which their
-chains know nothing of; traced back the same way, they made swapped frames of right ones
-(measured on the label benchmark, merged parts at the centroid: mocap_07_01 0 -> 0.5 %,
-turn 0.3 -> 2.5 %), while the hands' went from 1.3 % to 0 on mocap_143_33.
+A correction is ``swap_both`` (the two parts' names exchanged: positions, states and
+residuals exchange) or ``swap_left`` / ``swap_right`` (one view's labels exchanged: the
+parts are then the triangulations of the pairs exchanged in that view, from
+``StereoResult.pairs``; a part without such a pair keeps its output).
 """
 
 from __future__ import annotations
@@ -32,12 +37,19 @@ from dataclasses import replace
 import numpy as np
 
 from .filter3d import CAND_LR
-from .types import HANDS, N_PARTS, BodyPoints
+from .types import FEET, HANDS, N_PARTS, BodyPoints
 
-# rows of ``StereoResult.pairs`` measuring (left hand, right hand) per labelling
-_HAND_ROWS = tuple((a + 1, b + 1) for a, b in CAND_LR[0])
-_EXCHANGE = np.arange(N_PARTS)  # the parts in order with the hands exchanged
-_EXCHANGE[list(HANDS)] = HANDS[::-1]
+FEET_BACK = 30  # frames: how far back a one-view exchange of the feet reaches at most
+
+# per group (hands, feet), the rows of ``StereoResult.pairs`` measuring its (left, right)
+# part under each labelling, and the parts' order with the group's two exchanged
+_ROWS = tuple(tuple((a + 1, b + 1) for a, b in cands) for cands in CAND_LR)
+_GROUPS = (HANDS, FEET)
+_EXCHANGE = []
+for _a, _b in _GROUPS:
+    _idx = np.arange(N_PARTS)
+    _idx[[_a, _b]] = _b, _a
+    _EXCHANGE.append(_idx)
 
 
 def hands_corrections(traces: Sequence[tuple]) -> list[int]:
@@ -65,28 +77,58 @@ def hands_corrections(traces: Sequence[tuple]) -> list[int]:
     return out
 
 
-def correct_hands(results: Sequence) -> tuple[list[BodyPoints], int]:
-    """The bodies of a take's ``StereoResult``s with the hands' labels as hindsight gives
-    them (``hands_corrections``), and the number of frames corrected. Bodies not
-    corrected are the results' own."""
-    fix = hands_corrections([r.trace for r in results])
+def feet_corrections(marks: Sequence[tuple], changed: Sequence[tuple] | None = None
+                     ) -> list[int]:
+    """Per frame, the labelling hindsight gives the feet (as ``hands_corrections``), from
+    each frame's ``StereoResult.feet_one_view``: ``(k, n)`` where a one-view check
+    exchanged the labels (k 1 left, 2 right) of a view clean for the last n frames, the
+    frames before it in that stretch had that view's labels exchanged; ``()`` elsewhere.
+    The stretch reaches at most ``FEET_BACK`` frames back, and not past the last frame
+    whose output already had that view's labels changed by the solver (``changed``: per
+    frame, the views (0, 1) whose feet labels the solver exchanged, ``StereoResult.swaps``).
+    Both views' stretches overlapping make swap_both."""
+    out = [0] * len(marks)
+    last = [0, 0]  # per view: the first frame output with the view's current labels
+    for t, m in enumerate(marks):
+        if m:
+            k, n = m
+            for s in range(max(0, t - min(n, FEET_BACK + 1) + 1, last[k - 1]), t):
+                out[s] ^= k
+        for v in (changed[t] if changed is not None else ()):
+            last[v] = t
+    return out
+
+
+def _apply(body: BodyPoints, pairs, group: int, k: int) -> BodyPoints:
+    if k == 3:  # the same points, their names exchanged
+        idx = _EXCHANGE[group]
+        return replace(body, positions=body.positions[idx], states=body.states[idx],
+                       residuals=body.residuals[idx])
+    a, b = _GROUPS[group]
+    pos, res = body.positions.copy(), body.residuals.copy()
+    pts = pairs[list(_ROWS[group][k])]
+    ok = ~np.isnan(pts).any(axis=1)
+    pos[[a, b]] = np.where(ok[:, None], pts, pos[[a, b]])
+    res[[a, b]] = np.where(ok, np.nan, res[[a, b]])
+    return replace(body, positions=pos, residuals=res)
+
+
+def correct_labels(results: Sequence) -> tuple[list[BodyPoints], int]:
+    """The bodies of a take's ``StereoResult``s with left and right as hindsight gives
+    them (``hands_corrections``, ``feet_corrections``), and the number of frames
+    corrected. Bodies not corrected are the results' own."""
+    feet = set(FEET)
+    fixes = (hands_corrections([r.trace for r in results]),
+             feet_corrections([r.feet_one_view for r in results],
+                              [tuple(v for v, a, _ in r.swaps if a in feet) for r in results]))
     bodies, n = [], 0
-    a, b = HANDS
-    for r, k in zip(results, fix, strict=True):
+    for i, r in enumerate(results):
         body = r.body
-        if k == 3:  # the same points, their names exchanged
-            body = replace(body, positions=body.positions[_EXCHANGE],
-                           states=body.states[_EXCHANGE], residuals=body.residuals[_EXCHANGE])
-            n += 1
-        elif k and r.pairs is not None:
-            # one view exchanged: the pairs exchanged in that view measure the hands (a
-            # hand without such a pair keeps its output)
-            pos, res = body.positions.copy(), body.residuals.copy()
-            pts = r.pairs[list(_HAND_ROWS[k])]
-            ok = ~np.isnan(pts).any(axis=1)
-            pos[[a, b]] = np.where(ok[:, None], pts, pos[[a, b]])
-            res[[a, b]] = np.where(ok, np.nan, res[[a, b]])
-            body = replace(body, positions=pos, residuals=res)
+        for g in (0, 1):
+            k = fixes[g][i]
+            if k == 3 or (k and r.pairs is not None):
+                body = _apply(body, r.pairs, g, k)
+        if body is not r.body:
             n += 1
         bodies.append(body)
     return bodies, n

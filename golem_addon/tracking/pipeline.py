@@ -9,7 +9,7 @@ Used by ``golem track`` and by the Blender add-on's worker thread alike::
         result.pose        # Pose, when a pose_solver is given (else None)
 
 A recorded take, known whole before anything is written, ends with ``finish_take``: the
-hands' labels with hindsight, then the poses.
+left/right labels with hindsight, then the poses.
 
 Stages: ``FramePair`` -> ``Tracker2D`` per view -> ``ViewObservation`` x 2 ->
 ``StereoSolver`` -> ``BodyPoints`` -> ``pose_solver(body) -> Pose`` (optional hook: any
@@ -38,7 +38,7 @@ from ..body.height import measure_height
 from ..errors import LearningError, SourceError
 from .calibration import Calibration
 from .filter3d import FilterConfig
-from .hindsight import correct_hands
+from .hindsight import correct_labels
 from .stereo import StereoConfig, StereoResult, StereoSolver
 from .types import SIDES, BodyPoints, FramePair, ViewObservation
 
@@ -122,12 +122,13 @@ class Pipeline:
 
 def finish_take(results: list[FrameResult], pose_solver: PoseSolver | None) -> int:
     """A recorded take's last stage, once all its frames are tracked (``golem track``, the
-    add-on's Process Videos): the hands' labels with hindsight (``hindsight.correct_hands``:
-    where the solver changed them, the frames since the 2D trackers exchanged them get the
-    adopted labels too), then each frame's pose solved from those bodies by
-    ``pose_solver`` (None: no poses), in the take's order (its smoothing runs over them).
+    add-on's Process Videos): the left/right labels with hindsight
+    (``hindsight.correct_labels``: where the solver changed them, the frames since the 2D
+    trackers exchanged them get the adopted labels too), then each frame's pose solved
+    from those bodies by ``pose_solver`` (None: no poses), in the take's order (its
+    smoothing runs over them).
     The results are updated in place; returns the number of frames corrected."""
-    bodies, corrected = correct_hands([r.stereo for r in results])
+    bodies, corrected = correct_labels([r.stereo for r in results])
     for r, b in zip(results, bodies, strict=True):
         r.stereo.body = b
         if pose_solver is not None:

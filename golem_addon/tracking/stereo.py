@@ -165,10 +165,12 @@ class StereoResult:
     relabelled: tuple[str, ...] = ()  # groups relabelled by the second recovery system
     events: list[str] = field(default_factory=list)
     # For hindsight over a recorded take (``hindsight.py``): the hands' label hypotheses'
-    # back-pointers this frame (``LabelHypotheses.trace``) and the labelling adopted (0-3),
-    # and every pair's triangulation (9, 3) (rows: ``_PAIR_ROWS``), the exchanged pairs'
-    # included.
+    # back-pointers this frame (``LabelHypotheses.trace``) and the labelling adopted (0-3);
+    # where the feet's one-view check exchanged a view's labels, (1 left / 2 right, frames
+    # that view has been clean); and every pair's triangulation (9, 3) (rows:
+    # ``_PAIR_ROWS``), the exchanged pairs' included.
     trace: tuple = (None, 0)
+    feet_one_view: tuple = ()
     pairs: np.ndarray | None = None
 
 
@@ -365,6 +367,7 @@ class StereoSolver:
         choices, held = self._check(X, res, head, checkable, followed, gq, dt)
         self._trace = (self.labels.trace[0], choices[0])
         self._pairs = X
+        self._feet_one_view = ()
         one_view = False
         if not checkable[1]:
             choice, anchored = self._one_view_feet(ql, qr, cl, cr,
@@ -372,6 +375,7 @@ class StereoSolver:
             if choice:
                 choices[1], one_view = choice, "planted" if anchored else "floor"
                 self.labels.adopt(1, choice)
+                self._feet_one_view = (choice, int(calm[1][choice - 1]))
         elif self._one_view[0] >= 0:
             self._one_view = [-1, 0]
         if self._merge_anchors is not None and checkable[1]:
@@ -513,7 +517,7 @@ class StereoSolver:
         return StereoResult(body=body, raw=np.array(raw).reshape(N_PARTS, 3),
                             confidence=np.array(conf), swaps=tuple(swaps),
                             relabelled=tuple(relabelled), events=events, trace=self._trace,
-                            pairs=X)
+                            feet_one_view=self._feet_one_view, pairs=X)
 
     def _solve_clean(self, index, t, dt, z, r, swaps, relabelled, events) -> StereoResult:
         """The rest of ``solve`` for the common frame: five clean pairs within the residual
@@ -571,7 +575,7 @@ class StereoSolver:
                           residuals=residuals)
         return StereoResult(body=body, raw=raw, confidence=conf, swaps=tuple(swaps),
                             relabelled=tuple(relabelled), events=events, trace=self._trace,
-                            pairs=self._pairs)
+                            feet_one_view=self._feet_one_view, pairs=self._pairs)
 
     def _follow_heading(self, dt, checkable, tracked, pos, swaps) -> None:
         """Follow the heading (``BodyModel.observe_body``) from the parts ``tracked``
