@@ -45,11 +45,15 @@ FEET_BACK = 30  # frames: how far back a one-view exchange of the feet reaches a
 # part under each labelling, and the parts' order with the group's two exchanged
 _ROWS = tuple(tuple((a + 1, b + 1) for a, b in cands) for cands in CAND_LR)
 _GROUPS = (HANDS, FEET)
-_EXCHANGE = []
-for _a, _b in _GROUPS:
-    _idx = np.arange(N_PARTS)
-    _idx[[_a, _b]] = _b, _a
-    _EXCHANGE.append(_idx)
+
+
+def _exchanged(a: int, b: int) -> np.ndarray:
+    idx = np.arange(N_PARTS)
+    idx[[a, b]] = b, a
+    return idx
+
+
+_EXCHANGE = tuple(_exchanged(a, b) for a, b in _GROUPS)
 
 
 def hands_corrections(traces: Sequence[tuple]) -> list[int]:
