@@ -315,8 +315,9 @@ def _end_to_end(config: StudioConfig, motions, seconds: float) -> Table:
     t = Table("End to end (sources -> real 2D tracker -> stereo), projective (markers), "
               f"{config.size[0]}x{config.size[1]}",
               ["motion", "video", "frames", "all (cm)", "head", "hands", "feet",
-               "visible-centroid floor (cm)", "swaps %", "lost %", "pairs/s",
-               "decode ms", "track L+R ms", "stereo ms"])
+               "visible-centroid floor (cm)", "swaps %", "live swaps %",
+               "hindsight frames", "lost %", "pairs/s", "decode ms", "track L+R ms",
+               "stereo ms"])
     cams = studio_cameras(config)
     X = calibration_points()
     calib = calibrate_points(X, cams[0].project(X), cams[1].project(X),
@@ -332,13 +333,14 @@ def _end_to_end(config: StudioConfig, motions, seconds: float) -> Table:
                     decode = (time.perf_counter() - t0) / n_dec
                     try:
                         run = track_source(src, calib, take.ranges["background"],
-                                           take.ranges["reference"])
+                                           take.ranges["reference"], keep_live=True)
                     except GolemError as err:  # e.g. learning refuses the lossy frames
-                        t.add(motion, codec, "-", f"failed: {err.problem[:60]}", *[""] * 7,
+                        t.add(motion, codec, "-", f"failed: {err.problem[:60]}", *[""] * 9,
                               1000 * decode, "", "")
                         continue
             idx = np.array([r.index for r in run.results])
             out = np.array([r.body.positions for r in run.results])
+            live = np.array([b.positions for b in run.live])
             states = np.array([r.body.states for r in run.results])
             keep = idx >= take.ranges["motion"][0]
             truth = take.truth.parts[idx[keep]]
@@ -350,9 +352,12 @@ def _end_to_end(config: StudioConfig, motions, seconds: float) -> Table:
             tm = run.times
             t.add(motion, codec, int(keep.sum()), e["all"], e["head"], e["hands"], e["feet"],
                   floor, 100 * float(label_errors(out[keep], truth).mean()),
+                  100 * float(label_errors(live[keep], truth).mean()), run.hindsight,
                   100 * float((states[keep] == 2).mean()), run.fps, 1000 * decode,
                   1000 * (tm["track_left"] + tm["track_right"]) / n, 1000 * tm["stereo"] / n)
-    t.notes += ["pairs/s: the tracked frames through the whole pipeline, decoding included "
+    t.notes += ["swaps %: what golem track writes (with hindsight); live swaps %: each "
+                "frame as output when it arrived; hindsight frames: how many it corrected",
+                "pairs/s: the tracked frames through the whole pipeline, decoding included "
                 "(target >= 100 pairs/s); decode: reading one pair alone; ffv1 is the "
                 "studio's lossless codec (slow to decode), mjpg what webcams deliver",
                 "track/stereo ms: wall time per pair inside the pipeline (the decoding "

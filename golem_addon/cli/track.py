@@ -57,6 +57,7 @@ class TrackRun:
     wall: float = 0.0  # seconds for the tracked frames (decoding included)
     learn: float = 0.0  # seconds for learning and the reference warm-up
     hindsight: int = 0  # frames whose left/right labels hindsight corrected
+    live: list | None = None  # the bodies as output live, before hindsight (if kept)
     events: str = ""  # the source's summary of dropped frames, skew, ...
     height_problem: str = ""  # why the height could not be measured (then body.height)
 
@@ -69,7 +70,8 @@ def track_source(source, calibration, background: tuple[int, int] | None = None,
                  reference: tuple[int, int] | None = None, *, stop: int | None = None,
                  progress: Callable[[int], None] | None = None,
                  body: BodySettings | None = DEFAULT_BODY, tracker_config=None,
-                 stereo_config=None, on_start: Callable[[int], None] | None = None) -> TrackRun:
+                 stereo_config=None, on_start: Callable[[int], None] | None = None,
+                 keep_live: bool = False) -> TrackRun:
     """Learn from the ranges, then track every frame after the reference range.
 
     The whole take is known before anything is written, so the left/right labels get
@@ -79,7 +81,7 @@ def track_source(source, calibration, background: tuple[int, int] | None = None,
     smoothing and the height measured in the reference pose (``body.height`` when none
     could be measured); ``body=None`` skips the poses. ``progress(n)`` is called per
     tracked pair; ``on_start(first_frame)`` once learning is done (ranges given or
-    detected)."""
+    detected); ``keep_live`` keeps the bodies as output live too (``TrackRun.live``)."""
     from ..tracking.pipeline import build_pipeline, finish_take, run
 
     t0 = perf_counter()
@@ -92,6 +94,7 @@ def track_source(source, calibration, background: tuple[int, int] | None = None,
         on_start(start)
     t1 = perf_counter()
     results = list(run(pipe, source, start, stop, progress))
+    live = [r.body for r in results] if keep_live else None
     if body is not None:
         body = replace(body, height=pipe.height or body.height)
     tp = perf_counter()
@@ -101,7 +104,8 @@ def track_source(source, calibration, background: tuple[int, int] | None = None,
     return TrackRun(results=results, ranges=dict(pipe.ranges), height=pipe.height, body=body,
                     times=dict(pipe.times), wall=t2 - t1, learn=t1 - t0,
                     events=source.events.summary() if len(source.events) else "",
-                    height_problem=str(pipe.height_problem or ""), hindsight=corrected)
+                    height_problem=str(pipe.height_problem or ""), hindsight=corrected,
+                    live=live)
 
 
 class _LazyProgress:
