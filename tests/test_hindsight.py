@@ -119,28 +119,36 @@ def test_hands_exchanged_in_both_views_on_the_face_are_put_right(face):
     np.testing.assert_array_equal(off[both][:, HANDS], pos[both][:, HANDS[::-1]])
 
 
-def test_a_recording_gets_hindsight_and_its_poses_solved_again(face):
-    """A live recording (``live.worker.Recording``) known whole before its bake: its bodies
-    are those hindsight gives and its poses are solved again from them; a recording with
-    nothing to correct, or a frame without a stereo result, keeps what was shown live."""
+def test_a_recording_gets_hindsight_and_its_corrected_stretch_solved_again(face):
+    """A live recording (``live.worker.Recording``) known whole before its bake (on
+    Blender's main thread): its bodies are those hindsight gives; the poses of the
+    corrected stretch are solved again by a fresh body stage started 10 frames before it
+    and run 15 past it, every other pose is the one shown live (the work is the stretch's,
+    not the take's). A recording with nothing to correct, or a frame without a stereo
+    result, keeps what was shown live."""
     parts, res, pos, height = face
     settings = BodySettings(height=height)
     live = BodyStage(settings)
     rec = Recording("t", None, points=[r.body for r in res],
                     poses=[live(r.body) for r in res], stereo=list(res))
     shown = list(rec.poses)
-    assert rec.hindsight(BodyStage(settings)) == correct_labels(res)[1] > 0
+    assert rec.hindsight(lambda: BodyStage(settings)) == correct_labels(res)[1] > 0
     assert not label_errors(np.array([p.positions for p in rec.points]), parts).any()
+    changed = [i for i, (b, r) in enumerate(zip(rec.points, res, strict=True))
+               if b is not r.body]
+    a, b = changed[0], changed[-1] + 1
+    assert changed == list(range(a, b)) and a >= 10 and b + 15 < len(res)
+    assert all(rec.poses[i] is shown[i] for i in range(len(res)) if not a <= i < b + 15)
     again = BodyStage(settings)
-    assert all(np.array_equal(p.joints, again(b).joints)
-               for p, b in zip(rec.poses, rec.points, strict=True))
-    assert any(not np.array_equal(p.joints, q.joints) for p, q in zip(rec.poses, shown,
-                                                                     strict=True))
+    redo = [again(rec.points[i]) for i in range(a - 10, b + 15)][10:]
+    assert all(np.array_equal(rec.poses[i].joints, q.joints)
+               for i, q in zip(range(a, b + 15), redo, strict=True))
+    assert any(not np.array_equal(rec.poses[i].joints, shown[i].joints) for i in range(a, b))
     # nothing to correct (the first 60 frames), or a frame without its stereo result
     for stereo in (list(res[:60]), [None] + list(res[1:60])):
         rec = Recording("t", None, points=[r.body for r in res[:60]], poses=shown[:60],
                         stereo=stereo)
-        assert rec.hindsight(BodyStage(settings)) == 0
+        assert rec.hindsight(lambda: BodyStage(settings)) == 0
         assert all(p is q for p, q in zip(rec.poses, shown[:60], strict=True))
         assert all(p is r.body for p, r in zip(rec.points, res[:60], strict=True))
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import threading
 import time
+import types
 
 import cv2
 import numpy as np
@@ -251,3 +252,31 @@ def test_job_progress_result_cancel_and_errors():
         j = Job(lambda c: None)
         j.ctl.cancel()
         j.ctl.check()
+
+
+def test_recording_hindsight_solves_only_the_corrected_stretches_again(monkeypatch):
+    """The poses solved again after hindsight: each corrected stretch (two less than 15
+    frames apart are one) from 10 frames before it to 15 after, by a fresh body stage;
+    the other frames keep the poses shown live."""
+    from golem_addon.live import worker as wk
+
+    n = 100
+    bodies = [BodyPoints(index=i, timestamp=i / 30) for i in range(n)]
+    stereo = [types.SimpleNamespace(body=b) for b in bodies]
+    fixed = {*range(20, 25), 30, 31, 80}
+    monkeypatch.setattr(wk, "correct_labels", lambda res: (
+        [BodyPoints(index=r.body.index, timestamp=r.body.timestamp) if i in fixed else r.body
+         for i, r in enumerate(res)], len(fixed)))
+    calls, stages = [], []
+
+    def new_stage():
+        stages.append(len(calls))
+        return lambda body: calls.append(body.index) or ("again", body.index)
+
+    rec = wk.Recording("t", None, points=list(bodies), poses=[("live", i) for i in range(n)],
+                       stereo=stereo)
+    assert rec.hindsight(new_stage) == len(fixed)
+    assert calls == list(range(10, 47)) + list(range(70, 96)) and len(stages) == 2
+    again = {*range(20, 47), *range(80, 96)}
+    assert rec.poses == [("again", i) if i in again else ("live", i) for i in range(n)]
+    assert [i for i, p in enumerate(rec.points) if p is not bodies[i]] == sorted(fixed)

@@ -93,19 +93,39 @@ class Recording:
     def frames(self) -> int:
         return len(self.points)
 
-    def hindsight(self, pose_solver: Callable[[BodyPoints], Pose | None]) -> int:
-        """Once recorded, before the bake: the left/right labels with hindsight and the poses
-        solved again from the take's first frame by ``pose_solver`` (a fresh body stage),
-        as ``tracking.pipeline.finish_take`` does for a processed take; nothing changes
-        when no frame needs it (the poses stay those shown live) or when a frame has no
-        stereo result. Returns the number of frames corrected. (The journal keeps the
-        points as they were recorded.)"""
+    def hindsight(self, new_stage: Callable[[], Callable[[BodyPoints], Pose | None]],
+                  warm: int = 10, settle: int = 15) -> int:
+        """Once recorded, before the bake (on Blender's main thread): the left/right labels
+        with hindsight (``tracking.hindsight.correct_labels``, as ``golem track`` does),
+        and the poses of the corrected stretches solved again, each by a fresh body stage
+        from ``new_stage()`` started ``warm`` frames before it (its smoothing settles
+        there) and run ``settle`` frames past it (where the smoothing catches up with the
+        right labels); every other pose stays the one shown live. So the work is that of
+        the corrected frames, not of the take: a long take does not freeze Blender. Nothing
+        changes when a frame has no stereo result. Returns the number of frames corrected.
+        (The journal keeps the points as they were recorded.)"""
         if not self.stereo or any(r is None for r in self.stereo):
             return 0
         bodies, fixed = correct_labels(self.stereo)
-        if fixed:
-            self.points = bodies
-            self.poses = [pose_solver(b) for b in bodies]
+        if not fixed:
+            return 0
+        changed = [b is not r.body for b, r in zip(bodies, self.stereo, strict=True)]
+        n, poses, i = len(bodies), list(self.poses), 0
+        while i < n:
+            if not changed[i]:
+                i += 1
+                continue
+            j = i  # the stretch [i, j) and its settling frames, merged with the next ones
+            while j < n and (changed[j] or any(changed[j:min(n, j + settle)])):
+                j += 1
+            stop = min(n, j + settle)
+            stage = new_stage()
+            for k in range(max(0, i - warm), stop):
+                pose = stage(bodies[k])
+                if k >= i:
+                    poses[k] = pose
+            i = stop
+        self.points, self.poses = bodies, poses
         return fixed
 
 

@@ -159,14 +159,15 @@ class LiveSession:
             if rec.journal is not None:
                 rec.journal.close(finished=False)  # left for Recover Take
             return None
-        # the take known whole: hindsight on its labels, the poses solved again as the worker
-        # solves them (a worker without a body stage gives none to solve with)
+        # the take known whole: hindsight on its labels, the corrected stretches' poses
+        # solved again as the worker solves them (a worker without a body stage gives none
+        # to solve with)
         self.hindsight = 0
         body = self.body_settings
         if body is not None:
             from ..body.stage import BodyStage
 
-            self.hindsight = rec.hindsight(BodyStage(body))
+            self.hindsight = rec.hindsight(lambda: BodyStage(body))
         return bake_recording(rec, self.armature_name, self.take_fps)
 
 
