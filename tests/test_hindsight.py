@@ -15,6 +15,7 @@ from golem_addon.tracking.hindsight import (
     correct_labels,
     feet_corrections,
     hands_corrections,
+    summary,
 )
 from golem_addon.tracking.stereo import StereoConfig, StereoSolver
 from golem_addon.tracking.types import FEET, HANDS
@@ -198,3 +199,9 @@ def test_feet_let_out_of_a_merge_exchanged_in_one_view_are_put_right(calib, cams
     err = np.linalg.norm(off[474:t][:, FEET] - parts[474:t][:, FEET], axis=-1)
     live = np.linalg.norm(pos[476:t][:, FEET] - parts[476:t][:, FEET], axis=-1)
     assert np.median(err) < 0.04 < 0.1 < live.min()
+
+
+def test_the_summary_says_how_many_frames_and_nothing_when_none():
+    assert summary(0) == ""
+    assert summary(1) == "; hindsight corrected the left/right labels in 1 frame"
+    assert summary(12) == "; hindsight corrected the left/right labels in 12 frames"

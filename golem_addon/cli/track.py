@@ -40,6 +40,7 @@ from time import perf_counter
 from ..body.stage import BodySettings, BodyStage
 from ..errors import GolemError, LearningError, SourceError
 from ..takefiles import write_joints, write_positions
+from ..tracking.hindsight import summary
 from .progress import Progress
 
 DEFAULT_BODY = BodySettings()
@@ -199,10 +200,7 @@ def _run(args) -> int:
            f"{r['reference'][0]}:{r['reference'][1]}")
     if tr.height is not None:
         msg += f"; performer height {tr.height:.2f} m"
-    if tr.hindsight:
-        msg += (f"; hindsight corrected the left/right labels in {tr.hindsight} "
-                f"frame{'s' if tr.hindsight != 1 else ''}")
-    print(msg)
+    print(msg + summary(tr.hindsight))
     if tr.events:
         print(f"golem track: warning: {tr.events}", file=sys.stderr)
     if tr.height_problem and tr.body is not None:

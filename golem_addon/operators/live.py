@@ -32,6 +32,7 @@ from ..errors import GolemError, TakeError
 from ..live.journal import JournalWriter, journal_path
 from ..live.timeline import take_frames
 from ..live.worker import LiveWorker, Recording, WorkerState
+from ..tracking.hindsight import summary
 from ..tracking.types import N_PARTS, PARTS, PartState
 from .common import PREVIEW_IMAGE, armature_of, fail, settings, tag_redraw, user_dir, write_image
 
@@ -518,10 +519,7 @@ class GOLEM_OT_record(bpy.types.Operator):
         except GolemError as err:
             s.recording_status = str(err)
             return fail(self, err)
-        s.recording_status = f"take baked into {action.name!r}"
-        if session.hindsight:
-            s.recording_status += (f"; hindsight corrected the left/right labels in "
-                                   f"{session.hindsight} frames")
+        s.recording_status = f"take baked into {action.name!r}" + summary(session.hindsight)
         s.export_action = action.name
         self.report({"INFO"}, f"Take baked into {action.name!r}")
         return {"FINISHED"}

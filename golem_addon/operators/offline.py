@@ -7,6 +7,7 @@ import bpy
 from ..errors import SourceError, TakeError
 from ..live.steps import offline_job
 from ..live.timeline import take_frames
+from ..tracking.hindsight import summary
 from .common import abspath, armature_of, settings
 from .jobop import JobOperator
 
@@ -55,10 +56,7 @@ class GOLEM_OT_process_videos(JobOperator, bpy.types.Operator):
         action = bake_poses(ob, poses, self._take, result.fps)
         s.export_action = action.name
         s.recording_status = (f"processed {len(result.poses)} frames from frame "
-                              f"{result.first} into {action.name!r}")
-        if result.hindsight:
-            s.recording_status += (f"; hindsight corrected the left/right labels in "
-                                   f"{result.hindsight} frames")
+                              f"{result.first} into {action.name!r}" + summary(result.hindsight))
         self.report({"INFO"}, f"Take {action.name!r}: {len(poses)} frames")
         return {"FINISHED"}
 

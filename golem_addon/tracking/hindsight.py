@@ -117,6 +117,15 @@ def _apply(body: BodyPoints, pairs, group: int, k: int) -> BodyPoints:
     return replace(body, positions=pos, residuals=res)
 
 
+def summary(corrected: int) -> str:
+    """What the user is told of hindsight's work ("" when it corrected nothing): the
+    ``golem track`` summary line and the Recording panel's status append it."""
+    if not corrected:
+        return ""
+    return (f"; hindsight corrected the left/right labels in {corrected} "
+            f"frame{'s' if corrected != 1 else ''}")
+
+
 def correct_labels(results: Sequence) -> tuple[list[BodyPoints], int]:
     """The bodies of a take's ``StereoResult``s with left and right as hindsight gives
     them (``hands_corrections``, ``feet_corrections``), and the number of frames
