@@ -47,3 +47,23 @@ def calib(cams):
     X = calibration_points()
     return calibrate_points(X, cams[0].project(X), cams[1].project(X),
                             (cams[0].size, cams[1].size))
+
+
+@pytest.fixture
+def blank_addon(tmp_path):
+    """Blender's empty scene with the add-on registered, its user data under ``tmp_path``;
+    unregistered (and the scene emptied) afterwards."""
+    import bpy
+
+    import golem_addon
+    from golem_addon.operators import common
+
+    bpy.ops.wm.read_homefile(use_empty=True)
+    common.set_user_dir(tmp_path / "user")
+    golem_addon.register()
+    try:
+        yield bpy.context.scene
+    finally:
+        golem_addon.unregister()
+        common.set_user_dir(None)
+        bpy.ops.wm.read_homefile(use_empty=True)

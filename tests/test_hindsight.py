@@ -205,3 +205,91 @@ def test_the_summary_says_how_many_frames_and_nothing_when_none():
     assert summary(0) == ""
     assert summary(1) == "; hindsight corrected the left/right labels in 1 frame"
     assert summary(12) == "; hindsight corrected the left/right labels in 12 frames"
+
+
+def _journal(path, res, *, stereo=True):
+    from golem_addon.live.journal import JournalWriter
+
+    with JournalWriter(path, "t", fps=FPS) as w:
+        for r in res:
+            w.append(r.body, r if stereo else None)
+    return path
+
+
+def test_a_journal_keeps_what_hindsight_needs_and_recovery_applies_it(face, tmp_path):
+    """The take journal keeps, per frame, what hindsight reads of the stereo result, so a
+    take rebuilt from it (Recover Take, ``Journal.hindsight``) gets the labels a stopped
+    recording would have: mocap_143_33 (seed 5) read back corrects the same frames with
+    the same points (to the journal's micrometre), the one-view corrections' exchanged
+    pairs included. A journal without that record (written before it was kept) or with a
+    damaged line in the middle (a gap in the frames' chain) gives the points as recorded."""
+    from golem_addon.live.journal import read_journal
+
+    parts, res, pos, _ = face
+    want, n = correct_labels(res)
+    fix = hands_corrections([r.trace for r in res])
+    assert n > 0 and {1, 3} <= set(fix)
+    j = read_journal(_journal(tmp_path / "a.golemtake", res))
+    got, k = j.hindsight()
+    assert k == n and len(got) == len(res)
+    np.testing.assert_allclose(np.array([b.positions for b in got]),
+                               np.array([b.positions for b in want]), atol=1e-6)
+    np.testing.assert_array_equal(np.array([b.states for b in got]),
+                                  np.array([b.states for b in want]))
+    assert not label_errors(np.array([b.positions for b in got]), parts).any()
+    old = read_journal(_journal(tmp_path / "b.golemtake", res, stereo=False))
+    assert old.hindsight() == (old.points, 0) and len(old.points) == len(res)
+    path = _journal(tmp_path / "c.golemtake", res)
+    lines = path.read_text().splitlines(keepends=True)
+    lines[40] = lines[40][:25] + "\n"
+    path.write_text("".join(lines))
+    damaged = read_journal(path)
+    assert damaged.skipped == 1 and damaged.hindsight() == (damaged.points, 0)
+    # a damaged hindsight record loses no points: that frame keeps its points, the take
+    # gets no hindsight
+    lines = _journal(tmp_path / "d.golemtake", res).read_text().splitlines(keepends=True)
+    lines[40] = lines[40].replace('"tr":[', '"tr":["x",', 1)
+    (tmp_path / "d.golemtake").write_text("".join(lines))
+    bad = read_journal(tmp_path / "d.golemtake")
+    assert bad.skipped == 0 and len(bad.points) == len(res) and bad.labels[39] is None
+    assert bad.hindsight() == (bad.points, 0)
+
+
+@pytest.mark.bpy
+def test_recover_take_bakes_the_labels_hindsight_gives(face, tmp_path, blank_addon):
+    """Recover Take on that journal, interrupted (no end record): the baked take is the
+    poses of the bodies hindsight gives (on a corrected frame the left wrist is where
+    they put it, far from where the live labels had it), and the status says how many
+    frames were corrected."""
+    import bpy
+
+    from golem_addon.body.skeleton import JOINT_INDEX
+    from golem_addon.live.journal import JournalWriter, read_journal
+    from golem_addon.live.timeline import resample_indices
+
+    parts, res, _, height = face
+    path = tmp_path / "face.golemtake"
+    w = JournalWriter(path, "Face take", fps=FPS, **BodySettings(height=height).header())
+    for r in res:
+        w.append(r.body, r)
+    w.sync()  # never closed: the recording was interrupted
+    bodies, n = correct_labels(res)
+    stage, live = BodyStage(BodySettings(height=height)), BodyStage(BodySettings(height=height))
+    poses, shown = [stage(b) for b in bodies], [live(r.body) for r in res]
+    hand = JOINT_INDEX["l_radiocarpal"]
+    moved = [i for i, (p, q) in enumerate(zip(poses, shown, strict=True))
+             if np.linalg.norm(p.joints[hand] - q.joints[hand]) > 0.1]
+    assert moved
+    assert bpy.ops.golem.recover_take(filepath=str(path)) == {"FINISHED"}
+    s = bpy.context.scene.golem
+    assert s.recording_status.endswith(summary(n)) and n > 0
+    ob = s.armature
+    # frame f shows the capture nearest to t0 + f / fps
+    nearest = resample_indices([r.body.timestamp for r in res], FPS).tolist()
+    for f in (0, nearest.index(moved[0]), nearest.index(moved[-1]), len(nearest) - 1):
+        bpy.context.scene.frame_set(1 + f)
+        got = np.array(ob.matrix_world @ ob.pose.bones["l_radiocarpal"].head)
+        np.testing.assert_allclose(got, poses[nearest[f]].joints[hand], atol=2e-3)
+        if nearest[f] in moved:
+            assert np.linalg.norm(got - shown[nearest[f]].joints[hand]) > 0.09
+    assert read_journal(path).recovered

@@ -254,12 +254,10 @@ def learned(tmp_path_factory):
 
 @pytest.mark.bpy
 @pytest.mark.slow
-def test_killed_recording_is_recovered_to_the_last_second(learned):
+def test_killed_recording_is_recovered_to_the_last_second(learned, blank_addon):
     import bpy
 
-    import golem_addon
     from golem_addon.blender.bake import action_frame_range
-    from golem_addon.operators import common
 
     take, paths, bg, pf, calib, d = learned
     path = d / "killed.golemtake"
@@ -286,31 +284,25 @@ def test_killed_recording_is_recovered_to_the_last_second(learned):
     lost = written[len(got):]
     assert all(t_kill - w["t"] <= 1.0 for w in lost), "more than one second was lost"
     assert len(got) >= 40
+    # each frame keeps what hindsight needs (Recover Take applies it)
+    assert all(f is not None and f.pairs is not None for f in j.labels)
 
     # Recover it in Blender and compare the take with the poses the recording made.
-    bpy.ops.wm.read_homefile(use_empty=True)
-    common.set_user_dir(d / "user")
-    golem_addon.register()
-    try:
-        assert bpy.ops.golem.recover_take(filepath=str(path)) == {"FINISHED"}
-        s = bpy.context.scene.golem
-        ob = s.armature
-        action = bpy.data.actions[s.export_action]
-        assert action.name == "Killed take"
-        lo, hi = action_frame_range(action, ob)
-        duration = j.points[-1].timestamp - j.points[0].timestamp
-        assert lo == 1.0 and abs(hi - (1 + round(duration * 30.0))) <= 1
-        # The take is resampled to 30 fps from the capture times: frame f shows the capture
-        # nearest to t0 + f / 30, whose pose the recording process solved live.
-        from golem_addon.live.timeline import resample_indices
+    assert bpy.ops.golem.recover_take(filepath=str(path)) == {"FINISHED"}
+    s = bpy.context.scene.golem
+    ob = s.armature
+    action = bpy.data.actions[s.export_action]
+    assert action.name == "Killed take"
+    lo, hi = action_frame_range(action, ob)
+    duration = j.points[-1].timestamp - j.points[0].timestamp
+    assert lo == 1.0 and abs(hi - (1 + round(duration * 30.0))) <= 1
+    # The take is resampled to 30 fps from the capture times: frame f shows the capture
+    # nearest to t0 + f / 30, whose pose the recording process solved live.
+    from golem_addon.live.timeline import resample_indices
 
-        nearest = resample_indices([p.timestamp for p in j.points], 30.0)
-        for frame in (0, len(nearest) // 2, len(nearest) - 1):
-            bpy.context.scene.frame_set(1 + frame)
-            root = np.array(ob.matrix_world @ ob.pose.bones["humanoid_root"].head)
-            np.testing.assert_allclose(root, written[nearest[frame]]["root"], atol=1e-4)
-        assert read_journal(path).recovered
-    finally:
-        golem_addon.unregister()
-        common.set_user_dir(None)
-        bpy.ops.wm.read_homefile(use_empty=True)
+    nearest = resample_indices([p.timestamp for p in j.points], 30.0)
+    for frame in (0, len(nearest) // 2, len(nearest) - 1):
+        bpy.context.scene.frame_set(1 + frame)
+        root = np.array(ob.matrix_world @ ob.pose.bones["humanoid_root"].head)
+        np.testing.assert_allclose(root, written[nearest[frame]]["root"], atol=1e-4)
+    assert read_journal(path).recovered

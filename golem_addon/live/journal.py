@@ -15,7 +15,14 @@ write can only damage the last line, which the reader drops:
   recovery needs to solve the same poses (performer ``height``, ``fps``, ``smoothing``
   parameters, the target ``armature`` name, free-form ``meta``);
 * one line per frame: ``{"i": INDEX, "t": TIMESTAMP, "p": [[x, y, z] | null x 5],
-  "s": [STATE x 5]}`` (states as ``PartState`` codes; a lost part's position is null);
+  "s": [STATE x 5], "h": {...}}`` (states as ``PartState`` codes; a lost part's position
+  is null). ``h``, optional, is what hindsight needs of the frame's stereo result
+  (``tracking.hindsight``), so that *Recover take* corrects the left/right labels as a
+  stopped recording does: ``"tr": [BACK, K]`` the hands' back-pointers (4 ints, ``[]``
+  started afresh, null not checked) and the labelling adopted; ``"fv": [K, N]`` where the
+  feet's one-view check exchanged a view's labels; ``"sw": [[SIDE, A, B], ...]`` the label
+  exchanges told to the 2D trackers; ``"x": [[x, y, z] | null x 9]`` every pair's
+  triangulation. A reader that knows nothing of ``h`` ignores it (format 1 either way);
 * the last line of a finished take: ``{"end": true, "frames": N, "finished": ISO-8601}``
   (``"recovered": true`` is added when *Recover take* closed it).
 """
@@ -34,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import TakeError
+from ..tracking.hindsight import correct_labels
 from ..tracking.types import N_PARTS, PARTS, BodyPoints, PartState
 
 FORMAT_VERSION = 1
@@ -62,13 +70,32 @@ def journal_path(folder: str | os.PathLike, take: str) -> Path:
     return path
 
 
-def _frame_record(points: BodyPoints) -> str:
+def _point(v) -> list | None:
+    return [round(float(x), 6) for x in v] if np.isfinite(v).all() else None
+
+
+def _hindsight_record(stereo) -> dict:
+    """``h`` of a frame record: what ``tracking.hindsight`` reads of a ``StereoResult``."""
+    back, adopted = stereo.trace
+    h = {"tr": [None if back is None else [int(b) for b in back], int(adopted)]}
+    if stereo.feet_one_view:
+        h["fv"] = [int(v) for v in stereo.feet_one_view]
+    if stereo.swaps:
+        h["sw"] = [[int(v) for v in s] for s in stereo.swaps]
+    if stereo.pairs is not None:
+        h["x"] = [_point(v) for v in stereo.pairs]
+    return h
+
+
+def _frame_record(points: BodyPoints, stereo=None) -> str:
     pos = points.positions
     states = [int(s) for s in points.states]
-    p = [None if (states[k] == PartState.LOST or not np.isfinite(pos[k]).all())
-         else [round(float(v), 6) for v in pos[k]] for k in range(N_PARTS)]
-    return json.dumps({"i": int(points.index), "t": round(float(points.timestamp), 6),
-                       "p": p, "s": states}, separators=(",", ":")) + "\n"
+    p = [None if states[k] == PartState.LOST else _point(pos[k]) for k in range(N_PARTS)]
+    rec = {"i": int(points.index), "t": round(float(points.timestamp), 6), "p": p,
+           "s": states}
+    if stereo is not None:
+        rec["h"] = _hindsight_record(stereo)
+    return json.dumps(rec, separators=(",", ":")) + "\n"
 
 
 class JournalWriter:
@@ -107,9 +134,10 @@ class JournalWriter:
     def closed(self) -> bool:
         return self._fh.closed
 
-    def append(self, points: BodyPoints) -> None:
-        """Add one frame's tracks; synced to disk when ``sync_interval`` has passed."""
-        self._fh.write(_frame_record(points))
+    def append(self, points: BodyPoints, stereo=None) -> None:
+        """Add one frame's tracks (and, given its ``StereoResult``, what hindsight needs of
+        it); synced to disk when ``sync_interval`` has passed."""
+        self._fh.write(_frame_record(points, stereo))
         self.frames += 1
         self.sync_if_due()
 
@@ -151,6 +179,7 @@ class Journal:
     path: Path
     header: dict
     points: list[BodyPoints] = field(default_factory=list)
+    labels: list[FrameLabels | None] = field(default_factory=list)  # per frame, for hindsight
     finished: bool = False  # the end record is there (the take was stopped and baked)
     recovered: bool = False
     torn: bool = False  # the last line was cut mid-write (dropped)
@@ -176,6 +205,15 @@ class Journal:
             return 0.0
         return self.points[-1].timestamp - self.points[0].timestamp
 
+    def hindsight(self) -> tuple[list[BodyPoints], int]:
+        """The frames' points with the left/right labels as hindsight gives them
+        (``tracking.hindsight.correct_labels``) and the number of frames corrected; the
+        points as recorded (and 0) when a frame lacks what hindsight needs (a journal
+        written before it was kept) or a damaged line left a gap in the frames' chain."""
+        if self.skipped or not self.labels or any(f is None for f in self.labels):
+            return list(self.points), 0
+        return correct_labels(self.labels)
+
     def positions(self) -> np.ndarray:
         """(n_frames, 5, 3) positions, NaN where lost."""
         if not self.points:
@@ -186,6 +224,39 @@ class Journal:
         if not self.points:
             return np.zeros((0, N_PARTS), dtype=np.int8)
         return np.stack([p.states for p in self.points])
+
+
+@dataclass(frozen=True)
+class FrameLabels:
+    """What hindsight reads of a frame's ``StereoResult``, as the journal kept it."""
+
+    body: BodyPoints
+    trace: tuple
+    feet_one_view: tuple
+    swaps: tuple
+    pairs: np.ndarray | None
+
+
+def _parse_labels(h, body: BodyPoints) -> FrameLabels | None:
+    if h is None:
+        return None
+    back, adopted = h["tr"]
+    if back is not None:
+        back = tuple(int(b) for b in back)
+        if len(back) not in (0, 4):
+            raise ValueError("bad back-pointers")
+    fv = tuple(int(v) for v in h.get("fv", ()))
+    swaps = tuple(tuple(int(v) for v in s) for s in h.get("sw", ()))
+    pairs = None
+    if "x" in h:
+        pairs = np.array([[math.nan] * 3 if v is None else [float(x) for x in v]
+                          for v in h["x"]], dtype=np.float64)
+        if pairs.shape != (9, 3):
+            raise ValueError("bad pairs")
+    if len(fv) not in (0, 2) or any(len(s) != 3 for s in swaps):
+        raise ValueError("bad hindsight record")
+    return FrameLabels(body=body, trace=(back, int(adopted)), feet_one_view=fv, swaps=swaps,
+                       pairs=pairs)
 
 
 def _parse_frame(rec: dict) -> BodyPoints:
@@ -231,7 +302,13 @@ def read_journal(path: str | os.PathLike) -> Journal:
                 journal.finished = True
                 journal.recovered = bool(rec.get("recovered"))
                 continue
-            journal.points.append(_parse_frame(rec))
+            body = _parse_frame(rec)
+            try:
+                labels = _parse_labels(rec.get("h"), body)
+            except (ValueError, KeyError, TypeError, AttributeError):
+                labels = None  # the points stand; the take just gets no hindsight
+            journal.points.append(body)
+            journal.labels.append(labels)
         except (ValueError, KeyError, TypeError, UnicodeDecodeError):
             # A complete line that does not parse: damage in the middle of the file. Keep
             # the rest (a recording is never thrown away for one bad line) and count it.

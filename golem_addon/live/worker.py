@@ -103,7 +103,8 @@ class Recording:
         right labels); every other pose stays the one shown live. So the work is that of
         the corrected frames, not of the take: a long take does not freeze Blender. Nothing
         changes when a frame has no stereo result. Returns the number of frames corrected.
-        (The journal keeps the points as they were recorded.)"""
+        (The journal keeps the points as they were recorded, and what hindsight needs:
+        *Recover take* applies it too, ``Journal.hindsight``.)"""
         if not self.stereo or any(r is None for r in self.stereo):
             return 0
         bodies, fixed = correct_labels(self.stereo)
@@ -312,7 +313,7 @@ class LiveWorker:
             if rec is None or frame.points is None:
                 return
             if rec.journal is not None:
-                rec.journal.append(frame.points)
+                rec.journal.append(frame.points, stereo)
             rec.points.append(frame.points)
             rec.poses.append(frame.pose)  # aligned with points; None where no pose solved
             rec.stereo.append(stereo)

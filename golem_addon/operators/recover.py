@@ -12,6 +12,7 @@ from ..body.stage import BodySettings, BodyStage
 from ..errors import TakeError
 from ..live.journal import Journal, list_journals, mark_recovered, read_journal
 from ..live.timeline import take_frames
+from ..tracking.hindsight import summary
 from .common import abspath, armature_of, settings, user_dir
 from .jobop import JobOperator
 
@@ -35,10 +36,13 @@ class Recovered:
     body: BodySettings
     frames: list  # one Pose per frame of the take's timeline
     fps: float
+    hindsight: int = 0  # frames whose left/right labels hindsight corrected
 
 
 def recover_job(path: Path, default_fps: float):
-    """Read the journal and solve its tracks again (as the live session did), in a job."""
+    """Read the journal, put its left/right labels right with hindsight (as a stopped
+    recording does: ``Journal.hindsight``) and solve its tracks again (as the live session
+    did), in a job."""
     def run(ctl) -> Recovered:
         ctl.progress(0.0, f"reading {path.name} ...")
         journal = read_journal(path)
@@ -47,15 +51,16 @@ def recover_job(path: Path, default_fps: float):
                             "before the first frame reached the disk).", "Nothing to recover.")
         body = BodySettings.from_header(journal.header)
         solve = BodyStage(body)
+        points, fixed = journal.hindsight()
         poses = []
-        n = len(journal.points)
-        for k, p in enumerate(journal.points):
+        n = len(points)
+        for k, p in enumerate(points):
             poses.append(solve(p))
             if k % 200 == 0:
                 ctl.progress(0.05 + 0.9 * k / n, f"solving frame {k + 1} of {n}")
         fps = journal.fps or default_fps
-        frames = take_frames(poses, [p.timestamp for p in journal.points], fps)
-        return Recovered(journal=journal, body=body, frames=frames, fps=fps)
+        frames = take_frames(poses, [p.timestamp for p in points], fps)
+        return Recovered(journal=journal, body=body, frames=frames, fps=fps, hindsight=fixed)
     return run
 
 
@@ -127,10 +132,11 @@ class GOLEM_OT_recover_take(JobOperator, bpy.types.Operator):
         if journal.torn or journal.skipped:
             damaged = f"; dropped {int(journal.torn) + journal.skipped} damaged line(s)"
         s.recording_status = (f"recovered {len(journal.points)} frames "
-                              f"({journal.duration:.1f} s) into {action.name!r}{damaged}")
+                              f"({journal.duration:.1f} s) into {action.name!r}{damaged}"
+                              + summary(result.hindsight))
         s.export_action = action.name
         self.report({"INFO"}, f"Recovered take {action.name!r}: {len(journal.points)} frames"
-                    f"{damaged}")
+                    f"{damaged}" + summary(result.hindsight))
         return {"FINISHED"}
 
 
