@@ -22,7 +22,8 @@ write can only damage the last line, which the reader drops:
   started afresh, null not checked) and the labelling adopted; ``"fv": [K, N]`` where the
   feet's one-view check exchanged a view's labels; ``"sw": [[SIDE, A, B], ...]`` the label
   exchanges told to the 2D trackers; ``"x": [[x, y, z] | null x 9]`` every pair's
-  triangulation. A reader that knows nothing of ``h`` ignores it (format 1 either way);
+  triangulation. A reader that knows nothing of ``h`` ignores it (format 1 either way).
+  With it a frame takes about 0.5 kB (0.2 kB without) and 0.15 ms of the worker thread;
 * the last line of a finished take: ``{"end": true, "frames": N, "finished": ISO-8601}``
   (``"recovered": true`` is added when *Recover take* closed it).
 """
