@@ -154,6 +154,15 @@ def _errors(out, truth) -> dict:
     return res
 
 
+def _model_error(calib, cams, truth) -> float:
+    """Median 3D error (cm) of the part centres triangulated from their exact pixels: the
+    calibration model's own error, no noise, no tracking (0 where the model is exact)."""
+    pts = truth.reshape(-1, 3)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    X, _ = calib.triangulate(cams[0].project(pts), cams[1].project(pts))
+    return 100 * float(np.median(np.linalg.norm(X - pts, axis=1)))
+
+
 def _recovery(cams, truth, out) -> tuple[int, int]:
     """Hand-hand occlusion events (regions overlapping in a view) that end at least 30
     frames before the take does, and how many of them had their labels right within 30
@@ -197,7 +206,8 @@ def run(quick: bool = False) -> list:
 
     acc = Table("Stereo alone: median 3D error (cm) from truth-derived observations "
                 "(0.5 px noise, merges)",
-                ["motion", "depth", "calibration", "head", "hands", "feet", "all", "swaps %"])
+                ["motion", "depth", "calibration", "head", "hands", "feet", "all", "swaps %",
+                 "exact pixels, all"])
     lab = Table("Label errors under injected 2D errors (swap after merge p=0.3, one-view "
                 f"swaps), projective (markers), {len(LABEL_SEEDS)} error seeds",
                 ["motion", "merged parts at", "frames", "injected",
@@ -224,7 +234,7 @@ def run(quick: bool = False) -> list:
                 out = _solve(calib, height, trk, n, timing)[0][m0:]
                 e = _errors(out, tm)
                 acc.add(motion, kind, name, e["head"], e["hands"], e["feet"], e["all"],
-                        100 * float(label_errors(out, tm).mean()))
+                        100 * float(label_errors(out, tm).mean()), _model_error(calib, cams, tm))
         if not sections & {"labels", "speed"}:
             continue
         swaps = [(f, s, g) for k, f in enumerate(range(m0 + 30, n, 120))
@@ -255,6 +265,12 @@ def run(quick: bool = False) -> list:
                   "affine (local): markers on a 3x3x3 grid over the take's working volume, at "
                   "least 1 m along each axis (those both cameras see); the affine camera's "
                   "error grows with the volume's width: side_steps crosses 3 m",
+                  "exact pixels, all (cm): the part centres triangulated from their exact "
+                  "projections, no noise and no tracking: the calibration model's own error. "
+                  "The paper has it null at constant depth ('the stereo computation solution "
+                  "being the same as with the full perspective model'); with the studio's "
+                  "cameras 60 degrees apart, a take at constant depth from the rig still "
+                  "moves up to 0.75 m in depth from each camera for every 1.5 m across",
                   "each take starts with the studio's 1 s reference pose and transition; "
                   "errors over the motion frames",
                   "truth-derived: exact part centres projected, 0.5 px noise, overlapping "
