@@ -300,8 +300,10 @@ def run(quick: bool = False) -> list:
         return tables
     cpu, frames = map(sum, zip(*timing, strict=True))
     speed = Table("Speed: stereo + label check + 3D filter per frame pair",
-                  ["frames", "CPU us/frame", "numpy add (5,) us", "target us"])
-    speed.add(frames, 1e6 * cpu / frames, _numpy_add_us(), 200)
+                  ["frames", "CPU us/frame", "numpy add (5,) us", "frame / numpy add",
+                   "target us"])
+    add = _numpy_add_us()
+    speed.add(frames, 1e6 * cpu / frames, add, 1e6 * cpu / frames / add, 200)
     speed.notes += ["CPU time of StereoSolver.solve in its own thread (time.thread_time): "
                     "the solver's few BLAS calls (matrix products of a dozen rows) run in the "
                     "calling thread whatever OPENBLAS_NUM_THREADS says, while process CPU time "
@@ -310,7 +312,10 @@ def run(quick: bool = False) -> list:
                     "no such call per frame any more: it used to double the figure with 2 BLAS "
                     "threads)",
                     "the 'numpy add' column is the cost of one tiny numpy operation at the same "
-                    "time, a yardstick for the machine's load (about 0.5 us on an idle core)"]
+                    "time, a yardstick for the machine's load (about 0.5 us on an idle core); "
+                    "'frame / numpy add' is the frame's cost in those units, which the shared "
+                    "host's speed changes far less than the microseconds (183 us / 1.15 us = "
+                    "159 on 2026-12-17, 224 us / 1.41 us = 159 on 2026-12-21, same code path)"]
     tables.append(speed)
     return tables
 

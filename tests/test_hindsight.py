@@ -172,6 +172,50 @@ def test_a_one_view_exchange_of_the_feet_reaches_back_to_that_views_last_trouble
         + [1] * 5 + [0]
 
 
+def _frames(n, traces=None, marks=None, swaps=None):
+    """Light stereo results: body part p at (p, frame, -1), pair row r at (r, frame, 1)."""
+    from types import SimpleNamespace
+
+    from golem_addon.tracking.types import BodyPoints
+
+    out = []
+    for i in range(n):
+        pos = np.array([[p, i, -1.0] for p in range(5)])
+        out.append(SimpleNamespace(
+            body=BodyPoints(index=i, timestamp=i / FPS, positions=pos,
+                            states=np.zeros(5, dtype=np.int8)),
+            pairs=np.array([[r, i, 1.0] for r in range(9)]),
+            trace=traces[i] if traces else (None, 0),
+            feet_one_view=marks[i] if marks else (), swaps=swaps[i] if swaps else ()))
+    return out
+
+
+def test_a_frame_that_changed_its_own_labels_takes_the_pairs_in_their_naming():
+    """A frame's pairs are triangulated under the labels it was given, its output under
+    those it adopted: a correction relative to the output names the pairs through the
+    frame's own change. The feet exchanged in the left view at frames 45 and 50: frame 45
+    was output with the exchanged pairs (rows 7, 8) and hindsight says its left view was
+    exchanged once more, so it gets the direct pairs (3, 4), while frames 15-44 and 46-49
+    get the exchanged ones. The hands: frame 2 adopted swap_left and gets swap_right
+    (rows 2, 1 relative to its pairs: both views exchanged), frame 3 swap_right (6, 5),
+    frame 1 swap_both (the output's names exchanged)."""
+    marks = [()] * 45 + [(1, 1000)] + [()] * 4 + [(1, 1000)]
+    swaps = [()] * 45 + [((0, 3, 4),)] + [()] * 4 + [((0, 3, 4),)]
+    res = _frames(51, marks=marks, swaps=swaps)
+    bodies, n = correct_labels(res)
+    feet = np.array([b.positions[list(FEET), 0] for b in bodies])
+    assert n == 35 and all(bodies[i] is res[i].body for i in [*range(15), 50])
+    assert [tuple(f) for f in feet[15:50]] == [(7, 8)] * 30 + [(3, 4)] + [(7, 8)] * 4
+    traces = [(KEEP, 0), ((0, 1, 2, 0), 0), (KEEP, 1), (KEEP, 0), (KEEP, 2)]
+    swaps = [(), (), ((0, 1, 2),), (), ((1, 1, 2),)]
+    res = _frames(5, traces=traces, swaps=swaps)
+    bodies, n = correct_labels(res)
+    hands = [tuple(b.positions[list(HANDS), 0]) for b in bodies]
+    assert n == 3 and hands == [(1, 2), (2, 1), (2, 1), (6, 5), (1, 2)]
+    assert bodies[1].positions[1, 2] == -1  # the output's own points, names exchanged
+    assert bodies[2].positions[1, 2] == 1  # the pairs
+
+
 def test_feet_let_out_of_a_merge_exchanged_in_one_view_are_put_right(calib, cams):
     """turn under the label benchmark's errors (merged parts at their own estimates, seed
     3): the feet, merged in both views, leave the merge exchanged in the left view while
@@ -238,21 +282,32 @@ def test_a_journal_keeps_what_hindsight_needs_and_recovery_applies_it(face, tmp_
                                   np.array([b.states for b in want]))
     assert not label_errors(np.array([b.positions for b in got]), parts).any()
     old = read_journal(_journal(tmp_path / "b.golemtake", res, stereo=False))
-    assert old.hindsight() == (old.points, 0) and len(old.points) == len(res)
+    got, k = old.hindsight()
+    assert k == 0 and len(got) == len(res)
+    assert all(a is b for a, b in zip(got, old.points, strict=True))
     path = _journal(tmp_path / "c.golemtake", res)
     lines = path.read_text().splitlines(keepends=True)
     lines[40] = lines[40][:25] + "\n"
     path.write_text("".join(lines))
     damaged = read_journal(path)
-    assert damaged.skipped == 1 and damaged.hindsight() == (damaged.points, 0)
+    assert damaged.skipped == 1 and damaged.hindsight()[1] == 0
     # a damaged hindsight record loses no points: that frame keeps its points, the take
     # gets no hindsight
-    lines = _journal(tmp_path / "d.golemtake", res).read_text().splitlines(keepends=True)
-    lines[40] = lines[40].replace('"tr":[', '"tr":["x",', 1)
-    (tmp_path / "d.golemtake").write_text("".join(lines))
-    bad = read_journal(tmp_path / "d.golemtake")
-    assert bad.skipped == 0 and len(bad.points) == len(res) and bad.labels[39] is None
-    assert bad.hindsight() == (bad.points, 0)
+    # (values out of range, which the corrections would index with, included)
+    text = _journal(tmp_path / "d.golemtake", res).read_text()
+    for old, new in (('"tr":[', '"tr":["x",'), ('"tr":[[', '"tr":[[9,'),
+                     ('"tr":[[', '"tr":[[0,1,2,3],7],"_":[['),
+                     ('"tr":[[', '"tr":[null,1e999],"_":[['), ('"x":[', '"fv":[5,3],"x":['),
+                     ('"x":[', '"sw":[[2,3,4]],"x":['), ('"x":[[', '"x":[[1],[')):
+        lines = text.splitlines(keepends=True)
+        lines[40] = lines[40].replace(old, new, 1)
+        assert lines[40] != text.splitlines(keepends=True)[40]
+        (tmp_path / "d.golemtake").write_text("".join(lines))
+        bad = read_journal(tmp_path / "d.golemtake")
+        assert bad.skipped == 0 and len(bad.points) == len(res), new
+        assert bad.labels[39] is None and sum(f is None for f in bad.labels) == 1, new
+        got, k = bad.hindsight()
+        assert k == 0 and all(a is b for a, b in zip(got, bad.points, strict=True))
 
 
 @pytest.mark.bpy

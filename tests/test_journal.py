@@ -92,6 +92,24 @@ def test_damaged_middle_line_is_skipped_and_counted(tmp_path):
     assert j.skipped == 1 and j.finished and [p.index for p in j.points] == [0, 1, 3, 4]
 
 
+def test_any_damaged_line_is_skipped_and_a_damaged_last_line_counts_once(tmp_path):
+    """Lines that are JSON but not frame records (a number, null, an index of 1e999,
+    which is inf in Python's JSON) are damage like any other; a complete last line that
+    does not parse is the torn write, counted once."""
+    path = tmp_path / "e.golemtake"
+    w = JournalWriter(path, "t")
+    for i in range(6):
+        w.append(_points(i, np.random.default_rng(i)))
+    w.sync()
+    lines = path.read_bytes().split(b"\n")
+    lines[2], lines[3] = b"5", b"null"
+    lines[4] = lines[4].replace(b'"i":3', b'"i":1e999')
+    lines[6] = b'{"i": 5, "t": 0.1'
+    path.write_bytes(b"\n".join(lines))
+    j = read_journal(path)
+    assert (j.skipped, j.torn) == (3, True) and [p.index for p in j.points] == [0, 4]
+
+
 def test_not_a_journal_says_so(tmp_path):
     bad = tmp_path / "x.golemtake"
     bad.write_text("hello\n")
@@ -99,6 +117,9 @@ def test_not_a_journal_says_so(tmp_path):
         read_journal(bad)
     with pytest.raises(TakeError, match="cannot read"):
         read_journal(tmp_path / "missing.golemtake")
+    bad.write_text('{"golem_journal": "one"}\n')
+    with pytest.raises(TakeError, match="not a Golem take journal.*not a number"):
+        read_journal(bad)
 
 
 def test_never_overwrites_and_lists_newest_first(tmp_path):

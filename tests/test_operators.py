@@ -444,6 +444,23 @@ def test_record_while_live_bakes_every_frame(ready, s, take, videos):
     assert live().active_session() is None
 
 
+def _record_live(s, videos, take_name: str, frames: int):
+    """Start live on the videos, record ``frames`` frames once 10 are processed, stop the
+    recording (hindsight, then the bake): the session, the recording and the poses shown
+    live while it recorded."""
+    use_videos(s, videos, realtime=False)
+    s.take_name = take_name
+    assert bpy.ops.golem.live_start() == {"FINISHED"}
+    session = live().active_session()
+    drive(session, until=lambda: session.worker.processed >= 10)
+    assert bpy.ops.golem.record() == {"FINISHED"}
+    rec = session.worker.recording
+    drive(session, until=lambda: rec.frames >= frames)
+    shown = list(rec.poses)
+    assert bpy.ops.golem.record() == {"FINISHED"}  # stop: hindsight, then the bake
+    return session, rec, shown
+
+
 def test_a_live_recording_gets_hindsight_before_the_bake(ready, s, take, videos, monkeypatch):
     """Stopping a recording, the whole take is known: the hands' labels get hindsight and
     the poses are solved again from the corrected bodies before the bake (here a hindsight
@@ -454,21 +471,16 @@ def test_a_live_recording_gets_hindsight_before_the_bake(ready, s, take, videos,
     from golem_addon.tracking.types import HANDS
 
     monkeypatch.setattr(hindsight, "hands_corrections", lambda traces: [3] * len(traces))
-    use_videos(s, videos, realtime=False)
-    s.take_name = "Hindsight take"
-    assert bpy.ops.golem.live_start() == {"FINISHED"}
-    session = live().active_session()
-    drive(session, until=lambda: session.worker.processed >= 10)
-    assert bpy.ops.golem.record() == {"FINISHED"}
-    rec = session.worker.recording
-    drive(session, until=lambda: rec.frames >= 20)
-    assert bpy.ops.golem.record() == {"FINISHED"}  # stop: hindsight, then the bake
-    n = rec.frames
-    assert session.hindsight == n
+    session, rec, _ = _record_live(s, videos, "Hindsight take", 20)
+    # corrected: the frames where exchanging the hands changes anything (not where both
+    # are lost, as before the performer is found)
+    a, b = HANDS
+    n = sum(1 for r in rec.stereo if r.body.states[a] != r.body.states[b] or not np.array_equal(
+        r.body.positions[a], r.body.positions[b], equal_nan=True))
+    assert 0 < n <= rec.frames and session.hindsight == n
     assert f"hindsight corrected the left/right labels in {n} frames" in \
         s.recording_status
     # the baked bodies: the live ones with the hands exchanged, and their poses solved again
-    a, b = HANDS
     assert all(np.array_equal(p.positions[[a, b]], r.body.positions[[b, a]], equal_nan=True)
                for p, r in zip(rec.points, rec.stereo, strict=True))
     stage = BodyStage(session.worker.process.body.settings)
@@ -478,6 +490,22 @@ def test_a_live_recording_gets_hindsight_before_the_bake(ready, s, take, videos,
     live_l_wrist = np.array([r.body.positions[a] for r in rec.stereo])
     l_wrist = np.array([p.joints[JOINTS.index("l_radiocarpal")] for p in rec.poses])
     assert np.nanmedian(np.linalg.norm(l_wrist - live_l_wrist, axis=-1)) > 0.3
+    assert bpy.ops.golem.live_stop() == {"FINISHED"}
+
+
+def test_a_failing_hindsight_never_costs_the_take(ready, s, take, videos, monkeypatch):
+    """Hindsight is an improvement: if it fails, the take is baked as shown live and the
+    status says hindsight was skipped, and why."""
+    from golem_addon.tracking import hindsight
+
+    def broken(traces):
+        raise IndexError("a broken trace")
+
+    monkeypatch.setattr(hindsight, "hands_corrections", broken)
+    session, rec, shown = _record_live(s, videos, "Broken hindsight", 10)
+    assert s.export_action == "Broken hindsight" and session.hindsight == 0
+    assert s.recording_status.endswith("hindsight skipped (IndexError: a broken trace)")
+    assert all(p is q for p, q in zip(rec.poses, shown, strict=True))
     assert bpy.ops.golem.live_stop() == {"FINISHED"}
 
 

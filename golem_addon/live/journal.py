@@ -213,7 +213,7 @@ class Journal:
         written before it was kept) or a damaged line left a gap in the frames' chain."""
         if self.skipped or not self.labels or any(f is None for f in self.labels):
             return list(self.points), 0
-        return correct_labels(self.labels)
+        return correct_labels(self.labels)  # (the records' values were range-checked)
 
     def positions(self) -> np.ndarray:
         """(n_frames, 5, 3) positions, NaN where lost."""
@@ -238,16 +238,30 @@ class FrameLabels:
     pairs: np.ndarray | None
 
 
+# what a damaged line can raise while it is parsed (inf in an int: OverflowError)
+_DAMAGE = (ValueError, KeyError, TypeError, AttributeError, OverflowError, UnicodeDecodeError)
+
+
+def _ints(values, lo: int, hi: int) -> tuple[int, ...]:
+    """Integers within [lo, hi], or ValueError."""
+    out = tuple(int(v) for v in values)
+    if any(not lo <= v <= hi or v != x for v, x in zip(out, values, strict=True)):
+        raise ValueError(f"a value outside {lo}-{hi}")
+    return out
+
+
 def _parse_labels(h, body: BodyPoints) -> FrameLabels | None:
     if h is None:
         return None
     back, adopted = h["tr"]
+    (adopted,) = _ints([adopted], 0, 3)
     if back is not None:
-        back = tuple(int(b) for b in back)
+        back = _ints(back, 0, 3)
         if len(back) not in (0, 4):
             raise ValueError("bad back-pointers")
-    fv = tuple(int(v) for v in h.get("fv", ()))
-    swaps = tuple(tuple(int(v) for v in s) for s in h.get("sw", ()))
+    fv = h.get("fv", ())
+    fv = _ints(fv[:1], 1, 2) + _ints(fv[1:], 0, 1 << 30) if fv else ()
+    swaps = tuple(_ints(s[:1], 0, 1) + _ints(s[1:], 0, N_PARTS - 1) for s in h.get("sw", ()))
     pairs = None
     if "x" in h:
         pairs = np.array([[math.nan] * 3 if v is None else [float(x) for x in v]
@@ -256,7 +270,7 @@ def _parse_labels(h, body: BodyPoints) -> FrameLabels | None:
             raise ValueError("bad pairs")
     if len(fv) not in (0, 2) or any(len(s) != 3 for s in swaps):
         raise ValueError("bad hindsight record")
-    return FrameLabels(body=body, trace=(back, int(adopted)), feet_one_view=fv, swaps=swaps,
+    return FrameLabels(body=body, trace=(back, adopted), feet_one_view=fv, swaps=swaps,
                        pairs=pairs)
 
 
@@ -290,7 +304,13 @@ def read_journal(path: str | os.PathLike) -> Journal:
     if not isinstance(header, dict) or header.get("golem_journal") is None:
         raise TakeError(f"{path} is not a Golem take journal (no header line).",
                         "Pick a .golemtake file from the takes folder.")
-    if int(header["golem_journal"]) > FORMAT_VERSION:
+    try:
+        version = int(header["golem_journal"])
+    except _DAMAGE:
+        raise TakeError(f"{path} is not a Golem take journal (its header's format "
+                        f"{header['golem_journal']!r} is not a number).",
+                        "Pick a .golemtake file from the takes folder.") from None
+    if version > FORMAT_VERSION:
         raise TakeError(f"{path} was written by a newer Golem (journal format "
                         f"{header['golem_journal']}).", "Update the Golem extension.")
     journal = Journal(path=path, header=header, torn=bool(tail.strip()))
@@ -299,6 +319,8 @@ def read_journal(path: str | os.PathLike) -> Journal:
             continue
         try:
             rec = json.loads(raw)
+            if not isinstance(rec, dict):
+                raise ValueError("not a record")
             if rec.get("end"):
                 journal.finished = True
                 journal.recovered = bool(rec.get("recovered"))
@@ -306,16 +328,18 @@ def read_journal(path: str | os.PathLike) -> Journal:
             body = _parse_frame(rec)
             try:
                 labels = _parse_labels(rec.get("h"), body)
-            except (ValueError, KeyError, TypeError, AttributeError):
+            except _DAMAGE:
                 labels = None  # the points stand; the take just gets no hindsight
             journal.points.append(body)
             journal.labels.append(labels)
-        except (ValueError, KeyError, TypeError, UnicodeDecodeError):
-            # A complete line that does not parse: damage in the middle of the file. Keep
-            # the rest (a recording is never thrown away for one bad line) and count it.
-            journal.skipped += 1
+        except _DAMAGE:
+            # A complete line that does not parse: the last one is a torn write (ended by
+            # mark_recovered's newline, say); one in the middle is damage. Keep the rest (a
+            # recording is never thrown away for one bad line) and count it.
             if k == len(lines) - 1:
                 journal.torn = True
+            else:
+                journal.skipped += 1
     return journal
 
 

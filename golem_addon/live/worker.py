@@ -126,7 +126,10 @@ class Recording:
                 if k >= i:
                     poses[k] = pose
             i = stop
-        self.points, self.poses = bodies, poses
+        # (the corrected bodies in place of the recorded points; the rest stay as recorded)
+        self.points = [b if c else p for b, c, p in zip(bodies, changed, self.points,
+                                                        strict=True)]
+        self.poses = poses
         return fixed
 
 

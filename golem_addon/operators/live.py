@@ -91,6 +91,7 @@ class LiveSession:
         self._latency = None
         self.last_frame = None  # the LiveFrame whose pose was applied last
         self.hindsight = 0  # frames of the last take whose labels hindsight corrected
+        self.hindsight_note = ""  # why the last take got none, when hindsight failed
 
     # --- the per-tick work (main thread) ----------------------------------------------------
     def tick(self, context=None) -> bool:
@@ -163,12 +164,18 @@ class LiveSession:
         # the take known whole: hindsight on its labels, the corrected stretches' poses
         # solved again as the worker solves them (a worker without a body stage gives none
         # to solve with)
-        self.hindsight = 0
+        self.hindsight, self.hindsight_note = 0, ""
         body = self.body_settings
         if body is not None:
             from ..body.stage import BodyStage
 
-            self.hindsight = rec.hindsight(lambda: BodyStage(body))
+            try:
+                self.hindsight = rec.hindsight(lambda: BodyStage(body))
+            except Exception as err:  # noqa: BLE001 (an improvement, never a lost take)
+                # the recording is untouched (hindsight replaces its lists at the end):
+                # bake what was shown live, and say so
+                self.hindsight_note = f"; hindsight skipped ({type(err).__name__}: {err})"
+                print(f"Golem: {rec.take!r} baked without hindsight: {err!r}")
         return bake_recording(rec, self.armature_name, self.take_fps)
 
 
@@ -519,7 +526,8 @@ class GOLEM_OT_record(bpy.types.Operator):
         except GolemError as err:
             s.recording_status = str(err)
             return fail(self, err)
-        s.recording_status = f"take baked into {action.name!r}" + summary(session.hindsight)
+        s.recording_status = (f"take baked into {action.name!r}" + summary(session.hindsight)
+                              + session.hindsight_note)
         s.export_action = action.name
         self.report({"INFO"}, f"Take baked into {action.name!r}")
         return {"FINISHED"}

@@ -26,7 +26,10 @@ as a whole (``golem track``, a stopped recording, Process Videos) can use it:
 A correction is ``swap_both`` (the two parts' names exchanged: positions, states and
 residuals exchange) or ``swap_left`` / ``swap_right`` (one view's labels exchanged: the
 parts are then the triangulations of the pairs exchanged in that view, from
-``StereoResult.pairs``; a part without such a pair keeps its output).
+``StereoResult.pairs``; a part without such a pair keeps its output). The pairs are
+named by the labels the frame was given, its output by those it adopted: on a frame that
+changed a group's labels itself, the pairs to use are those of the correction composed
+with that change.
 """
 
 from __future__ import annotations
@@ -103,14 +106,18 @@ def feet_corrections(marks: Sequence[tuple], changed: Sequence[tuple] | None = N
     return out
 
 
-def _apply(body: BodyPoints, pairs, group: int, k: int) -> BodyPoints:
+def _apply(body: BodyPoints, pairs, group: int, k: int, own: int) -> BodyPoints:
+    """``body`` with the group's labelling k (relative to the body's labels) applied; the
+    frame's own label change ``own`` (the labelling its output adopted, relative to the
+    labels its ``pairs`` were triangulated under) names the pairs: relative to theirs,
+    the corrected labelling is ``k ^ own``."""
     if k == 3:  # the same points, their names exchanged
         idx = _EXCHANGE[group]
         return replace(body, positions=body.positions[idx], states=body.states[idx],
                        residuals=body.residuals[idx])
     a, b = _GROUPS[group]
     pos, res = body.positions.copy(), body.residuals.copy()
-    pts = pairs[list(_ROWS[group][k])]
+    pts = pairs[list(_ROWS[group][k ^ own])]
     ok = ~np.isnan(pts).any(axis=1)
     pos[[a, b]] = np.where(ok[:, None], pts, pos[[a, b]])
     res[[a, b]] = np.where(ok, np.nan, res[[a, b]])
@@ -126,10 +133,21 @@ def summary(corrected: int) -> str:
             f"frame{'s' if corrected != 1 else ''}")
 
 
+def _own(swaps, group: int) -> int:
+    """The labelling a frame's output adopted for the group (1 left, 2 right, 3 both
+    views' labels exchanged), from its ``StereoResult.swaps``."""
+    parts = _GROUPS[group]
+    k = 0
+    for side, a, _ in swaps:
+        if a in parts:
+            k ^= 1 << side
+    return k
+
+
 def correct_labels(results: Sequence) -> tuple[list[BodyPoints], int]:
     """The bodies of a take's ``StereoResult``s with left and right as hindsight gives
-    them (``hands_corrections``, ``feet_corrections``), and the number of frames
-    corrected. Bodies not corrected are the results' own."""
+    them (``hands_corrections``, ``feet_corrections``), and the number of frames whose
+    positions changed. Bodies not changed are the results' own."""
     feet = set(FEET)
     fixes = (hands_corrections([r.trace for r in results]),
              feet_corrections([r.feet_one_view for r in results],
@@ -140,7 +158,10 @@ def correct_labels(results: Sequence) -> tuple[list[BodyPoints], int]:
         for g in (0, 1):
             k = fixes[g][i]
             if k == 3 or (k and r.pairs is not None):
-                body = _apply(body, r.pairs, g, k)
+                body = _apply(body, r.pairs, g, k, _own(r.swaps, g))
+        if body is not r.body and np.array_equal(body.states, r.body.states) and \
+                np.array_equal(body.positions, r.body.positions, equal_nan=True):
+            body = r.body  # (no pairs to use, or the two parts alike)
         if body is not r.body:
             n += 1
         bodies.append(body)
