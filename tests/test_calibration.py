@@ -249,6 +249,12 @@ def test_refuses_too_few_points(cams):
                                                "least 4"):
         _calib(X[:3], cams, model="affine")
     assert _calib(X[:4] + [0, 0, 0], cams, model="affine").model == "affine"
+    # repeated points count once: five distinct positions in six (or twenty) rows
+    with pytest.raises(CalibrationError, match="6 calibration points given, but only 5 "
+                                               "distinct 3D positions.*needs at least 6"):
+        _calib(np.vstack([X, X[:1]]), cams)
+    with pytest.raises(CalibrationError, match="only 5 distinct"):
+        _calib(np.tile(X, (4, 1)), cams)
 
 
 def test_refuses_coplanar_and_collinear_points(cams):
@@ -261,6 +267,21 @@ def test_refuses_coplanar_and_collinear_points(cams):
     line = np.outer(np.linspace(0, 1, 10), [1.0, 0.5, 0.8])
     with pytest.raises(CalibrationError, match="collinear"):
         _calib(line, cams)
+    with pytest.raises(CalibrationError, match="collinear"):
+        _calib(line, cams, model="affine")
+    # a plane and one point off it: the projective camera is undetermined (it would
+    # reproject exactly and triangulate metres off); two points off it are enough, and
+    # the affine model needs only one
+    one_off = np.vstack([floor, [[0.2, 0.1, 1.2]]])
+    with pytest.raises(CalibrationError, match="20 of the 21 calibration points are coplanar "
+                                               "and only point 20 lies off their plane"):
+        _calib(one_off, cams)
+    two_off = np.vstack([one_off, [[-0.3, 0.2, 0.8]]])
+    fit = _calib(two_off, cams)
+    Y = _volume(30)
+    got, _ = fit.triangulate(cams[0].project(Y), cams[1].project(Y))
+    assert np.abs(got - Y).max() < 1e-6
+    assert _calib(one_off, cams, model="affine").model == "affine"
 
 
 def test_refuses_points_outside_the_image(cams):
@@ -370,6 +391,16 @@ def _broken(path, tmp_path, edit):
      "'cameras.left.image_size' must be two positive integers"),
     (lambda d: d["cameras"]["left"].update(dist=[0.1, 0.2, 0.3]),
      "'cameras.left.dist' must be 4, 5, 8, 12 or 14 finite numbers"),
+    (lambda d: d["cameras"]["left"].update(dist=["a", 0, 0, 0, 0]),
+     "'cameras.left.dist' must be 4, 5, 8, 12 or 14 finite numbers"),
+    (lambda d: d["cameras"]["left"].update(dist=[[0.1, 0.2], [0.3]]),
+     "'cameras.left.dist' must be 4, 5, 8, 12 or 14 finite numbers"),
+    (lambda d: d["cameras"]["left"].update(dist=[[0.1, 0.2], [0.3, 0.4]]),
+     "'cameras.left.dist' must be 4, 5, 8, 12 or 14 finite numbers"),
+    (lambda d: d["cameras"]["left"]["t"].__setitem__(0, float("nan")),
+     "left camera: 'cameras.left.t' contains a non-finite number"),
+    (lambda d: d["cameras"]["right"]["K"][1].__setitem__(1, 0.0),
+     "right camera: 'cameras.right.K' has a non-positive focal length"),
     (lambda d: d["cameras"]["left"]["P"][0].__setitem__(3, 12345.0),
      "'cameras.left.P' disagrees with K"),
     (lambda d: d["cameras"]["right"].update(rms_px="low"),

@@ -144,6 +144,24 @@ def _check_flat(xyz: np.ndarray, model: str) -> None:
             "add points off that plane (e.g. at several heights, not only on the floor)")
 
 
+def _check_plane_plus_one(xyz: np.ndarray) -> None:
+    """The projective model needs two points off any plane holding the others: points on a
+    plane fix 8 of a camera's 11 degrees of freedom (a homography), each point off it 2
+    more, so one point off a plane leaves the camera undetermined (a fit that reprojects
+    exactly and triangulates metres off)."""
+    for i in range(len(xyz)):
+        rest = np.delete(xyz, i, axis=0)
+        c = rest - rest.mean(axis=0)
+        s = np.linalg.svd(c, compute_uv=False)
+        if s[2] < FLAT_RATIO * s[0]:
+            raise CalibrationError(
+                f"{len(xyz) - 1} of the {len(xyz)} calibration points are coplanar and only "
+                f"point {i} lies off their plane: the projective model needs at least two "
+                "points off it.",
+                "add more points off that plane (e.g. at several heights, not only on the "
+                "floor)")
+
+
 def _check_inside(uv: np.ndarray, size: tuple[int, int], side: str) -> None:
     w, h = size
     bad = ~((uv[:, 0] >= -0.5) & (uv[:, 0] <= w - 0.5) & (uv[:, 1] >= -0.5)
@@ -636,7 +654,16 @@ def calibrate_points(xyz, uv_left, uv_right, sizes, model: str = "projective",
     if not (np.all(np.isfinite(xyz)) and all(np.all(np.isfinite(u)) for u in uvs)):
         raise CalibrationError("a calibration point has a non-finite coordinate.",
                                "fix or remove that point")
+    distinct = len(np.unique(xyz, axis=0))
+    if distinct < need:
+        raise CalibrationError(
+            f"{n} calibration points given, but only {distinct} distinct 3D positions (the "
+            f"others repeat one); the {model} model needs at least {need}.",
+            f"measure at least {need} different points (more, spread over the volume, is "
+            "better)")
     _check_flat(xyz, model)
+    if model == "projective":
+        _check_plane_plus_one(xyz)
     sizes = tuple((int(s[0]), int(s[1])) for s in sizes)
     for side, uv, size in zip(SIDES, uvs, sizes, strict=True):
         _check_inside(uv, size, side)
@@ -976,9 +1003,14 @@ def _parse_camera(c: dict, model: str, side: str):
     K = _array(c.get("K"), (3, 3), f"{pre}.K", side)
     R = _array(c.get("R"), (3, 3), f"{pre}.R", side)
     t = _array(c.get("t"), (3,), f"{pre}.t", side)
-    dist = np.asarray(c.get("dist", [0.0] * 5), dtype=np.float64).ravel() if isinstance(
-        c.get("dist", []), list) else None
-    if dist is None or dist.size not in (4, 5, 8, 12, 14) or not np.all(np.isfinite(dist)):
+    dist = None
+    if isinstance(c.get("dist", []), list):
+        try:
+            dist = np.asarray(c.get("dist", [0.0] * 5), dtype=np.float64)
+        except (TypeError, ValueError):  # not numbers, or ragged
+            dist = None
+    if dist is None or dist.ndim != 1 or dist.size not in (4, 5, 8, 12, 14) or \
+            not np.all(np.isfinite(dist)):
         raise CalibrationError(f"'{pre}.dist' must be 4, 5, 8, 12 or 14 finite numbers "
                                "(OpenCV's distortion coefficients).", fix, side=side)
     if not (K[0, 0] > 0 and K[1, 1] > 0):
