@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic import write_text_atomic
 from .body.skeleton import JOINT_INDEX, JOINTS
 from .errors import TakeError
 from .tracking.types import PART_INDEX, PARTS, BodyPoints, PartState, Pose
@@ -31,7 +32,7 @@ def _write(path, what: str, lines: list[str]) -> Path:
         path.parent.mkdir(parents=True, exist_ok=True)
         if path.is_dir():
             raise IsADirectoryError(21, "is a folder")
-        path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+        write_text_atomic(path, "\n".join(lines) + "\n")
     except OSError as err:
         raise TakeError(f"cannot write the {what} {path}: {err.strerror or err}.",
                         "choose a writable output folder.") from err

@@ -106,6 +106,10 @@ def test_track_finds_the_ranges_itself(take, calib_file, tmp_path, capsys):
      "--reference 20:999: the frame range 20:999 is not valid"),
     (["--background", "0:30", "--reference", "20:50"], "ranges overlap"),
     (["--background", "0-20", "--reference", "20:50"], "--background 0-20: cannot read"),
+    (["--background", "0:20", "--reference", "20:50", "--stop", "30"],
+     "--stop 30 is not after the reference range 20:50: no frame would be tracked"),
+    (["--fps", "-3"], "--fps -3 is not a frame rate"),
+    (["--fps", "0"], "--fps 0 is not a frame rate"),
     # the ranges exchanged: learning fails, and the message points at the flags
     (["--background", "20:40", "--reference", "0:20"],
      "Also check --background 20:40 and --reference 0:20: the background range must show "
@@ -144,6 +148,69 @@ def test_track_refuses_unreadable_inputs(take, calib_file, tmp_path, capsys):
     assert "not a Golem calibration file" in capsys.readouterr().err
     assert _track(take, tmp_path / "missing.json", tmp_path) != 0
     assert "calibration file" in capsys.readouterr().err
+
+
+def test_track_refuses_an_output_folder_it_cannot_write_before_tracking(
+        take, calib_file, tmp_path, capsys):
+    """The output folder is tried before the take is tracked (an hour's take would
+    otherwise fail at its end); nothing is written."""
+    out = tmp_path / "out"
+    (out / ".golem-write-test").mkdir(parents=True)  # a file cannot be created there
+    assert _track(take, calib_file, out, "--background", "0:20", "--reference", "20:50") != 0
+    err = capsys.readouterr().err
+    assert f"cannot write into the output folder {out}" in err and "Fix:" in err
+    assert "tracking from frame" not in err and not (out / "positions.csv").exists()
+
+
+def test_track_fails_when_nothing_is_left_to_track(take, calib_file, tmp_path, capsys):
+    """A reference range that ends with the take leaves no frame to track: that is an
+    error (exit status 2), not an empty success."""
+    tk, _, _ = take
+    left, right = _sequences(tk, tmp_path, 50, 50)  # cut at the reference range's end
+    out = tmp_path / "out"
+    assert main(["track", left, right, "--calib", str(calib_file), "-o", str(out),
+                 "--background", "0:20", "--reference", "20:50"]) == 2
+    err = capsys.readouterr().err
+    assert "no frame pairs after the reference range 20:50" in err and "Fix:" in err
+    assert not (out / "positions.csv").exists()
+
+
+def _sequences(tk, folder, n_left, n_right):
+    """The take's first frames as PNG sequences (left/, right/) of the given lengths."""
+    import cv2
+
+    for side, n in (("left", n_left), ("right", n_right)):
+        (folder / side).mkdir()
+        for i, img in enumerate(getattr(tk, side)[:n]):
+            cv2.imwrite(str(folder / side / f"{i:04d}.png"), img)
+    return str(folder / "left"), str(folder / "right")
+
+
+def test_track_allows_a_length_mismatch_when_asked(take, calib_file, tmp_path, capsys):
+    """Sides of different lengths are refused with the flag that allows them named; with
+    it, the first frames of each (the shorter length) are tracked."""
+    tk, _, _ = take
+    left, right = _sequences(tk, tmp_path, 60, 58)
+    args = ["track", left, right, "--calib", str(calib_file), "--background", "0:20",
+            "--reference", "20:50", "-o"]
+    assert main([*args, str(tmp_path / "a")]) == 2
+    err = capsys.readouterr().err
+    assert "has 60 frames but the right image sequence has 58" in err
+    assert "golem track --allow-length-mismatch" in err
+    assert main([*args, str(tmp_path / "b"), "--allow-length-mismatch"]) == 0
+    frames, _, _ = read_positions(tmp_path / "b" / "positions.csv")
+    assert frames.tolist() == list(range(50, 58))
+
+
+def test_calibrate_says_when_it_cannot_write_and_checks_max_views(take, tmp_path, capsys):
+    _, paths, _ = take
+    assert main(["calibrate", "points", str(paths["calib_points"]), "-o", str(tmp_path)]) != 0
+    err = capsys.readouterr().err
+    assert f"cannot write the calibration file {tmp_path}" in err and "Fix:" in err
+    assert main(["calibrate", "board", str(paths["left"]), str(paths["right"]), "--board",
+                 "9x6", "--square", "0.06", "--max-views", "0", "-o",
+                 str(tmp_path / "c.json")]) != 0
+    assert "--max-views 0 must be at least 1" in capsys.readouterr().err
 
 
 def test_calibrate_points_refusals(take, tmp_path, capsys):

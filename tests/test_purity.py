@@ -8,7 +8,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PURE_PACKAGES = ("golem_addon.tracking", "golem_addon.body", "golem_addon.studio",
                  "golem_addon.live")
 PURE_MODULES = ("golem_addon", "golem_addon.errors", "golem_addon.takefiles",
-                "golem_addon.cli.progress")
+                "golem_addon.cli.progress", "golem_addon.atomic")
 
 SCRIPT = r"""
 import importlib, pkgutil, sys

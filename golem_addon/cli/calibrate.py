@@ -93,6 +93,9 @@ def _board(args) -> int:
     if not args.square > 0:
         raise CalibrationError(f"--square {args.square} must be positive.",
                                "give the side of one square in metres, e.g. --square 0.06")
+    if args.max_views < 1:
+        raise CalibrationError(f"--max-views {args.max_views} must be at least 1.",
+                               "give the number of frames to look for the board in, e.g. 40")
     if args.floor_frame < 0:
         raise CalibrationError(f"--floor-frame {args.floor_frame} is negative.",
                                "give the 0-based index of the frame with the board on the floor")
@@ -135,7 +138,7 @@ def _board(args) -> int:
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("calibrate", help="calibrate the two cameras (one JSON file)",
-                              description=__doc__.split("\n\n")[0])
+                              description=__doc__.split("\n\n")[0].replace("``", ""))
     sub = p.add_subparsers(dest="how", metavar="HOW", required=True)
     pp = sub.add_parser("points", help="from known 3D points and their pixels in both views")
     pp.add_argument("points", metavar="POINTS.json")

@@ -6,6 +6,8 @@ import sys
 import time
 from typing import TextIO
 
+PLAIN_INTERVAL = 10.0  # s between plain lines when the total is unknown
+
 
 class Progress:
     """``with Progress(total, "tracking") as p: ... p.update(n)``. ``total`` may be None."""
@@ -19,7 +21,7 @@ class Progress:
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self.done = 0
         self.start = time.perf_counter()
-        self._last = 0.0
+        self._last = self.start if not self.tty else 0.0
         self._last_pct = -1
 
     def __enter__(self) -> Progress:
@@ -46,6 +48,10 @@ class Progress:
                 self._last_pct = pct
                 print(f"{self.label}: {self.done}/{self.total} {self.unit} ({pct}%), "
                       f"{self.rate:.1f} {self.unit}/s", file=self.stream, flush=True)
+        elif now - self._last >= PLAIN_INTERVAL:  # no total (cameras): a line now and then
+            self._last = now
+            print(f"{self.label}: {self.done} {self.unit}, {self.rate:.1f} {self.unit}/s",
+                  file=self.stream, flush=True)
 
     def _draw(self) -> None:
         if self.total:

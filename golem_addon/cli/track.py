@@ -2,7 +2,7 @@
 
     golem track LEFT RIGHT --calib CALIB.json [--background A:B] [--reference C:D] -o OUTDIR
                 [--blend FILE] [--fbx FILE] [--bvh FILE] [--fps F] [--stop N]
-                [--min-cutoff HZ] [--beta S_PER_M]
+                [--allow-length-mismatch] [--min-cutoff HZ] [--beta S_PER_M]
 
 LEFT and RIGHT are video files, image-sequence patterns (``left/%06d.png``, a glob or a
 folder) or camera indices. ``--background A:B`` is the frame range of the empty scene and
@@ -146,6 +146,24 @@ def _range(text, source, what):
     return a, b
 
 
+def _writable(out: Path) -> None:
+    """Create the output folder and check that files can be written in it, before hours
+    of tracking."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise SourceError(f"cannot create the output folder {out} ({err}).",
+                          "choose a writable folder with -o") from None
+    probe = out / ".golem-write-test"
+    try:
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as err:
+        raise SourceError(f"cannot write into the output folder {out} "
+                          f"({err.strerror or err}).",
+                          "choose a writable folder with -o") from None
+
+
 def _run(args) -> int:
     from ..tracking.calibration import load_calibration
     from ..tracking.sources import open_stereo
@@ -153,10 +171,15 @@ def _run(args) -> int:
     if not args.min_cutoff > 0 or not args.beta >= 0:
         raise GolemError(f"smoothing --min-cutoff {args.min_cutoff:g} / --beta {args.beta:g} "
                          "is out of range.", "give --min-cutoff > 0 (Hz) and --beta >= 0")
+    if args.fps is not None and not args.fps > 0:
+        raise SourceError(f"--fps {args.fps:g} is not a frame rate.",
+                          "give the image sequences' frame rate in frames per second, e.g. "
+                          "--fps 30")
     body = BodySettings(min_cutoff=args.min_cutoff, beta=args.beta)
     calib = load_calibration(args.calib)
     out = Path(args.output)
-    with open_stereo(args.left, args.right, fps=args.fps) as src:
+    with open_stereo(args.left, args.right, fps=args.fps,
+                     allow_length_mismatch=args.allow_length_mismatch) as src:
         calib.check_sizes(src.size, src.size)
         bg = _range(args.background, src, "background")
         ref = _range(args.reference, src, "reference")
@@ -167,11 +190,11 @@ def _run(args) -> int:
                               "range the performer standing still")
         if args.stop is not None and args.stop < 0:
             raise SourceError(f"--stop {args.stop} is negative.", "give a 0-based frame index")
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            raise SourceError(f"cannot create the output folder {out} ({err}).",
-                              "choose a writable folder with -o") from None
+        if args.stop is not None and ref is not None and args.stop <= ref[1]:
+            raise SourceError(f"--stop {args.stop} is not after the reference range "
+                              f"{ref[0]}:{ref[1]}: no frame would be tracked.",
+                              f"give --stop above {ref[1]}, or omit it to track to the end")
+        _writable(out)
         n = src.frame_count
         end = n if args.stop is None or n is None else min(n, args.stop)
         bar = _LazyProgress(end, "tracking", ref[1] if ref is not None else None)
@@ -191,6 +214,12 @@ def _run(args) -> int:
                                 side=err.side) from None
         finally:
             bar.finish()
+    if not tr.results:
+        a, b = tr.ranges["reference"]
+        raise SourceError(f"no frame pairs after the reference range {a}:{b}: the take (or "
+                          "--stop) ends there, so nothing was tracked or written.",
+                          "give a take that goes on after the reference pose, a reference "
+                          "range that ends earlier, or a later --stop")
     files = [write_positions(out / "positions.csv", [r.body for r in tr.results]),
              write_joints(out / "joints.csv", [r.pose for r in tr.results])]
     files += _export(tr, fps, blend=args.blend, fbx=args.fbx, bvh=args.bvh)
@@ -227,7 +256,7 @@ def _export(tr: TrackRun, fps: float, **paths) -> list[Path]:
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("track", help="track head, hands and feet in 3D from two videos",
-                              description=__doc__.split("\n\n")[0])
+                              description=__doc__.split("\n\n")[0].replace("``", ""))
     p.add_argument("left", metavar="LEFT", help="left video, image sequence or camera index")
     p.add_argument("right", metavar="RIGHT", help="right video, image sequence or camera index")
     p.add_argument("--calib", required=True, metavar="CALIB.json",
@@ -240,6 +269,9 @@ def register(subparsers) -> None:
     p.add_argument("-o", "--output", required=True, metavar="OUTDIR")
     p.add_argument("--fps", type=float, default=None,
                    help="frame rate of image sequences (default 30)")
+    p.add_argument("--allow-length-mismatch", action="store_true",
+                   help="track videos of different lengths over the first frames of each "
+                        "(both must start on the same moment)")
     p.add_argument("--stop", type=int, default=None, metavar="N",
                    help="stop before frame N (default: the end of the take)")
     p.add_argument("--blend", metavar="FILE", help="also write a .blend with the baked take")

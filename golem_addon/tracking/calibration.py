@@ -42,6 +42,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ..atomic import write_text_atomic
 from ..errors import CalibrationError
 from .camera import Camera
 from .types import SIDES
@@ -462,10 +463,17 @@ class Calibration:
         }
 
     def save(self, path) -> Path:
+        """Write the file (through a temporary file beside it, renamed over the target, so
+        a failed write never leaves a half-written calibration)."""
         path = Path(path)
-        if path.parent and not path.parent.exists():
+        try:
             path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+            write_text_atomic(path, json.dumps(self.to_dict(), indent=2) + "\n")
+        except OSError as err:
+            raise CalibrationError(f"cannot write the calibration file {path}: "
+                                   f"{err.strerror or err}.",
+                                   "choose a writable location for the calibration file "
+                                   "(golem calibrate: -o FILE)") from None
         return path
 
     @classmethod

@@ -240,10 +240,12 @@ def detect_ranges(source, max_frames: int = 900, min_background: int = 5,
     noise = max(base, 0.05)
     changed = np.flatnonzero(d0 > 4 * noise + 0.5)
     if len(changed) == 0 or changed[0] < min_background:
+        why = (f"the scene changes from frame {changed[0]}" if len(changed) else
+               "the scene never changes: no performer enters")
         raise LearningError(
-            "could not find an empty-scene stretch at the start of the take "
-            f"(the scene changes from frame {changed[0] if len(changed) else '-'}).",
-            "start the recording before the performer enters, or give --background A:B")
+            f"could not find an empty-scene stretch at the start of the take ({why}).",
+            "start the recording before the performer enters, or give --background A:B "
+            "and --reference C:D")
     enter = int(changed[0])
     start = enter + 3  # let the entrance settle
     still = dd < 3 * noise + 0.3

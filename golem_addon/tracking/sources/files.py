@@ -426,13 +426,15 @@ class FileStereoSource(StereoSource):
         if abs(lr.fps - rr.fps) > 1e-3 * max(lr.fps, rr.fps):
             raise SourceError(
                 f"the left {noun} runs at {lr.fps:g} fps but the right one at {rr.fps:g} fps.",
-                "record both sides at the same frame rate (or pass fps= to override both).")
+                "record both sides at the same frame rate (or override both: golem track "
+                "--fps F, open_stereo(..., fps=F)).")
         if lr.count != rr.count and not allow_length_mismatch:
             raise SourceError(
                 f"the left {noun} has {lr.count} frames but the right {noun} has {rr.count}.",
                 "trim both to the same length (the same first frame on both sides), or allow "
-                "the mismatch to use the first "
-                f"{min(lr.count, rr.count)} frames of each.")
+                "the mismatch (golem track --allow-length-mismatch, open_stereo(..., "
+                f"allow_length_mismatch=True)) to use the first {min(lr.count, rr.count)} "
+                "frames of each.")
 
     # --- reading ----------------------------------------------------------------------
     @property
@@ -619,7 +621,7 @@ class FileStereoSource(StereoSource):
         lr, rr = self._readers
         w, h = self.size
         what = "videos" if self.kind == "video" else "image sequences"
-        fps = f"{self.fps:g} fps" + (" (assumed; pass fps= to set it)"
+        fps = f"{self.fps:g} fps" + (" (assumed; --fps F or fps=F sets it)"
                                      if lr.fps_assumed else "")
         how = (f"decoding in parallel, prefetch {self.prefetch}" if self.prefetch
                else "decoding sequentially")
