@@ -60,6 +60,8 @@ def _unregister_module(mod) -> None:
 
 
 def register() -> None:
+    if _registered:  # already registered (a second call must not undo the first)
+        return
     try:
         for mod in _modules():
             _register_module(mod)

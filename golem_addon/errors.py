@@ -40,3 +40,7 @@ class CalibrationError(GolemError):
 
 class TakeError(GolemError):
     """A take, journal or export file is unusable."""
+
+
+class BodyError(GolemError, ValueError):
+    """A body setting (the performer's height, the smoothing) is out of range."""

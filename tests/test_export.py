@@ -160,3 +160,41 @@ def test_frame_subrange_and_z_up_bvh(tmp_path):
     arm = next(o for o in bpy.context.scene.objects if o.type == "ARMATURE")
     assert not [o for o in bpy.context.scene.objects if o.type == "MESH"]
     assert tuple(arm.animation_data.action.frame_range) == (5.0, 10.0)
+
+
+def test_a_failed_export_keeps_the_old_file_and_leaves_no_partial_one(tmp_path):
+    """Exporters write beside the target and rename over it: when the export fails (here
+    its temporary file cannot be created), the earlier file stays whole, nothing
+    half-written is left, and the message is the exporter's last line, not its
+    traceback."""
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    ob = load_rig(bpy.context.scene, height=1.7)
+    bake_poses(ob, motion(10, seed=3), "Kept", fps=FPS)
+    for name, export in (("take.fbx", export_fbx), ("take.bvh", export_bvh)):
+        good = export(tmp_path / name, ob)
+        before = good.read_bytes()
+        partial = tmp_path / f".take.partial{good.suffix}"
+        assert not partial.exists()
+        partial.mkdir()  # the exporter cannot write there
+        with pytest.raises(TakeError, match="export to .* failed") as err:
+            export(tmp_path / name, ob)
+        assert "Traceback" not in str(err.value) and "\n" not in str(err.value)
+        assert good.read_bytes() == before
+        assert not [p for p in tmp_path.iterdir() if p.is_file() and p.name.startswith(".")]
+        partial.rmdir()
+
+
+def test_baked_takes_survive_saving_when_another_replaces_them(tmp_path):
+    """Each take is its own action; the armature shows the newest. The earlier ones have no
+    user left, and Blender drops such data when the file is saved, unless it has a fake
+    user: every baked take has one."""
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    ob = load_rig(bpy.context.scene, height=1.7)
+    for name in ("Take A", "Take B", "Take C"):
+        bake_poses(ob, motion(10, seed=3), name, fps=FPS)
+    assert ob.animation_data.action.name == "Take C"
+    path = tmp_path / "three.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    assert {"Take A", "Take B", "Take C"} <= set(bpy.data.actions.keys())
+    bpy.ops.wm.read_factory_settings(use_empty=True)

@@ -110,6 +110,30 @@ def test_any_damaged_line_is_skipped_and_a_damaged_last_line_counts_once(tmp_pat
     assert (j.skipped, j.torn) == (3, True) and [p.index for p in j.points] == [0, 4]
 
 
+def test_header_values_that_are_not_a_frame_rate_or_a_body_are_named(tmp_path):
+    """A damaged header's fps (1e5, NaN, text) is no frame rate: the journal has none and
+    the take is recovered at the scene's; body settings out of range are refused with
+    what to repair, not solved into a crash."""
+    from golem_addon.body.stage import BodySettings
+    from golem_addon.errors import BodyError
+
+    for fps, want in ((30.0, 30.0), (1e5, None), (float("nan"), None), ("fast", None),
+                      (0.5, None), (None, None)):
+        path = tmp_path / f"f{len(list(tmp_path.iterdir()))}.golemtake"
+        JournalWriter(path, "t", fps=fps if fps != "fast" else None).close()
+        if fps == "fast":
+            lines = path.read_text().splitlines(keepends=True)
+            lines[0] = lines[0].replace('"fps":null', '"fps":"fast"')
+            path.write_text("".join(lines))
+        assert read_journal(path).fps == want, fps
+    assert BodySettings.from_header({"height": 1.7}).height == 1.7
+    for header in ({"height": 0.2}, {"height": "tall"}, {"height": 1.7, "smoothing": [1]},
+                   {"height": 1.7, "smoothing": {"min_cutoff": -1}}):
+        with pytest.raises(BodyError, match="no usable body settings.*Fix: the file is "
+                                            "damaged"):
+            BodySettings.from_header(header)
+
+
 def test_not_a_journal_says_so(tmp_path):
     bad = tmp_path / "x.golemtake"
     bad.write_text("hello\n")

@@ -227,6 +227,26 @@ def test_resampling_puts_each_capture_on_its_frame():
     assert take_frames([None, None], [0.0, 0.1], 30.0) == []
 
 
+def test_bad_timestamps_neither_blow_up_nor_fold_a_take():
+    """A capture clock that jumps (a laptop that slept, a damaged journal: 10,000 s) holds
+    the pose for MAX_GAP (1 s) instead of making 300,000 frames; one that steps back, or a
+    timestamp that is not a number, counts as a usual frame interval instead of folding
+    the take onto one frame."""
+    from golem_addon.live.timeline import MAX_GAP
+
+    jump = resample_indices([0.0, 1 / 30, 1e4, 1e4 + 1 / 30], 30.0)
+    assert len(jump) == 1 + 1 + int(MAX_GAP * 30) + 1
+    assert list(jump[:2]) == [0, 1] and list(jump[-1:]) == [3]
+    back = resample_indices([5.0 + k / 30 for k in range(30)] + [1.0 + k / 30 for k in range(30)],
+                            30.0)
+    assert len(back) == 60 and list(back) == list(range(60))
+    nan = resample_indices([0.0, 1 / 30, float("nan"), 3 / 30, 4 / 30], 30.0)
+    assert list(nan) == [0, 1, 2, 3, 4]
+    for fps in (0.0, -30.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="fps must be a positive number"):
+            resample_indices([0.0, 0.1], fps)
+
+
 # --- jobs --------------------------------------------------------------------------------------
 def test_job_progress_result_cancel_and_errors():
     def work(ctl):

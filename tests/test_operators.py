@@ -332,6 +332,16 @@ def test_create_rig_sets_the_target(with_performer, s, take):
     ob = s.armature
     assert ob is not None and ob.type == "ARMATURE" and len(ob.data.bones) == 18
     assert ob.get("golem_height") == pytest.approx(s.performer_height)
+    # a height out of range: refused with the fix, nothing added to the scene
+    measured, objects = s.performer_height, len(bpy.data.objects)
+    try:
+        s.performer_height = 0.3
+        with pytest.raises(RuntimeError, match="0.300 m is outside 0.5-2.6 m.*Fix: learn the "
+                                               "performer again"):
+            bpy.ops.golem.create_rig()
+        assert len(bpy.data.objects) == objects
+    finally:
+        s.performer_height = measured
 
 
 # --- live ----------------------------------------------------------------------------------------
@@ -589,6 +599,13 @@ def test_worker_stops_on_unregister(ready, s, videos):
         golem_addon.register()
 
 
+def test_registering_twice_keeps_the_add_on(addon):
+    """A second register() (a script, a reload) leaves the add-on registered, not undone."""
+    golem_addon.register()
+    assert hasattr(bpy.types.Scene, "golem") and hasattr(bpy.ops.golem, "create_rig")
+    assert bpy.context.scene.golem is not None
+
+
 # --- cameras that fail -----------------------------------------------------------------------
 @pytest.fixture
 def cameras(ready, s, videos):
@@ -753,6 +770,12 @@ def test_export_fbx_and_bvh(ready, s, take, tmp_path):
     frames = int(text.split("Frames:")[1].split()[0])
     a, b = take.ranges["motion"]
     assert frames == b - a
+    # a Blender-relative path ("//") is relative to the saved .blend file's folder
+    saved = tmp_path / "saved"
+    saved.mkdir()
+    bpy.ops.wm.save_as_mainfile(filepath=str(saved / "scene.blend"))
+    assert bpy.ops.golem.export_bvh(filepath="//relative.bvh") == {"FINISHED"}
+    assert (saved / "relative.bvh").is_file()
     s.export_action = "no such take"
     with pytest.raises(RuntimeError, match="no take 'no such take'"):
         bpy.ops.golem.export_fbx(filepath=str(fbx))

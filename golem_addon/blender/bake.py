@@ -138,7 +138,8 @@ def bake_arrays(armature: bpy.types.Object, root_translation: np.ndarray,
     go after those of the armature's current action (``frame_start`` is then the first new
     frame, at least one after the last key; ``action_name`` is used only when the armature
     has no action). The scene's frame range covers the whole action; ``fps`` sets its frame
-    rate. Returns the action.
+    rate. A new action gets a fake user: the take is kept in the saved file when another one
+    replaces it on the armature. Returns the action.
     """
     scene = scene or bpy.context.scene
     mapper = PoseMapper(armature)
@@ -148,6 +149,9 @@ def bake_arrays(armature: bpy.types.Object, root_translation: np.ndarray,
     new_action = action is None
     if new_action:
         action = bpy.data.actions.new(action_name)
+        # a take is kept when the next one replaces it on the armature (an action without
+        # users is dropped when the file is saved)
+        action.use_fake_user = True
     container = _assign_action(armature, action, api)
     chans = channels()
     loc, quat = mapper.basis_arrays(root_translation=root_translation, rotations=rotations,

@@ -54,6 +54,30 @@ def _writable(path, what: str) -> Path:
     return path
 
 
+def _partial(path: Path) -> Path:
+    """Where an exporter writes before its file is renamed over ``path`` (same folder, same
+    extension: a failed export leaves the old file whole and no half-written one)."""
+    return path.with_name(f".{path.stem}.partial{path.suffix}")
+
+
+def _failure(err: Exception) -> str:
+    """The last line of an exporter's error (Blender's operators raise RuntimeError with
+    the whole Python traceback in the message)."""
+    lines = [ln.strip() for ln in str(err).strip().splitlines() if ln.strip()]
+    return lines[-1] if lines else type(err).__name__
+
+
+def _finish(tmp: Path, path: Path, what: str, result) -> Path:
+    """Check the exporter's partial file and rename it over ``path``."""
+    _check_written(tmp, what, result)
+    try:
+        os.replace(tmp, path)
+    except OSError as err:
+        raise TakeError(f"cannot write the {what} file {path}: {err.strerror or err}.",
+                        "choose a writable output folder.") from err
+    return path
+
+
 def _check_written(path: Path, what: str, result) -> Path:
     if "FINISHED" not in set(result or ()) or not path.is_file() or path.stat().st_size == 0:
         raise TakeError(f"Blender's {what} exporter did not write {path} (result {result}).",
@@ -121,8 +145,9 @@ def export_fbx(path, armature, frame_start: int | None = None, frame_end: int | 
     scene = _scene_for(armature, scene)
     a, b = _frame_range(scene, frame_start, frame_end)
     selected = [armature] + ([body_of(armature)] if body and body_of(armature) else [])
+    tmp = _partial(path)
     kwargs = dict(
-        filepath=str(path), use_selection=True, object_types={"ARMATURE", "MESH"},
+        filepath=str(tmp), use_selection=True, object_types={"ARMATURE", "MESH"},
         add_leaf_bones=False, primary_bone_axis="Y", secondary_bone_axis="X",
         axis_forward="-Z", axis_up="Y", apply_unit_scale=True,
         apply_scale_options="FBX_SCALE_NONE", use_armature_deform_only=False,
@@ -137,13 +162,16 @@ def export_fbx(path, armature, frame_start: int | None = None, frame_end: int | 
         scene.frame_start, scene.frame_end = a, b
         with _context(scene, armature, selected), _quiet():
             result = bpy.ops.export_scene.fbx(**kwargs)
+        return _finish(tmp, path, "FBX", result)
     except (RuntimeError, OSError) as err:
-        raise TakeError(f"FBX export to {path} failed: {err}",
-                        "check the path is writable and the armature has an action.") from err
+        raise TakeError(f"FBX export to {path} failed: {_failure(err)}",
+                        "check the path is writable, the disk has room and the armature "
+                        "has an action.") from err
     finally:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)  # (gone once renamed)
         scene.frame_start, scene.frame_end = saved[0], saved[1]
         scene.frame_set(saved[2])
-    return _check_written(path, "FBX", result)
 
 
 def export_bvh(path, armature, frame_start: int | None = None, frame_end: int | None = None,
@@ -160,6 +188,7 @@ def export_bvh(path, armature, frame_start: int | None = None, frame_end: int | 
     if up not in ("Y", "Z"):
         raise ValueError(f"up must be 'Y' or 'Z', not {up!r}")
     path = _writable(path, "BVH file")
+    tmp = _partial(path)
     scene = _scene_for(armature, scene)
     a, b = _frame_range(scene, frame_start, frame_end)
     # Blender's BVH exporter writes armature space and ignores the object's transform. For
@@ -182,19 +211,22 @@ def export_bvh(path, armature, frame_start: int | None = None, frame_end: int | 
             target = temp
         with _context(scene, target, [target]), _quiet():
             result = bpy.ops.export_anim.bvh(
-                filepath=str(path), frame_start=a, frame_end=b, global_scale=global_scale,
+                filepath=str(tmp), frame_start=a, frame_end=b, global_scale=global_scale,
                 rotate_mode=rotation_order, root_transform_only=True)
+        return _finish(tmp, path, "BVH", result)
     except (RuntimeError, OSError) as err:
-        raise TakeError(f"BVH export to {path} failed: {err}",
-                        "check the path is writable and the armature has an action.") from err
+        raise TakeError(f"BVH export to {path} failed: {_failure(err)}",
+                        "check the path is writable, the disk has room and the armature "
+                        "has an action.") from err
     finally:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)  # (gone once renamed)
         if mesh is not None:
             mesh.hide_viewport = hidden
         if temp is not None:
             data = temp.data
             bpy.data.objects.remove(temp)
             bpy.data.armatures.remove(data)
-    return _check_written(path, "BVH", result)
 
 
 def export_take(poses: Sequence[Pose], skeleton: Skeleton, fps: float, *, blend=None,

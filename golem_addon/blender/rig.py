@@ -297,9 +297,12 @@ def load_rig(context_or_scene, name: str | None = None, height: float | None = N
     ``name`` renames the armature (its body becomes ``name + "_body"``); ``height`` (metres)
     rescales the rig to a performer (``skeleton_for_height`` is proportional to height, so
     the bones then sit on ``skeleton_for_height(height).rest``). Falls back to building the
-    rig from the definition when the asset is missing or unreadable.
+    rig from the definition when the asset is missing or unreadable. A height out of range
+    raises ``BodyError`` before anything is added to the scene.
     """
     scene = _scene_of(context_or_scene)
+    if height is not None:
+        skeleton_for_height(height)  # (checks the height)
     try:
         path = asset_path()
         with bpy.data.libraries.load(str(path), link=False) as (src, dst):

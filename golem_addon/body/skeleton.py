@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import BodyError
+
 JOINTS: tuple[str, ...] = (
     "humanoid_root",
     "sacroiliac",
@@ -207,7 +209,9 @@ def _symmetric_default() -> dict[str, np.ndarray]:
 def skeleton_for_height(height: float = 1.75) -> Skeleton:
     """The LOA1 skeleton for a performer ``height`` metres tall (vertex to floor)."""
     if not (0.5 < height < 2.6):
-        raise ValueError(f"performer height {height:.3f} m is outside 0.5-2.6 m")
+        raise BodyError(f"a performer height of {height:.3f} m is outside 0.5-2.6 m.",
+                        "learn the performer again (Performer panel), or set a height "
+                        "within 0.5-2.6 m")
     s = height / DEFAULT_HEIGHT
     pos = {j: p * s for j, p in _symmetric_default().items()}
     # Limb segments to the anthropometric ratios, keeping the standard figure's directions;

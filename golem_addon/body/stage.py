@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from ..errors import TakeError
+from ..errors import BodyError, TakeError
 from ..tracking.types import BodyPoints, Pose
 from .ik import BodySolver
 from .skeleton import skeleton_for_height
@@ -32,9 +32,19 @@ class BodySettings:
     def from_header(cls, header: dict) -> BodySettings:
         """The settings a take journal's header recorded (defaults where absent)."""
         sm = header.get("smoothing") or {}
-        return cls(height=float(header.get("height") or DEFAULT_HEIGHT),
-                   min_cutoff=float(sm.get("min_cutoff", DEFAULT_MIN_CUTOFF)),
-                   beta=float(sm.get("beta", DEFAULT_BETA)))
+        try:
+            out = cls(height=float(header.get("height") or DEFAULT_HEIGHT),
+                      min_cutoff=float(sm.get("min_cutoff", DEFAULT_MIN_CUTOFF)),
+                      beta=float(sm.get("beta", DEFAULT_BETA)))
+        except (TypeError, ValueError, AttributeError):
+            out = None
+        if out is None or not (0.5 < out.height < 2.6 and out.min_cutoff > 0
+                               and out.beta >= 0):
+            raise BodyError(f"the take's header has no usable body settings (height "
+                            f"{header.get('height')!r}, smoothing {sm!r}).",
+                            "the file is damaged: repair its first line (height in metres "
+                            "within 0.5-2.6, min_cutoff > 0, beta >= 0)")
+        return out
 
     def header(self) -> dict:
         return {"height": self.height,

@@ -197,8 +197,13 @@ class Journal:
 
     @property
     def fps(self) -> float | None:
-        f = self.header.get("fps")
-        return float(f) if f is not None else None
+        """The take's frame rate, None when the header has none (or none that is a frame
+        rate: a number within 1-240)."""
+        try:
+            f = float(self.header.get("fps"))
+        except (TypeError, ValueError):
+            return None
+        return f if 1.0 <= f <= 240.0 else None
 
     @property
     def duration(self) -> float:

@@ -7,7 +7,7 @@ from bpy.props import EnumProperty, StringProperty
 from bpy_extras.io_utils import ExportHelper
 
 from ..errors import GolemError, TakeError
-from .common import armature_of, fail, settings
+from .common import abspath, armature_of, fail, settings
 
 
 def _take_and_armature(context):
@@ -77,7 +77,7 @@ class GOLEM_OT_export_fbx(_ExportTake, bpy.types.Operator):
     def write(self, ob, lo, hi, context):
         from ..blender.export import export_fbx
 
-        return export_fbx(self.filepath, ob, lo, hi, scene=context.scene)
+        return export_fbx(abspath(self.filepath), ob, lo, hi, scene=context.scene)
 
 
 class GOLEM_OT_export_bvh(_ExportTake, bpy.types.Operator):
@@ -97,7 +97,8 @@ class GOLEM_OT_export_bvh(_ExportTake, bpy.types.Operator):
     def write(self, ob, lo, hi, context):
         from ..blender.export import export_bvh
 
-        return export_bvh(self.filepath, ob, lo, hi, scene=context.scene, up=self.up)
+        return export_bvh(abspath(self.filepath), ob, lo, hi, scene=context.scene,
+                          up=self.up)
 
 
 classes = (GOLEM_OT_export_fbx, GOLEM_OT_export_bvh)
