@@ -12,7 +12,7 @@ def write_text_atomic(path: Path, text: str) -> None:
     half-written one. Raises ``OSError``; the temporary file is removed then."""
     tmp = path.with_name(path.name + ".tmp")
     try:
-        tmp.write_text(text, encoding="utf-8")
+        tmp.write_text(text, encoding="utf-8", newline="\n")
         tmp.replace(path)
     except OSError:
         with contextlib.suppress(OSError):
