@@ -313,9 +313,10 @@ def run(quick: bool = False) -> list:
                     "threads)",
                     "the 'numpy add' column is the cost of one tiny numpy operation at the same "
                     "time, a yardstick for the machine's load (about 0.5 us on an idle core); "
-                    "'frame / numpy add' is the frame's cost in those units, which the shared "
-                    "host's speed changes far less than the microseconds (183 us / 1.15 us = "
-                    "159 on 2026-12-17, 224 us / 1.41 us = 159 on 2026-12-21, same code path)"]
+                    "'frame / numpy add' is the frame's cost in those units, a rough "
+                    "host-normalised figure (the yardstick is measured once, after the frames, "
+                    "and is noisy itself: 159 in two full runs, 169 and 214 in two speed-only "
+                    "runs of the same code)"]
     tables.append(speed)
     return tables
 
