@@ -735,3 +735,37 @@ def test_a_late_consumer_loses_old_pairs_not_the_newest():
     late = src.events.of("late")
     assert len(late) == 1 and late[0].count == newer.index - first.index - 1
     assert late[0].index == newer.index and "slower than the cameras" in late[0].message
+
+
+def test_an_fps_override_stamps_video_frames_by_its_own_clock(videos):
+    """``fps=`` (golem track --fps) on 30 fps videos read at 60: frames are stamped
+    index / 60, not by the file's clock (which made every gap look like a dropped frame)."""
+    with open_stereo(*videos["FFV1"], fps=60.0) as s:
+        pairs = list(s)
+    assert len(pairs) == N and s.fps == 60.0
+    assert [p.t_left for p in pairs[:3]] == pytest.approx([0.0, 1 / 60, 2 / 60])
+    assert not s.events.of("dropped") and not s.events.of("skew")
+
+
+def test_a_side_that_ends_early_ends_the_take_when_the_mismatch_is_allowed(videos, tmp_path):
+    """A right video truncated mid-take (its header still promising every frame): refused
+    with the frame count to stop at, or, with ``allow_length_mismatch``, the take ends with
+    the shorter side and says so."""
+    left = videos["FFV1"][0]
+    data = videos["MJPG"][1].read_bytes()
+    cut = tmp_path / "right_cut.avi"
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    with open_stereo(left, cut, allow_length_mismatch=True) as s:
+        n = sum(1 for _ in s)
+    assert 0 < n < N and s.frame_count == n and s.events.of("length")
+    with pytest.raises(SourceError, match=rf"--stop {n}, or --allow-length-mismatch"):
+        with open_stereo(left, cut) as s:
+            list(s)
+
+
+def test_a_folder_sequence_skips_hidden_files(tmp_path):
+    """macOS leaves ``._0001.png`` beside each image on foreign disks: not frames."""
+    write_images(tmp_path / "seq", "left", n=5)
+    for f in list((tmp_path / "seq").iterdir()):
+        (tmp_path / "seq" / f"._{f.name}").write_bytes(b"\x00\x05\x16\x07")
+    assert len(expand_image_pattern(tmp_path / "seq")) == 5

@@ -268,7 +268,8 @@ def register(subparsers) -> None:
                         "detected")
     p.add_argument("-o", "--output", required=True, metavar="OUTDIR")
     p.add_argument("--fps", type=float, default=None,
-                   help="frame rate of image sequences (default 30)")
+                   help="frame rate of image sequences (default 30); for videos, an override "
+                        "of the files' own (frames are then timed by it)")
     p.add_argument("--allow-length-mismatch", action="store_true",
                    help="track videos of different lengths over the first frames of each "
                         "(both must start on the same moment)")

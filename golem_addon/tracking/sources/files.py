@@ -81,6 +81,7 @@ class _VideoReader(_SideReader):
         self.codec = _fourcc_text(cap.get(cv2.CAP_PROP_FOURCC))
         file_fps = cap.get(cv2.CAP_PROP_FPS)
         self.fps_assumed = False
+        self.fps_given = bool(fps)  # an override: its clock, not the file's, stamps frames
         if fps:
             self.fps = float(fps)
         elif file_fps and 0 < file_fps < 1000:
@@ -137,7 +138,7 @@ class _VideoReader(_SideReader):
             return _END
         if frame.ndim == 2:
             frame = cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
-        ms = self.cap.get(cv2.CAP_PROP_POS_MSEC)
+        ms = None if self.fps_given else self.cap.get(cv2.CAP_PROP_POS_MSEC)
         t = ms / 1000.0 if ms is not None and math.isfinite(ms) and ms >= 0 else self.pos / self.fps
         item = (self.pos, frame, t)
         self.pos += 1
@@ -185,8 +186,9 @@ def expand_image_pattern(pattern: str | os.PathLike, side: str | None = None) ->
     if p.is_file() and p.suffix.lower() in IMAGE_EXTENSIONS:
         files, how = [text], ""
     elif p.is_dir():
-        files = [str(f) for f in p.iterdir()
-                 if f.is_file() and f.suffix.lower() in IMAGE_EXTENSIONS]
+        files = [str(f) for f in p.iterdir()  # (not hidden files: macOS's ._0001.png)
+                 if f.is_file() and f.suffix.lower() in IMAGE_EXTENSIONS
+                 and not f.name.startswith(".")]
         how = f"the directory {text} holds no images ({', '.join(IMAGE_EXTENSIONS[:4])}...)"
         files.sort(key=_natural_key)
     elif _PRINTF.search(p.name):
@@ -406,6 +408,7 @@ class FileStereoSource(StereoSource):
         self._retired: list[tuple[tuple[str, ...], threading.Thread]] = []  # stopping
         self._broken: SourceError | None = None
         self._ended = False
+        self.allow_length_mismatch = bool(allow_length_mismatch)  # a side may end early
         self._monitor = _Monitor(self.events, self.fps, lr.noun)
         self._stream_pos = 0  # next pair the decoders hand over
         self._position = 0  # next pair ``read`` returns (before real-time skipping)
@@ -478,11 +481,16 @@ class FileStereoSource(StereoSource):
         if any(ends):
             short, long_ = (0, 1) if ends[0] else (1, 0)
             r = self._readers[short]
+            if self.allow_length_mismatch:  # the take ends with the shorter side
+                self._ended = True
+                self._note_short_end()
+                return None
             raise SourceError(
                 f"{r.noun} {r.name} ended after {self._stream_pos} frames but the "
                 f"{SIDES[long_]} one goes on (its header promised {r.count}).",
                 "the file is truncated or damaged: re-export or re-encode both sides with the "
-                "same length.", side=SIDES[short])
+                f"same length, or track the first {self._stream_pos} frames (golem track "
+                f"--stop {self._stream_pos}, or --allow-length-mismatch).", side=SIDES[short])
         (il, fl, tl), (ir, fr, tr) = items
         if il != ir:  # cannot happen with both readers seeked together; guard the contract
             raise SourceError(f"the sides lost sync (left frame {il}, right frame {ir}).",
