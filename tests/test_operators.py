@@ -519,6 +519,37 @@ def test_a_failing_hindsight_never_costs_the_take(ready, s, take, videos, monkey
     assert bpy.ops.golem.live_stop() == {"FINISHED"}
 
 
+def test_a_file_load_while_recording_keeps_the_take_for_recover(ready, s, videos):
+    """Loading a file ends live tracking without a bake (the scene is going away): the
+    take stays in its unfinished journal, the status says so and names Recover Take, and
+    Recover Take rebuilds it."""
+    from golem_addon.live.journal import list_journals
+
+    use_videos(s, videos, realtime=False)
+    s.take_name = "Interrupted by a load"
+    assert bpy.ops.golem.live_start() == {"FINISHED"}
+    session = live().active_session()
+    drive(session, until=lambda: session.worker.processed >= 10)
+    assert bpy.ops.golem.record() == {"FINISHED"}
+    rec = session.worker.recording
+    drive(session, until=lambda: rec.frames >= 10)
+    live()._on_load_pre()  # what Blender calls before it loads a file
+    assert live().active_session() is None
+    message = live().STATUS.message
+    assert message.startswith("a file was loaded") and "'Interrupted by a load' was " \
+        "recording: its journal keeps it, and Recover Take (Recording panel) rebuilds it" \
+        in message
+    # the Tracking panel shows the whole message (wrapped: the sidebar does not wrap)
+    labels = [t for kind, t in draw_panels(bpy.context) if kind == "label"]
+    lines = [t for t in labels if t and t in message]
+    assert " ".join(lines) == message and max(map(len, lines)) <= 46
+    (info,) = [j for j in list_journals(common.user_dir("takes"), unfinished_only=True)
+               if j.path == rec.journal.path]
+    assert bpy.ops.golem.recover_take(filepath=str(info.path)) == {"FINISHED"}
+    assert s.export_action.startswith("Interrupted by a load")
+    assert f"recovered {rec.frames} frames" in s.recording_status
+
+
 def test_live_ending_while_recording_bakes_the_take(ready, s, videos):
     use_videos(s, videos, realtime=False)
     s.take_name = "To the end"

@@ -252,12 +252,15 @@ def end_session(reason: str, *, bake: bool = True) -> tuple[LiveSession | None, 
     session.end_reason = reason
     w = session.worker
     joined = w.stop(timeout=STOP_WAIT)
-    action = None
+    action = kept = None
     if w.recording is not None:
+        rec = w.recording
         try:
             action = session.stop_recording(bake=bake)
         except GolemError as err:
             STATUS.error = str(err)
+        if not bake and rec.journal is not None:
+            kept = rec.take
     STATUS.state = w.state.value if w.finished else "stopped"
     if w.error is not None:
         STATUS.error = str(w.error)
@@ -265,6 +268,9 @@ def end_session(reason: str, *, bake: bool = True) -> tuple[LiveSession | None, 
     STATUS.message = reason + ("" if joined else " (the camera thread is still closing)")
     if action is not None:
         STATUS.message += f"; take baked into {action.name!r}"
+    if kept is not None:
+        STATUS.message += (f"; the take {kept!r} was recording: its journal keeps it, and "
+                           "Recover Take (Recording panel) rebuilds it")
     STATUS.fps = 0.0
     tag_redraw()
     return session, action

@@ -242,7 +242,7 @@ class GOLEM_PT_tracking(_GolemPanel, bpy.types.Panel):
             col.alert = True
             _wrapped(col, STATUS.error, icon="ERROR")
         elif STATUS.message and not live:
-            box.label(text=STATUS.message)
+            _wrapped(box.column(align=True), STATUS.message)
         col = layout.column(heading="Smoothing", align=True)
         col.prop(s, "min_cutoff")
         col.prop(s, "beta")
