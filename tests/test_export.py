@@ -146,8 +146,9 @@ def test_frame_subrange_and_z_up_bvh(tmp_path):
     poses = motion(20, seed=9)
     bake_poses(ob, poses, "Sub", fps=FPS)
     selected_before = [o.name for o in scene.objects if o.select_get()]
+    name = scene.name
     export_fbx(tmp_path / "sub.fbx", ob, 5, 10, body=False)
-    assert (scene.frame_start, scene.frame_end) == (1, 20)  # restored
+    assert (scene.frame_start, scene.frame_end) == (1, 20) and scene.name == name  # restored
     assert [o.name for o in scene.objects if o.select_get()] == selected_before
     export_bvh(tmp_path / "z.bvh", ob, 3, 12, up="Z")
     mocap = bvh.Bvh((tmp_path / "z.bvh").read_text())
@@ -160,6 +161,9 @@ def test_frame_subrange_and_z_up_bvh(tmp_path):
     arm = next(o for o in bpy.context.scene.objects if o.type == "ARMATURE")
     assert not [o for o in bpy.context.scene.objects if o.type == "MESH"]
     assert tuple(arm.animation_data.action.frame_range) == (5.0, 10.0)
+    # the file's take is named after the action (the importer names its action
+    # "object|take"), not after the scene: game engines show it as the clip's name
+    assert arm.animation_data.action.name.endswith("|Sub")
 
 
 def test_a_failed_export_keeps_the_old_file_and_leaves_no_partial_one(tmp_path):

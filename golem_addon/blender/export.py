@@ -136,7 +136,10 @@ def export_fbx(path, armature, frame_start: int | None = None, frame_end: int | 
                *, scene=None, body: bool = True, **options) -> Path:
     """Write ``armature`` (and its body mesh when ``body``) with its animation over
     ``frame_start..frame_end`` (default: the scene's range) as FBX. ``options`` override
-    the exporter's keyword arguments (``bpy.ops.export_scene.fbx``)."""
+    the exporter's keyword arguments (``bpy.ops.export_scene.fbx``). The file's animation
+    take is named after the armature's action (Blender's exporter names it after the scene,
+    so the scene carries the action's name while it writes): game engines show that name
+    for the clip."""
     import bpy
 
     from .rig import body_of
@@ -158,8 +161,13 @@ def export_fbx(path, armature, frame_start: int | None = None, frame_end: int | 
     )
     kwargs.update(options)
     saved = scene.frame_start, scene.frame_end, scene.frame_current
+    scene_name = scene.name
+    ad = armature.animation_data
+    take = ad.action.name if ad is not None and ad.action is not None else None
     try:
         scene.frame_start, scene.frame_end = a, b
+        if take:
+            scene.name = take
         with _context(scene, armature, selected), _quiet():
             result = bpy.ops.export_scene.fbx(**kwargs)
         return _finish(tmp, path, "FBX", result)
@@ -170,6 +178,7 @@ def export_fbx(path, armature, frame_start: int | None = None, frame_end: int | 
     finally:
         with contextlib.suppress(OSError):
             tmp.unlink(missing_ok=True)  # (gone once renamed)
+        scene.name = scene_name
         scene.frame_start, scene.frame_end = saved[0], saved[1]
         scene.frame_set(saved[2])
 
