@@ -769,3 +769,30 @@ def test_a_folder_sequence_skips_hidden_files(tmp_path):
     for f in list((tmp_path / "seq").iterdir()):
         (tmp_path / "seq" / f"._{f.name}").write_bytes(b"\x00\x05\x16\x07")
     assert len(expand_image_pattern(tmp_path / "seq")) == 5
+
+
+def test_a_camera_that_hangs_while_opening_is_named_with_its_own_fix(videos, monkeypatch):
+    """The right camera never finishes opening: the source gives up after ``open_timeout``
+    naming that camera, and the fix is the one for its index (not the left one's)."""
+    from golem_addon.tracking.sources import cameras
+
+    real, gate = cv2.VideoCapture, threading.Event()
+
+    def factory(i):
+        if i == 5:
+            gate.wait(5.0)  # hangs (until the test lets it go)
+        return real(str(videos["FFV1"][0]))
+
+    monkeypatch.setattr(cameras, "_camera_open_fix", lambda index: f"fix for index {index}")
+    t0 = time.monotonic()
+    try:
+        with pytest.raises(SourceError) as e:
+            CameraStereoSource(2, 5, capture_factory=factory, open_timeout=0.5)
+        assert time.monotonic() - t0 < 3
+    finally:
+        gate.set()  # let the capture thread finish and release its captures
+        for t in threading.enumerate():
+            if t.name.startswith("golem-cameras"):
+                t.join(timeout=5.0)
+    assert e.value.side == "right" and "camera index 5 did not finish" in str(e.value)
+    assert e.value.fix == "fix for index 5"

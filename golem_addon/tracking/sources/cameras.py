@@ -336,9 +336,10 @@ class CameraStereoSource(StereoSource):
         if not worker.ready.wait(open_timeout):
             worker.stop.set()  # it releases the captures itself if the call ever returns
             what, side = worker.stage
+            index = self.indices[SIDES.index(side)]
             raise SourceError(
-                f"camera index {self.indices[SIDES.index(side)]} did not finish {what} "
-                f"within {open_timeout:g} s.", _camera_open_fix(self.indices[0]), side=side)
+                f"camera index {index} did not finish {what} within {open_timeout:g} s.",
+                _camera_open_fix(index), side=side)
         if worker.failure is not None:
             worker.stop.set()
             worker.thread.join(timeout=2.0)
