@@ -206,12 +206,21 @@ def _symmetric_default() -> dict[str, np.ndarray]:
     return out
 
 
+HEIGHT_RANGE = (0.5, 2.6)  # m: the performer heights a skeleton is made for (exclusive)
+
+
+def height_ok(height: float) -> bool:
+    """Whether ``skeleton_for_height`` takes this height (False for NaN)."""
+    return HEIGHT_RANGE[0] < height < HEIGHT_RANGE[1]
+
+
 def skeleton_for_height(height: float = 1.75) -> Skeleton:
     """The LOA1 skeleton for a performer ``height`` metres tall (vertex to floor)."""
-    if not (0.5 < height < 2.6):
-        raise BodyError(f"a performer height of {height:.3f} m is outside 0.5-2.6 m.",
+    if not height_ok(height):
+        lo, hi = HEIGHT_RANGE
+        raise BodyError(f"a performer height of {height:.3f} m is outside {lo}-{hi} m.",
                         "learn the performer again (Performer panel), or set a height "
-                        "within 0.5-2.6 m")
+                        f"within {lo}-{hi} m")
     s = height / DEFAULT_HEIGHT
     pos = {j: p * s for j, p in _symmetric_default().items()}
     # Limb segments to the anthropometric ratios, keeping the standard figure's directions;

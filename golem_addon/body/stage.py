@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from ..errors import BodyError, TakeError
 from ..tracking.types import BodyPoints, Pose
 from .ik import BodySolver
-from .skeleton import skeleton_for_height
+from .skeleton import HEIGHT_RANGE, height_ok, skeleton_for_height
 from .smoothing import DEFAULT_BETA, DEFAULT_MIN_CUTOFF, PointSmoother
 
 DEFAULT_HEIGHT = 1.75  # m, when no performer was learned
@@ -38,12 +38,13 @@ class BodySettings:
                       beta=float(sm.get("beta", DEFAULT_BETA)))
         except (TypeError, ValueError, AttributeError):
             out = None
-        if out is None or not (0.5 < out.height < 2.6 and out.min_cutoff > 0
+        if out is None or not (height_ok(out.height) and out.min_cutoff > 0
                                and out.beta >= 0):
+            lo, hi = HEIGHT_RANGE
             raise BodyError(f"the take's header has no usable body settings (height "
                             f"{header.get('height')!r}, smoothing {sm!r}).",
                             "the file is damaged: repair its first line (height in metres "
-                            "within 0.5-2.6, min_cutoff > 0, beta >= 0)")
+                            f"within {lo}-{hi}, min_cutoff > 0, beta >= 0)")
         return out
 
     def header(self) -> dict:

@@ -117,7 +117,7 @@ class Recording:
                 i += 1
                 continue
             j = i  # the stretch [i, j) and its settling frames, merged with the next ones
-            while j < n and (changed[j] or any(changed[j:min(n, j + settle)])):
+            while j < n and any(changed[j:j + settle]):
                 j += 1
             stop = min(n, j + settle)
             stage = new_stage()
