@@ -567,3 +567,42 @@ def test_filter_update_on_floats_equals_the_array_kalman_update():
         assert f.alive.all()
         for name, want in ref.items():
             np.testing.assert_array_equal(getattr(f, name), want, err_msg=name)
+
+
+@pytest.mark.parametrize("margin", [0.0, StereoConfig().mirror_margin])
+def test_a_near_tie_of_a_labelling_and_its_mirror_holds_the_hands(calib, cams, margin):
+    """mocap_143_33 under the label benchmark's errors (seed 2, merged parts at their own
+    estimates): the hands rest on the face, and the left view's tracker lets them out
+    exchanged. On the first frame the label check can judge, exchanging the left view's
+    labels and exchanging the right view's both beat the given ones by far, but beat each
+    other by under a unit: they pair the same points, only their names differ. Adopting
+    the better one at once (no mirror margin) took the right view: the hands came out
+    exchanged in 3D, until the second recovery system relabelled them two frames later.
+    With the margin the tracks hold one frame, and the left view's labels are exchanged
+    when continuity has told the two apart."""
+    from bench.bench_stereo import FPS, _truth
+
+    parts, height, m0 = _truth("mocap_143_33", None, StudioConfig())
+    n = len(parts)
+    swaps = [(f, k % 2, ("hands", "feet")[(k // 2) % 2])
+             for k, f in enumerate(range(m0 + 30, n, 120))]
+    trk = make_trackers(cams, parts, FPS, ErrorModel(
+        noise_px=0.5, merge=True, tracker2d_merges=True, merged_px=2.0,
+        p_swap_after_merge=0.3, swaps=swaps, seed=2))
+    solver = StereoSolver(calib, StereoConfig(mirror_margin=margin), height=height)
+    pos, events = np.full(parts.shape, np.nan), []
+    states = np.zeros((n, 5), np.int8)
+    for i in range(n):
+        r = solver.solve(trk[0].track(i), trk[1].track(i))
+        for side, a, b in r.swaps:
+            trk[side].swap_labels(a, b)
+        pos[i], states[i] = r.body.positions, r.body.states
+        events += [(i, e) for e in r.events]
+    assert (75, "swap hands") in trk[0].injected and not trk[1].injected
+    bad = np.flatnonzero(label_errors(pos, parts)).tolist()
+    if margin == 0.0:
+        assert events == [(87, "hands: swap_right"), (89, "hands: swap_both (relabelled)")]
+        assert bad == [87, 88]
+    else:
+        assert events == [(88, "hands: swap_left")]
+        assert bad == [] and (states[87, list(HANDS)] == PREDICTED).all()

@@ -111,6 +111,10 @@ class StereoConfig:
     # ... and, for a group followed through a merge in one view (``follow_merged``), by
     # which the labellings exchanged in the clean view must beat those as given there
     follow_margin: float = 4.5
+    # A labelling exchanged in one view must also beat its mirror, exchanged in the other
+    # view instead (the same points with their names exchanged), by this much; else which
+    # hand (or foot) is which is in doubt, and the tracks hold until it is not
+    mirror_margin: float = 3.0
     doubt_margin: float = 3.0  # above this, the tracks stop following the given labels ...
     max_doubt_frames: int = 6  # ... for at most this many frames
     hypothesis_gap: float = 1.0  # s without a check after which a group's hypotheses restart
@@ -734,7 +738,11 @@ class StereoSolver:
             c = cost[gi]
             n = c[0] + c[1] + c[2] + c[3]  # NaN if one is: then numpy's argmin rule
             best = c.index(min(c)) if n == n else int(np.argmin(c))
-            if best != 0 and c[0] - c[best] > cfg.adopt_margin:
+            # (a labelling exchanged in one view and its mirror, exchanged in the other,
+            # pair the same points: only their names differ, so a near tie of the two is
+            # a coin toss between right and left; NaN: no tie known)
+            if best != 0 and c[0] - c[best] > cfg.adopt_margin and \
+                    (best == 3 or not c[3 - best] - c[best] <= cfg.mirror_margin):
                 choices[gi] = best
                 self.labels.adopt(gi, best)
                 c[0] = c[best]  # the adopted hypothesis is now number 0
