@@ -198,6 +198,9 @@ def test_only_the_floor_view_needs_the_stretched_search(board_views):
             quick = detect_board(imgs[k], (9, 6), stretch=False)
             assert quick is not None, f"view {k}"
             assert np.abs(quick - detect_board(imgs[k], (9, 6))).max() < 1e-9
+        # the floor view, at a grazing angle, is found only in the stretched copies
+        assert detect_board(imgs[0], (9, 6), stretch=False) is None
+        assert detect_board(imgs[0], (9, 6)) is not None
 
 
 def test_board_calibration_recovers_the_studio_cameras(board_views, cams):
@@ -231,6 +234,15 @@ def test_board_refuses_too_few_views_and_a_missing_floor_view(board_views):
         calibrate_board(lv + lv[1:], rv + rv[1:], (9, 6), 0.12, sizes=sizes)
     with pytest.raises(CalibrationError, match="square size"):
         calibrate_board(lv, rv, (9, 6), 0.0, sizes=sizes)
+    # enough views in each camera, but seen by both at once only in two of them
+    lv, rv, _ = detect_board_views(zip(left, right, strict=True), (9, 6))
+    apart_l = [c if i in (0, 1, 2, 3, 4, 5) else None for i, c in enumerate(lv)]
+    apart_r = [c if i in (0, 1, 8, 9, 10, 11) else None for i, c in enumerate(rv)]
+    with pytest.raises(CalibrationError, match=r"the board was seen by both cameras at once "
+                                               r"in 2 views; the stereo pose needs at least "
+                                               r"3\. Fix: film the board where both cameras "
+                                               r"see all of it"):
+        calibrate_board(apart_l, apart_r, (9, 6), 0.12, sizes=sizes)
     wrong = detect_board_views(zip(left[:2], right[:2], strict=True), (10, 7))[0]
     assert wrong == [None, None]  # a --board count larger than the board finds nothing
 
@@ -284,6 +296,27 @@ def test_refuses_coplanar_and_collinear_points(cams):
     assert _calib(one_off, cams, model="affine").model == "affine"
 
 
+def test_a_nearly_flat_point_set_is_refused_a_thick_enough_one_is_not(cams):
+    """Floor markers measured a few millimetres apart in height are coplanar for
+    calibration (thinner than 1 % of their extent): refused; 10 cm of relief over the
+    3 m floor is enough for the projective model."""
+    X = _volume(20) * [1, 1, 0]
+    z = np.random.default_rng(3).choice([-1.0, 1.0], 20)
+    extent = np.linalg.svd(X - X.mean(0), compute_uv=False)[0]
+    for h, refused in ((0.003, True), (0.05, False)):
+        Y = X + np.outer(z, [0, 0, h])
+        ratio = np.linalg.svd(Y - Y.mean(0), compute_uv=False)[2] / extent
+        if refused:
+            with pytest.raises(CalibrationError, match=rf"20 calibration points are coplanar "
+                                                       rf"\(their thickness is "
+                                                       rf"{100 * ratio:.2f}% of their extent\)"):
+                _calib(Y, cams)
+        else:
+            assert ratio > 0.01
+            fit = _calib(Y, cams)
+            assert max(fit.rms) < 1e-6
+
+
 def test_refuses_points_outside_the_image(cams):
     X = calibration_points()
     ul, ur = cams[0].project(X), cams[1].project(X)
@@ -291,6 +324,30 @@ def test_refuses_points_outside_the_image(cams):
     with pytest.raises(CalibrationError, match=r"right camera: calibration point 4 at pixel "
                                                r"\(700.0, 100.0\) is outside the 640x480 image"):
         calibrate_points(X, ul, ur, (SIZE, SIZE))
+    # every edge: left, top, bottom (half a pixel beyond the outer pixels' centres)
+    for uv in ((-0.6, 100.0), (100.0, -0.6), (100.0, 479.6)):
+        bad = cams[0].project(X)
+        bad[7] = uv
+        with pytest.raises(CalibrationError, match=rf"left camera: calibration point 7 at "
+                                                   rf"pixel \({uv[0]}, {uv[1]}\) is outside"):
+            calibrate_points(X, bad, cams[1].project(X), (SIZE, SIZE))
+    edge = cams[0].project(X)
+    edge[7] = (-0.5, 479.5)  # the outer pixel's edge is inside
+    assert calibrate_points(X, edge, cams[1].project(X), (SIZE, SIZE)).model == "projective"
+
+
+def test_refuses_a_non_finite_point(cams):
+    X = calibration_points()
+    ul = cams[0].project(X)
+    ul[3, 1] = np.nan
+    with pytest.raises(CalibrationError, match="a calibration point has a non-finite "
+                                               "coordinate") as err:
+        calibrate_points(X, ul, cams[1].project(X), (SIZE, SIZE))
+    assert "Fix: fix or remove that point" in str(err.value)
+    Y = X.copy()
+    Y[5, 2] = np.inf
+    with pytest.raises(CalibrationError, match="non-finite coordinate"):
+        calibrate_points(Y, cams[0].project(X), cams[1].project(X), (SIZE, SIZE))
 
 
 def test_refuses_mismatched_counts_and_unknown_model(cams):
@@ -308,6 +365,16 @@ def test_warns_when_the_reprojection_rms_is_above_a_pixel(cams):
                              cams[1].project(X), (SIZE, SIZE))
     assert len(calib.warnings) == 1
     assert calib.warnings[0].startswith("left camera: reprojection RMS is")
+    assert "px (above 1 px): 3D positions will be less accurate" in calib.warnings[0]
+    # the threshold is 1 px: just above warns, just below does not
+    for scale, warned in ((1.08, True), (0.92, False)):
+        noise = rng.normal(0, 1, (18, 2))
+        r = calibrate_points(X, cams[0].project(X), cams[1].project(X) + noise,
+                             (SIZE, SIZE)).rms[1]
+        c = calibrate_points(X, cams[0].project(X), cams[1].project(X) + noise * scale / r,
+                             (SIZE, SIZE))
+        assert abs(c.rms[1] - scale) < 0.01
+        assert bool(c.warnings) == warned, (c.rms, c.warnings)
 
 
 # --- point files -------------------------------------------------------------------------
@@ -361,7 +428,36 @@ def test_file_round_trip(saved, tmp_path, cams):
                            model="affine")
     back = load_calibration(aff.save(tmp_path / "aff.json"))
     assert back.model == "affine" and np.allclose(back.cameras[1].A, aff.cameras[1].A)
-    assert back.warnings == aff.warnings
+
+
+def test_lens_distortion_survives_the_file(tmp_path, cams):
+    """A rig with lens distortion (as the board route gives) saved and loaded keeps its
+    lens model: the distorted pixels of known points triangulate back onto them only
+    through it (without it they land centimetres off)."""
+    dist = ([-0.21, 0.06, 0.001, -0.0015, 0.0], [0.12, -0.03, -0.002, 0.001, 0.004])
+    dcams = tuple(Camera(c.K, c.R, c.t, c.size, dist=d) for c, d in zip(cams, dist,
+                                                                         strict=True))
+    calib = Calibration("projective", dcams, (0.3, 0.3), method={"source": "board"})
+    back = load_calibration(calib.save(tmp_path / "lens.json"), sizes=(SIZE, SIZE))
+    for got, want in zip(back.cameras, dist, strict=True):
+        assert got.has_distortion and np.array_equal(got.dist, want)
+    X = _volume(40, seed=5)
+    uv = [c.project(X) for c in dcams]
+    assert np.abs(back.triangulate(*uv)[0] - X).max() < 1e-4
+    bare = Calibration("projective", cams, (0.3, 0.3))
+    assert np.median(np.linalg.norm(bare.triangulate(*uv)[0] - X, axis=1)) > 0.01
+
+
+def test_warnings_come_from_the_rms_in_the_file(saved, tmp_path):
+    """The RMS warnings are not stored: a file whose camera RMS is above 1 px loads with
+    the warning, whatever its own list says."""
+    _, path = saved
+    p = _broken(path, tmp_path, lambda d: (d["cameras"]["right"].update(rms_px=1.7),
+                                           d.update(warnings=[])))
+    assert load_calibration(p).warnings == [
+        "right camera: reprojection RMS is 1.70 px (above 1 px): 3D positions will be less "
+        "accurate; check the point measurements or recalibrate"]
+    assert load_calibration(path).warnings == []
 
 
 def _broken(path, tmp_path, edit):
@@ -377,6 +473,17 @@ def _broken(path, tmp_path, edit):
     (lambda d: d.update(version=99), "version 99 is not supported"),
     (lambda d: d.update(model="fisheye"), "'model' is 'fisheye'"),
     (lambda d: d["cameras"].pop("right"), "right camera: 'cameras.right' is missing"),
+    (lambda d: d.pop("cameras"), "^'cameras' is missing"),
+    (lambda d: d.update(cameras=[1, 2]), "^'cameras' is not an object with 'left' and 'right'"),
+    (lambda d: d["cameras"]["left"]["K"][1].__setitem__(0, 3.0),
+     r"left camera: 'cameras.left.K' is not an upper-triangular intrinsic matrix with "
+     r"K\[2\] = \[0, 0, 1\]"),
+    (lambda d: d["cameras"]["left"]["K"][2].__setitem__(0, 0.01),
+     "left camera: 'cameras.left.K' is not an upper-triangular intrinsic matrix"),
+    (lambda d: d["cameras"]["right"].update(R=[[1, 0, 0], [0, 1, 0]]),
+     r"right camera: 'cameras.right.R' has shape \[2, 3\], expected \[3, 3\]"),
+    (lambda d: d["cameras"]["left"].update(t=[1, 2]),
+     r"left camera: 'cameras.left.t' has shape \[2\], expected \[3\]"),
     (lambda d: d["cameras"]["left"].update(K=[[1, 0], [0, 1]]),
      r"left camera: 'cameras.left.K' has shape \[2, 2\], expected \[3, 3\]"),
     (lambda d: d["cameras"]["left"]["t"].__setitem__(1, None),
@@ -386,25 +493,25 @@ def _broken(path, tmp_path, edit):
     (lambda d: d["cameras"]["right"].update(R=(np.diag([1, 1, -1.0])).tolist()),
      "right camera: 'cameras.right.R' is not a proper rotation"),
     (lambda d: d["cameras"]["left"].update(R=(2 * np.eye(3)).tolist()),
-     "'cameras.left.R' is not a proper rotation"),
+     "left camera: 'cameras.left.R' is not a proper rotation"),
     (lambda d: d["cameras"]["left"].update(image_size=[640, 0]),
-     "'cameras.left.image_size' must be two positive integers"),
+     "left camera: 'cameras.left.image_size' must be two positive integers"),
     (lambda d: d["cameras"]["left"].update(dist=[0.1, 0.2, 0.3]),
-     "'cameras.left.dist' must be 4, 5, 8, 12 or 14 finite numbers"),
+     "left camera: 'cameras.left.dist' must be 4, 5, 8, 12 or 14 finite numbers"),
     (lambda d: d["cameras"]["left"].update(dist=["a", 0, 0, 0, 0]),
-     "'cameras.left.dist' must be 4, 5, 8, 12 or 14 finite numbers"),
+     "left camera: 'cameras.left.dist' must be 4, 5, 8, 12 or 14 finite numbers"),
     (lambda d: d["cameras"]["left"].update(dist=[[0.1, 0.2], [0.3]]),
-     "'cameras.left.dist' must be 4, 5, 8, 12 or 14 finite numbers"),
+     "left camera: 'cameras.left.dist' must be 4, 5, 8, 12 or 14 finite numbers"),
     (lambda d: d["cameras"]["left"].update(dist=[[0.1, 0.2], [0.3, 0.4]]),
-     "'cameras.left.dist' must be 4, 5, 8, 12 or 14 finite numbers"),
+     "left camera: 'cameras.left.dist' must be 4, 5, 8, 12 or 14 finite numbers"),
     (lambda d: d["cameras"]["left"]["t"].__setitem__(0, float("nan")),
      "left camera: 'cameras.left.t' contains a non-finite number"),
     (lambda d: d["cameras"]["right"]["K"][1].__setitem__(1, 0.0),
      "right camera: 'cameras.right.K' has a non-positive focal length"),
     (lambda d: d["cameras"]["left"]["P"][0].__setitem__(3, 12345.0),
-     "'cameras.left.P' disagrees with K"),
+     "left camera: 'cameras.left.P' disagrees with K"),
     (lambda d: d["cameras"]["right"].update(rms_px="low"),
-     "'cameras.right.rms_px' must be a non-negative number"),
+     "right camera: 'cameras.right.rms_px' must be a non-negative number"),
 ])
 def test_file_validation_names_field_side_and_fix(saved, tmp_path, edit, message):
     _, path = saved

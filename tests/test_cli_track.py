@@ -9,10 +9,11 @@ import bvh
 import numpy as np
 import pytest
 
+from bench.stereo_views import label_errors
 from golem_addon.body.skeleton import JOINTS
 from golem_addon.cli import main
 from golem_addon.studio import StudioConfig, render_take, write_take
-from golem_addon.takefiles import POSITIONS_HEADER, read_joints, read_positions
+from golem_addon.takefiles import read_joints, read_positions
 from golem_addon.tracking.calibration import load_calibration
 from golem_addon.tracking.types import PARTS, PartState
 
@@ -74,7 +75,7 @@ def test_track_writes_positions_that_match_the_truth(take, calib_file, tmp_path,
     assert exports["fbx"].stat().st_size > 10_000 and exports["blend"].stat().st_size > 10_000
     assert all(str(p) in out.out for p in exports.values())
     csv = tmp_path / "positions.csv"
-    assert csv.read_text().splitlines()[0] == ",".join(POSITIONS_HEADER)
+    assert csv.read_text().splitlines()[0] == "frame,part,x,y,z,state"  # the issue's form
     frames, pos, states = read_positions(csv)
     assert frames.tolist() == list(range(50, len(tk)))  # every frame after the reference
     rows = csv.read_text().splitlines()[1:6]
@@ -82,9 +83,12 @@ def test_track_writes_positions_that_match_the_truth(take, calib_file, tmp_path,
     m0 = tk.ranges["motion"][0]
     keep = frames >= m0
     err = np.linalg.norm(pos[keep] - tk.truth.parts[frames[keep]], axis=-1)
-    # the floors of bench_stereo's end-to-end table on this take (about 0.5 cm), loosened
-    assert np.nanmedian(err) < 0.02
-    assert np.nanpercentile(err, 95) < 0.08
+    # bench_stereo's end-to-end table on this take: 0.6 cm median (measured here: 0.61 cm
+    # median, 1.8 cm at the 95th percentile), within the 2 cm target of the projective
+    # model at constant depth; no frame with left and right exchanged
+    assert np.nanmedian(err) < 0.012
+    assert np.nanpercentile(err, 95) < 0.035
+    assert not label_errors(pos[keep], tk.truth.parts[frames[keep]]).any()
     assert (states[keep] == PartState.LOST).mean() < 0.02
     lost = states == PartState.LOST
     assert np.isnan(pos[lost]).all() and np.isfinite(pos[~lost]).all()
@@ -108,6 +112,11 @@ def test_track_finds_the_ranges_itself(take, calib_file, tmp_path, capsys):
     (["--background", "0-20", "--reference", "20:50"], "--background 0-20: cannot read"),
     (["--background", "0:20", "--reference", "20:50", "--stop", "30"],
      "--stop 30 is not after the reference range 20:50: no frame would be tracked"),
+    (["--stop", "-5"], "--stop -5 is negative"),
+    (["--background", "5:5", "--reference", "20:50"],
+     "the --background range '5:5' is empty or open-ended"),
+    (["--min-cutoff", "0"], "smoothing --min-cutoff 0 / --beta 4 is out of range"),
+    (["--beta", "-1"], "smoothing --min-cutoff 1 / --beta -1 is out of range"),
     (["--fps", "-3"], "--fps -3 is not a frame rate"),
     (["--fps", "0"], "--fps 0 is not a frame rate"),
     # the ranges exchanged: learning fails, and the message points at the flags
@@ -141,13 +150,16 @@ def test_track_refuses_unreadable_inputs(take, calib_file, tmp_path, capsys):
     _, paths, _ = take
     assert main(["track", str(tmp_path / "nope.avi"), str(paths["right"]), "--calib",
                  str(calib_file), "-o", str(tmp_path)]) != 0
-    assert "error:" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.startswith(f"golem track: error: left camera: video {tmp_path / 'nope.avi'} "
+                          "does not exist. Fix: check the path")
     bad = tmp_path / "bad.json"
     bad.write_text("{}")
     assert _track(take, bad, tmp_path) != 0
     assert "not a Golem calibration file" in capsys.readouterr().err
     assert _track(take, tmp_path / "missing.json", tmp_path) != 0
-    assert "calibration file" in capsys.readouterr().err
+    assert (f"calibration file {tmp_path / 'missing.json'} does not exist. Fix: run 'golem "
+            "calibrate points' or 'golem calibrate board' first" in capsys.readouterr().err)
 
 
 def test_track_refuses_an_output_folder_it_cannot_write_before_tracking(

@@ -186,7 +186,9 @@ def test_a_step_started_inside_a_merge_exchanges_no_labels(calib, cams):
         pos[i], events = r.body.positions, events + r.events
     assert merged[35] == merged[36] == [0, 0] and merged[34] == merged[37] == [-1, -1]
     assert not any(e.startswith("feet") for e in events)
-    assert not label_errors(pos, parts).any()
+    # (label_errors passes a lost part: the feet must also be there, on the truth)
+    assert not label_errors(pos, parts).any() and np.isfinite(pos).all()
+    assert np.linalg.norm(pos[:, FEET] - parts[:, FEET], axis=-1).max() < 0.1
 
 
 @pytest.mark.parametrize("both", [False, True])
@@ -397,7 +399,13 @@ def test_affine_model_through_the_solver(cams):
                               (cams[0].size, cams[1].size), model="affine")
     pos, st, _, _ = run(affine, cams, "hands_cross", ErrorModel(noise_px=0.5))
     assert (st == TRACKED).mean() > 0.95  # residuals widened by the model's own RMS
-    assert np.median(np.linalg.norm(pos - parts, axis=-1)) < 0.06
+    err = np.median(np.linalg.norm(pos - parts, axis=-1))
+    # the model's own error: the exact pixels of the truth, triangulated by the model
+    flat = parts.reshape(-1, 3)
+    own = np.median(np.linalg.norm(affine.triangulate(cams[0].project(flat),
+                                                      cams[1].project(flat))[0] - flat, axis=1))
+    assert 0.02 < own < 0.06  # the paper's model error (the projective model's is nil)
+    assert err < own + 0.01  # noise, labels and filtering add under a centimetre to it
 
 
 def test_filter_extrapolates_constant_velocity_and_expires():

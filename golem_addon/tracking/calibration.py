@@ -882,7 +882,8 @@ def calibrate_board(left_views: Sequence[np.ndarray | None],
     both = [i for i in found[0] if i in set(found[1])]
     if len(both) < MIN_STEREO_VIEWS:
         raise CalibrationError(
-            f"the board was seen by both cameras at once in {len(both)} views; the stereo "
+            f"the board was seen by both cameras at once in {len(both)} "
+            f"view{'' if len(both) == 1 else 's'}; the stereo "
             f"pose needs at least {MIN_STEREO_VIEWS}.",
             "film the board where both cameras see all of it")
     use = _spread(both, MAX_BOARD_VIEWS, keep=floor_view)
@@ -978,7 +979,8 @@ def _parse(d) -> Calibration:
                                fix)
     cams_d = d.get("cameras")
     if not isinstance(cams_d, dict):
-        raise CalibrationError("'cameras' is missing.", fix)
+        raise CalibrationError("'cameras' is missing." if cams_d is None else
+                               "'cameras' is not an object with 'left' and 'right'.", fix)
     cams, rms = [], []
     for side in SIDES:
         c = cams_d.get(side)
