@@ -63,6 +63,54 @@ def test_sync_interval_bounds_what_a_crash_can_lose(tmp_path):
     w.close()
 
 
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full (Linux)")
+def test_a_full_disk_breaks_the_journal_never_the_recording(tmp_path):
+    """The disk fills up mid-take (/dev/full refuses every write, as a full disk does):
+    appends never raise, the journal says it is broken and since which frame, takes no
+    more frames, and closes without an end record; what reached the disk before reads
+    back whole."""
+    rng = np.random.default_rng(4)
+    path = tmp_path / "full.golemtake"
+    w = JournalWriter(path, "Full")
+    for i in range(20):
+        w.append(_points(i, rng))
+    w.sync()
+    w._fh.close()
+    w._fh = open("/dev/full", "w", encoding="utf-8")  # noqa: SIM115 (closed by the writer)
+    for i in range(20, 400):  # enough to overflow the write buffer
+        w.append(_points(i, rng))
+    assert w.broken is not None and w.frames < 400 and w.synced == 20
+    assert str(w.broken).startswith(f"the take journal {path} could not be written (No "
+                                    "space left on device) after 20 frames: the take goes "
+                                    "on in memory only")
+    assert "Fix: Free disk space" in str(w.broken)
+    n = w.frames
+    w.append(_points(400, rng))
+    w.sync()
+    assert w.frames == n  # nothing more after the break
+    w.close(finished=True)
+    assert w.closed
+    j = read_journal(path)
+    assert not j.finished and [p.index for p in j.points] == list(range(20))
+
+
+def test_a_full_disk_at_the_start_is_refused_and_leaves_no_file(tmp_path, monkeypatch):
+    import errno
+
+    from golem_addon.live import journal as journal_mod
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(journal_mod.os, "fsync", full)
+    path = tmp_path / "start.golemtake"
+    with pytest.raises(TakeError, match=r"cannot write the take journal .*start.golemtake: No "
+                                        r"space left on device\. Fix: Free disk space in the "
+                                        r"user data folder, then press Record again"):
+        JournalWriter(path, "Start")
+    assert not path.exists()
+
+
 def test_torn_last_line_is_dropped_not_an_error(tmp_path):
     path = tmp_path / "c.golemtake"
     w = JournalWriter(path, "t")

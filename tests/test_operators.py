@@ -10,6 +10,7 @@ layout that checks every property and operator they name exists.
 from __future__ import annotations
 
 import json
+import os
 import threading
 import time
 import types
@@ -550,11 +551,20 @@ def test_a_file_load_while_recording_keeps_the_take_for_recover(ready, s, videos
     assert f"recovered {rec.frames} frames" in s.recording_status
 
 
+def running(session):
+    """Drive the session until its cameras are open (Record needs them: the journal
+    records the frame rate they deliver)."""
+    from golem_addon.live.worker import WorkerState
+
+    drive(session, until=lambda: session.worker.state == WorkerState.RUNNING)
+
+
 def test_live_ending_while_recording_bakes_the_take(ready, s, videos):
     use_videos(s, videos, realtime=False)
     s.take_name = "To the end"
     bpy.ops.golem.live_start()
     session = live().active_session()
+    running(session)
     bpy.ops.golem.record()
     action = drive(session)
     assert action is not None and action.name.startswith("To the end")
@@ -604,6 +614,7 @@ def test_worker_stops_on_file_load(ready, s, videos, tmp_path):
     bpy.ops.wm.save_as_mainfile(filepath=str(saved))
     bpy.ops.golem.live_start()
     session = live().active_session()
+    running(session)
     bpy.ops.golem.record()
     journal = session.worker.recording.journal.path
     drive(session, until=lambda: session.worker.processed > 10)
@@ -662,8 +673,13 @@ def test_missing_camera_is_reported_with_which_and_what_to_try(ready, s, videos,
 
 
 def test_camera_that_stops_mid_take_is_reported_and_the_take_kept(ready, s, videos, cameras):
+    """A camera unplugged while recording: the session fails with the camera's message,
+    the take is baked all the same, and the user is told where it went: the Recording
+    panel's line (it said "recording" still), the take to export, and the Tracking panel's
+    message below the error (only one of them was shown)."""
     cameras(lambda i: FileCamera(videos[i], die_after=60 if i == 1 else None))
     s.take_name = "Unplugged"
+    s.export_action = ""
     bpy.ops.golem.live_start()
     session = live().active_session()
     drive(session, until=lambda: session.worker.processed >= 5, timeout=15)
@@ -673,6 +689,133 @@ def test_camera_that_stops_mid_take_is_reported_and_the_take_kept(ready, s, vide
     assert st.state == "failed" and st.error_side == "right"
     assert "stopped delivering" in st.error and "cable" in st.error
     assert action is not None and action.name.startswith("Unplugged")  # nothing lost
+    assert s.recording_status.startswith(f"take baked into {action.name!r}")
+    assert s.export_action == action.name
+    labels = [t for kind, t in draw_panels(bpy.context) if kind == "label" and t]
+    assert "stopped delivering" in " ".join(labels)
+    # the Tracking panel's message, wrapped, below the error
+    assert st.message.endswith(f"take baked into {action.name!r}")
+    assert any(" ".join(labels[i:j]) == st.message for i in range(len(labels))
+               for j in range(i + 1, len(labels) + 1))
+
+
+def test_a_failed_bake_and_a_failed_camera_are_both_reported(ready, s, videos, cameras):
+    """The camera dies while recording a take with no solved pose (the body stage
+    switched off here): the take cannot be baked, and that message is kept beside the
+    camera's (the camera's overwrote it)."""
+    cameras(lambda i: FileCamera(videos[i], die_after=40 if i == 0 else None))
+    s.take_name = "No pose"
+    bpy.ops.golem.live_start()
+    session = live().active_session()
+    running(session)
+    w = session.worker
+    solve = w.process
+
+    def no_pose(pair, want_overlay):
+        out = solve(pair, want_overlay)
+        out.pose = None
+        return out
+
+    w.process = no_pose
+    n0 = w.processed
+    drive(session, until=lambda: w.processed >= n0 + 3)  # (a frame in flight has passed)
+    assert bpy.ops.golem.record() == {"FINISHED"}
+    rec = w.recording
+    assert drive(session, timeout=20) is None
+    st = live().STATUS
+    assert st.error.startswith("left camera: ") and "stopped delivering" in st.error
+    assert "the take 'No pose' has no solved poses" in st.error
+    assert s.recording_status.startswith("the take 'No pose' has no solved poses")
+    rec.journal.path.unlink()  # (nothing to recover: no pose in it)
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full (Linux)")
+def test_a_full_disk_while_recording_keeps_the_take_in_memory(ready, s, videos):
+    """The disk fills up while recording (the journal's file swapped for /dev/full, which
+    refuses every write as a full disk does): tracking and recording go on, the Recording
+    panel and the viewport readout say the take is in memory only, and stopping bakes
+    every frame; the journal keeps the frames it had. (The worker's catch-all had ended
+    tracking, left the cameras open, and the stop raised on the main thread.)"""
+    from golem_addon.blender.bake import action_frame_range
+    from golem_addon.live.journal import read_journal
+
+    use_videos(s, videos, realtime=False)
+    s.take_name = "Disk full"
+    bpy.ops.golem.live_start()
+    session = live().active_session()
+    drive(session, until=lambda: session.worker.processed >= 10)
+    assert bpy.ops.golem.record() == {"FINISHED"}
+    rec = session.worker.recording
+    drive(session, until=lambda: rec.frames >= 10)
+    with session.worker._rec_lock:  # between two appends
+        rec.journal.sync()
+        kept = rec.journal.frames
+        rec.journal._fh.close()
+        rec.journal._fh = open("/dev/full", "w", encoding="utf-8")  # noqa: SIM115
+    drive(session, until=lambda: rec.frames >= kept + 40)  # past the write buffer
+    st = live().STATUS
+    assert st.state == "running" and session.worker.alive and st.error == ""
+    assert st.journal_error.startswith(f"the take journal {rec.journal.path} could not be "
+                                       f"written (No space left on device) after {kept} "
+                                       "frames")
+    assert "MEMORY ONLY" in live().status_lines()[0]
+    labels = " ".join(t for kind, t in draw_panels(bpy.context) if kind == "label" and t)
+    assert "the take goes on in memory only" in labels
+    assert bpy.ops.golem.record() == {"FINISHED"}  # stop: bakes every frame
+    assert s.recording_status.endswith(f"its journal holds only the first {kept} frames (the "
+                                       "disk refused the rest)")
+    lo, hi = action_frame_range(bpy.data.actions[s.export_action], s.armature)
+    assert hi - lo + 1 >= rec.frames - 2 > kept + 30
+    j = read_journal(rec.journal.path)
+    assert not j.finished and len(j.points) == kept
+    assert bpy.ops.golem.live_stop() == {"FINISHED"}
+    assert st.journal_error == "" and not session.worker.alive
+    rec.journal.path.unlink()  # (the take is baked: no journal left to recover later)
+
+
+def test_record_waits_for_the_cameras_to_open(ready, s, videos, cameras):
+    """Record is offered once the cameras deliver: the journal records their frame rate
+    (pressed while they opened, it recorded the one asked for, and the bake used theirs)."""
+    import threading as th
+
+    gate = th.Event()
+
+    class Slow(FileCamera):
+        def isOpened(self):  # noqa: N802 - OpenCV's name
+            gate.wait(10)
+            return super().isOpened()
+
+    cameras(lambda i: Slow(videos[i]))
+    bpy.ops.golem.live_start()
+    session = live().active_session()
+    try:
+        assert not bpy.ops.golem.record.poll()
+        gate.set()
+        running(session)
+        assert bpy.ops.golem.record.poll()
+    finally:
+        gate.set()
+        assert bpy.ops.golem.live_stop() == {"FINISHED"}
+
+
+def test_a_bug_while_applying_a_pose_ends_the_session(ready, s, videos, monkeypatch):
+    """An error that is not Golem's own in the tick (a bug) ends the session with a
+    message: it escaped the tick, leaving the worker and the cameras running with
+    nothing applying their poses."""
+    use_videos(s, videos, realtime=False)
+    bpy.ops.golem.live_start()
+    session = live().active_session()
+    drive(session, until=lambda: live().STATUS.applied >= 2)
+
+    def broken(pose):
+        raise ValueError("a bone went missing")
+
+    monkeypatch.setattr(session.mapper, "apply", broken)
+    drive(session)
+    st = live().STATUS
+    assert st.error.startswith("internal error applying the pose: ValueError('a bone went "
+                               "missing')") and "Fix: start again" in st.error
+    assert live().active_session() is None and not session.worker.alive
 
 
 def test_armature_deleted_mid_session_ends_it_with_a_message(ready, s, videos):

@@ -115,9 +115,11 @@ class JournalWriter:
         self.sync_interval = float(sync_interval)
         self._clock = clock
         self.frames = 0
+        self.synced = 0  # frames on the disk at the last sync
         self.syncs = 0
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.broken: TakeError | None = None  # set when the disk refused a write (append)
         try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
             # "x": never overwrite an existing journal (it may be a take to recover).
             self._fh = open(self.path, "x", encoding="utf-8", newline="\n")
         except OSError as err:
@@ -128,8 +130,14 @@ class JournalWriter:
                   "parts": list(PARTS), "states": [s.label for s in PartState],
                   "height": height, "fps": fps, "smoothing": smoothing or {},
                   "armature": armature, "meta": meta or {}}
-        self._fh.write(json.dumps(header, separators=(",", ":")) + "\n")
-        self.sync()
+        try:
+            self._fh.write(json.dumps(header, separators=(",", ":")) + "\n")
+            self.sync(strict=True)
+        except OSError as err:  # a full disk: nothing recorded yet, no journal left behind
+            self._discard()
+            raise TakeError(f"cannot write the take journal {self.path}: {err.strerror}.",
+                            "Free disk space in the user data folder, then press Record "
+                            "again.") from err
 
     @property
     def closed(self) -> bool:
@@ -137,8 +145,16 @@ class JournalWriter:
 
     def append(self, points: BodyPoints, stereo=None) -> None:
         """Add one frame's tracks (and, given its ``StereoResult``, what hindsight needs of
-        it); synced to disk when ``sync_interval`` has passed."""
-        self._fh.write(_frame_record(points, stereo))
+        it); synced to disk when ``sync_interval`` has passed. A write the disk refuses (a
+        full disk) never raises: the journal is ``broken`` from then on and takes no more
+        frames (the recording keeps them in memory)."""
+        if self.broken is not None:
+            return
+        try:
+            self._fh.write(_frame_record(points, stereo))
+        except OSError as err:
+            self._break(err)
+            return
         self.frames += 1
         self.sync_if_due()
 
@@ -149,22 +165,58 @@ class JournalWriter:
         self.sync()
         return True
 
-    def sync(self) -> None:
-        """Flush Python's and the OS's buffers: what was appended survives a crash."""
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
+    def sync(self, *, strict: bool = False) -> None:
+        """Flush Python's and the OS's buffers: what was appended survives a crash. A disk
+        that refuses breaks the journal (``strict``: raises the OSError instead)."""
+        if self.broken is not None or self._fh.closed:
+            return
+        try:
+            self._fh.flush()
+            os.fsync(self._fh.fileno())
+        except OSError as err:
+            if strict:
+                raise
+            self._break(err)
+            return
         self._last_sync = self._clock()
         self.syncs += 1
+        self.synced = self.frames
+
+    def _break(self, err: OSError) -> None:
+        self.broken = TakeError(
+            f"the take journal {self.path} could not be written ({err.strerror or err}) "
+            f"after {self.synced} frames: the take goes on in memory only, and a crash "
+            "would lose what followed.",
+            "Free disk space in the user data folder; stopping the recording still bakes "
+            "the whole take.")
+
+    def _discard(self) -> None:
+        try:
+            self._fh.close()
+        except OSError:
+            pass
+        try:
+            self.path.unlink()
+        except OSError:
+            pass
 
     def close(self, *, finished: bool = True) -> None:
-        """Sync and close; with ``finished`` write the end record (a take that was baked)."""
+        """Sync and close; with ``finished`` write the end record (a take that was baked).
+        A broken journal gets no end record (the frames it holds stay recoverable)."""
         if self._fh.closed:
             return
-        if finished:
-            self._fh.write(json.dumps({"end": True, "frames": self.frames,
-                                       "finished": _now()}) + "\n")
+        if finished and self.broken is None:
+            try:
+                self._fh.write(json.dumps({"end": True, "frames": self.frames,
+                                           "finished": _now()}) + "\n")
+            except OSError as err:
+                self._break(err)
         self.sync()
-        self._fh.close()
+        try:
+            self._fh.close()
+        except OSError as err:  # the last flush: the disk is full
+            if self.broken is None:
+                self._break(err)
 
     def __enter__(self) -> JournalWriter:
         return self

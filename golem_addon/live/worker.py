@@ -235,7 +235,10 @@ class LiveWorker:
                                   "Stop and start again; please report this with the "
                                   "console output."))
         finally:
-            self._sync_journal()
+            try:
+                self._sync_journal()  # (a full disk breaks the journal, never raises)
+            except Exception:  # the source must be closed whatever happens
+                traceback.print_exc()
             if source is not None:
                 close = getattr(source, "close", None)
                 if close is not None:

@@ -61,6 +61,7 @@ class LiveStatus:
     part_states: list[str] = field(default_factory=lambda: ["lost"] * N_PARTS)
     recording: str = ""  # take being recorded
     recorded: int = 0  # frames in the recording so far
+    journal_error: str = ""  # the recording's journal failed (disk full): memory only
     last_take: str = ""  # action of the last baked take
 
     def reset(self) -> None:
@@ -92,6 +93,7 @@ class LiveSession:
         self.last_frame = None  # the LiveFrame whose pose was applied last
         self.hindsight = 0  # frames of the last take whose labels hindsight corrected
         self.hindsight_note = ""  # why the last take got none, when hindsight failed
+        self.journal_note = ""  # the last take's journal failed (a full disk)
 
     # --- the per-tick work (main thread) ----------------------------------------------------
     def tick(self, context=None) -> bool:
@@ -115,6 +117,10 @@ class LiveSession:
         STATUS.dropped = w.frames.dropped
         rec = w.recording
         STATUS.recorded = rec.frames if rec is not None else 0
+        broken = rec.journal.broken if rec is not None and rec.journal is not None else None
+        if broken is not None and not STATUS.journal_error:
+            STATUS.journal_error = str(broken)
+            print(f"Golem: {broken}")
         if self.preview:
             p = w.previews.take()
             if p is not None:
@@ -155,8 +161,13 @@ class LiveSession:
         """Detach the recording and bake it; the action (None when nothing was baked)."""
         rec = self.worker.stop_recording()
         STATUS.recording = ""
+        STATUS.journal_error = ""
+        self.journal_note = ""
         if rec is None:
             return None
+        if rec.journal is not None and rec.journal.broken is not None:
+            self.journal_note = (f"; its journal holds only the first {rec.journal.synced} "
+                                 "frames (the disk refused the rest)")
         if not bake:
             if rec.journal is not None:
                 rec.journal.close(finished=False)  # left for Recover Take
@@ -252,19 +263,34 @@ def end_session(reason: str, *, bake: bool = True) -> tuple[LiveSession | None, 
     session.end_reason = reason
     w = session.worker
     joined = w.stop(timeout=STOP_WAIT)
-    action = kept = None
+    action = kept = bake_error = None
     if w.recording is not None:
         rec = w.recording
         try:
             action = session.stop_recording(bake=bake)
         except GolemError as err:
-            STATUS.error = str(err)
+            bake_error = str(err)
+        except Exception as exc:  # noqa: BLE001 (a bug: the journal still holds the take)
+            import traceback
+
+            traceback.print_exc()
+            if rec.journal is not None:
+                rec.journal.close(finished=False)
+            bake_error = (f"internal error while baking the take {rec.take!r}: {exc!r}. "
+                          "Fix: use Recover Take (its journal keeps it); please report this "
+                          "with the console output.")
         if not bake and rec.journal is not None:
             kept = rec.take
+        if bake:
+            _take_status(rec.take, action, bake_error, session)
     STATUS.state = w.state.value if w.finished else "stopped"
-    if w.error is not None:
-        STATUS.error = str(w.error)
-        STATUS.error_side = w.error.side or ""
+    # both failures, when both happened: the worker's (why tracking stopped) and the bake's
+    # (what became of the take)
+    errors = [str(w.error)] if w.error is not None else []
+    errors += [bake_error] if bake_error else []
+    if errors:
+        STATUS.error = " ".join(errors)
+        STATUS.error_side = (w.error.side or "") if w.error is not None else ""
     STATUS.message = reason + ("" if joined else " (the camera thread is still closing)")
     if action is not None:
         STATUS.message += f"; take baked into {action.name!r}"
@@ -274,6 +300,21 @@ def end_session(reason: str, *, bake: bool = True) -> tuple[LiveSession | None, 
     STATUS.fps = 0.0
     tag_redraw()
     return session, action
+
+
+def _take_status(take: str, action, error: str | None, session: LiveSession) -> None:
+    """The Recording panel's line (and the take to export) for a recording that ended with
+    the session (Stop, ESC, the video's end, a failed camera)."""
+    try:
+        s = settings(bpy.context)
+    except (AttributeError, ReferenceError):  # no scene (the file is closing)
+        return
+    if action is not None:
+        s.recording_status = (f"take baked into {action.name!r}" + summary(session.hindsight)
+                              + session.hindsight_note + session.journal_note)
+        s.export_action = action.name
+    else:
+        s.recording_status = error or f"the take {take!r} was not baked"
 
 
 # --- the viewport readout ------------------------------------------------------------------------
@@ -288,6 +329,8 @@ def status_lines() -> list[str]:
         head += f"   {s.fps:4.1f} fps   {s.latency_ms:3.0f} ms"
     if s.recording:
         head += f"   REC {s.recording} ({s.recorded})"
+        if s.journal_error:
+            head += " MEMORY ONLY"
     parts = "  ".join(f"{name} {st[0].upper()}" for name, st in zip(PARTS, s.part_states,
                                                                       strict=True))
     lines = [head, parts]
@@ -346,11 +389,19 @@ def _worker_factory(context):
 
 def safe_tick(session: LiveSession, context) -> bool:
     """``session.tick``, with a user-fixable failure (an armature deleted mid-session, a
-    bad pose) ending the session with its message instead of a traceback."""
+    bad pose) ending the session with its message instead of a traceback; a bug ends it
+    too (a tick that raised would leave the worker running with nothing applying poses)."""
     try:
         return session.tick(context)
     except GolemError as err:
         STATUS.error = str(err)
+        return False
+    except Exception as exc:  # noqa: BLE001
+        import traceback
+
+        traceback.print_exc()
+        STATUS.error = (f"internal error applying the pose: {exc!r}. Fix: start again; "
+                        "please report this with the console output.")
         return False
 
 
@@ -379,7 +430,8 @@ def _finish_reason(session: LiveSession) -> str:
     if w.state == WorkerState.ENDED:
         return "the video ended"
     if w.state == WorkerState.FAILED:
-        return "tracking stopped: " + (w.error.problem if w.error else "the source failed")
+        return "tracking stopped: " + (w.error.problem.rstrip(".") if w.error else
+                                       "the source failed")
     return "stopped"
 
 
@@ -516,6 +568,11 @@ class GOLEM_OT_record(bpy.types.Operator):
         if _session is None:
             cls.poll_message_set("Start live tracking first")
             return False
+        if _session.worker.recording is None and \
+                _session.worker.state != WorkerState.RUNNING:
+            # (the journal records the frame rate the cameras deliver: known once open)
+            cls.poll_message_set("Wait for the cameras to open")
+            return False
         return True
 
     def execute(self, context):
@@ -533,7 +590,7 @@ class GOLEM_OT_record(bpy.types.Operator):
             s.recording_status = str(err)
             return fail(self, err)
         s.recording_status = (f"take baked into {action.name!r}" + summary(session.hindsight)
-                              + session.hindsight_note)
+                              + session.hindsight_note + session.journal_note)
         s.export_action = action.name
         self.report({"INFO"}, f"Take baked into {action.name!r}")
         return {"FINISHED"}

@@ -241,7 +241,7 @@ class GOLEM_PT_tracking(_GolemPanel, bpy.types.Panel):
             col = box.column()
             col.alert = True
             _wrapped(col, STATUS.error, icon="ERROR")
-        elif STATUS.message and not live:
+        if STATUS.message and not live:  # (after an error too: what became of the take)
             _wrapped(box.column(align=True), STATUS.message)
         col = layout.column(heading="Smoothing", align=True)
         col.prop(s, "min_cutoff")
@@ -291,6 +291,10 @@ class GOLEM_PT_recording(_GolemPanel, bpy.types.Panel):
                          icon="SNAP_FACE", depress=True)
         else:
             row.operator("golem.record", text="Record", icon="REC")
+        if STATUS.journal_error and STATUS.recording:
+            col = layout.column()
+            col.alert = True
+            _wrapped(col, STATUS.journal_error, icon="ERROR")
         col = layout.column(heading="Offline")
         col.prop(s, "offline_left")
         col.prop(s, "offline_right")
