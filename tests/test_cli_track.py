@@ -117,6 +117,8 @@ def test_track_finds_the_ranges_itself(take, calib_file, tmp_path, capsys):
      "the --background range '5:5' is empty or open-ended"),
     (["--min-cutoff", "0"], "smoothing --min-cutoff 0 / --beta 4 is out of range"),
     (["--beta", "-1"], "smoothing --min-cutoff 1 / --beta -1 is out of range"),
+    (["--fbx", "take.bvh"], "--fbx take.bvh ends in .bvh, not .fbx"),
+    (["--bvh", "take.fbx"], "--bvh take.fbx ends in .fbx, not .bvh"),
     (["--fps", "-3"], "--fps -3 is not a frame rate"),
     (["--fps", "0"], "--fps 0 is not a frame rate"),
     # the ranges exchanged: learning fails, and the message points at the flags

@@ -85,15 +85,24 @@ def test_bvh_reads_back_with_an_independent_parser(take):
         assert (parent.name if parent is not None else None) == PARENT[name]
     assert mocap.nframes == N and len(mocap.frames) == N
     assert mocap.frame_time == pytest.approx(1.0 / FPS, abs=1e-6)
-    # Forward kinematics from the file alone, with BVH's rules: a joint's transform is
-    # parent * T(offset) * R(channels, in the order listed); the root's position channels
-    # are absolute (Blender writes the rest position into them). Y up, +Z the front.
+    truth = world_to_spec(np.array([p.joints for p in poses]))
+    np.testing.assert_allclose(_bvh_joints(mocap), truth, atol=1e-3)
+    # the root's OFFSET is zero: readers that add it to the (absolute) position channels,
+    # as three.js does, get the same figure (the rest position made it float 0.8 m up)
+    assert mocap.joint_offset("humanoid_root") == (0.0, 0.0, 0.0)
+
+
+def _bvh_joints(mocap) -> np.ndarray:
+    """Forward kinematics from a BVH file alone, with BVH's rules: a joint's transform is
+    parent * T(offset) * R(channels, in the order listed); the root's position channels
+    are absolute. (frames, joints, 3) in the file's axes."""
+    n = mocap.nframes
     world_r, world_p = {}, {}
-    for name in names:
+    for name in mocap.get_joints_names():
         chans = mocap.joint_channels(name)
         rot_chans = [c for c in chans if c.endswith("rotation")]
         values = np.array(mocap.frames_joint_channels(name, rot_chans))
-        r = np.broadcast_to(np.eye(3), (N, 3, 3))
+        r = np.broadcast_to(np.eye(3), (n, 3, 3))
         for i, c in enumerate(rot_chans):
             r = r @ _euler_matrix(c[0], values[:, i])
         parent = PARENT[name]
@@ -106,9 +115,7 @@ def test_bvh_reads_back_with_an_independent_parser(take):
             offset = np.array(mocap.joint_offset(name))
             world_p[name] = world_p[parent] + world_r[parent] @ offset
             world_r[name] = world_r[parent] @ r
-    got = np.stack([world_p[j] for j in JOINTS], axis=1)
-    truth = world_to_spec(np.array([p.joints for p in poses]))
-    np.testing.assert_allclose(got, truth, atol=1e-3)
+    return np.stack([world_p[j] for j in JOINTS], axis=1)
 
 
 def test_blend_holds_the_rig_and_the_baked_take(take):
@@ -202,3 +209,95 @@ def test_baked_takes_survive_saving_when_another_replaces_them(tmp_path):
     bpy.ops.wm.open_mainfile(filepath=str(path))
     assert {"Take A", "Take B", "Take C"} <= set(bpy.data.actions.keys())
     bpy.ops.wm.read_factory_settings(use_empty=True)
+
+
+def _world_heads(ob, scene, frames) -> np.ndarray:
+    out = []
+    for f in frames:
+        scene.frame_set(f)
+        out.append(_heads(ob))
+    return np.array(out)
+
+
+def test_a_take_exports_at_its_own_rate_and_with_its_slot(tmp_path):
+    """A take keeps the frame rate it was baked at: exported after another take changed
+    the scene's rate, it still plays at its own (it played at the other's: half speed).
+    A take picked for another armature in Blender's Action editor comes without a slot
+    (it animated nothing: the files had no motion); the export gives it one."""
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    ob = load_rig(scene, height=1.7)
+    poses = motion(20, seed=4)
+    fast = bake_poses(ob, poses, "Take60", fps=60.0)
+    bake_poses(ob, motion(20, seed=5), "Take30", fps=30.0)
+    assert scene.render.fps == 30
+    ob.animation_data.action = fast
+    export_bvh(tmp_path / "fast.bvh", ob)
+    assert bvh.Bvh((tmp_path / "fast.bvh").read_text()).frame_time == pytest.approx(1 / 60,
+                                                                              abs=1e-6)
+    export_fbx(tmp_path / "fast.fbx", ob)
+    assert (scene.render.fps, scene.render.fps_base) == (30, 1.0)  # the scene's rate back
+    other = load_rig(scene, height=1.7, name="Other rig")
+    other.animation_data_create().action = fast  # as the Action editor assigns it
+    assert other.animation_data.action_slot is None
+    export_bvh(tmp_path / "other.bvh", other)
+    got = _bvh_joints(bvh.Bvh((tmp_path / "other.bvh").read_text()))
+    np.testing.assert_allclose(got, world_to_spec(np.array([p.joints for p in poses])),
+                               atol=1e-3)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.import_scene.fbx(filepath=str(tmp_path / "fast.fbx"), anim_offset=0.0)
+    assert bpy.context.scene.render.fps / bpy.context.scene.render.fps_base == \
+        pytest.approx(60.0)
+
+
+def test_a_placed_rig_exports_bvh_in_the_world(tmp_path):
+    """The rig moved and turned in the scene: the BVH holds the motion where the viewport
+    shows it (Blender's exporter writes armature space: it was 2 m off), as the FBX does;
+    a scaled rig is refused (BVH has no scale for it)."""
+    from mathutils import Euler, Vector
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    ob = load_rig(scene, height=1.7)
+    bake_poses(ob, motion(12, seed=6), "Placed", fps=FPS)
+    ob.location = Vector((2.0, 1.0, 0.0))
+    ob.rotation_euler = Euler((0.0, 0.0, np.pi / 2))
+    bpy.context.view_layer.update()
+    for up in ("Y", "Z"):
+        export_bvh(tmp_path / f"placed_{up}.bvh", ob, up=up)
+        got = _bvh_joints(bvh.Bvh((tmp_path / f"placed_{up}.bvh").read_text()))
+        want = _world_heads(ob, scene, range(1, 13))
+        np.testing.assert_allclose(got, world_to_spec(want) if up == "Y" else want,
+                                   atol=1e-3)
+    ob.scale = (2.0, 2.0, 2.0)
+    bpy.context.view_layer.update()
+    with pytest.raises(TakeError, match=r"is scaled \(2, 2, 2\): BVH has no scale for it"):
+        export_bvh(tmp_path / "scaled.bvh", ob)
+
+
+def test_exports_refuse_a_missing_take_a_key_that_is_not_a_number_and_a_wrong_name(
+        tmp_path):
+    from golem_addon.blender.bake import action_fcurves
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    ob = load_rig(bpy.context.scene, height=1.7)
+    for export in (export_fbx, export_bvh):
+        with pytest.raises(TakeError, match="has no take \\(action\\) to export"):
+            export(tmp_path / "none", ob)
+    action = bake_poses(ob, motion(10, seed=2), "Broken", fps=FPS)
+    fc = next(f for f in action_fcurves(action, ob) if "l_elbow" in f.data_path)
+    fc.keyframe_points[5].co[1] = float("nan")
+    for export in (export_fbx, export_bvh):
+        with pytest.raises(TakeError, match=r"the take 'Broken' has a key that is not a "
+                                            r"number: pose.bones\[\"l_elbow\"\]"
+                                            r".rotation_quaternion\[\d\] at frame 6"):
+            export(tmp_path / "broken", ob)
+    assert not list(tmp_path.iterdir())  # nothing written
+    fc.keyframe_points[5].co[1] = 1.0
+    assert export_bvh(tmp_path / "take", ob).name == "take.bvh"  # the extension added
+    assert export_fbx(tmp_path / "take", ob).name == "take.fbx"
+    with pytest.raises(TakeError, match=r"the FBX file name take.bvh ends in .bvh, not "
+                                        r"\.fbx\. Fix: name it take.fbx"):
+        export_fbx(tmp_path / "take.bvh", ob)
+    with pytest.raises(TakeError, match=r"the BVH file name x.fbx ends in .fbx, not \.bvh"):
+        export_bvh(tmp_path / "x.fbx", ob)

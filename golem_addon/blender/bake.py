@@ -117,6 +117,22 @@ def _last_keys(container, mapper_channels) -> tuple[float | None, np.ndarray | N
     return last_frame, quats
 
 
+FPS_KEY = "golem_fps"  # custom property of a baked action: its frame rate
+
+
+def ensure_slot(armature: bpy.types.Object) -> None:
+    """Give the armature's action a slot when it has none (4.4+): an action picked in
+    Blender's Action editor is assigned without one when its slot was made for another
+    object, and then animates nothing. The first slot for objects is taken."""
+    ad = armature.animation_data
+    if keyframe_api(bpy.app.version) == "legacy" or ad is None or ad.action is None:
+        return
+    if ad.action_slot is None:
+        slot = next((s for s in ad.action.slots if s.target_id_type == "OBJECT"), None)
+        if slot is not None:
+            ad.action_slot = slot
+
+
 def set_fps(scene: bpy.types.Scene, fps: float) -> None:
     """Set the scene's frame rate (fps / fps_base) to ``fps`` frames per second."""
     if not (fps > 0 and np.isfinite(fps)):
@@ -181,6 +197,7 @@ def bake_arrays(armature: bpy.types.Object, root_translation: np.ndarray,
         pb.scale = (1.0, 1.0, 1.0)
     if fps is not None:
         set_fps(scene, fps)
+        action[FPS_KEY] = float(fps)  # the take's own rate, for its exports (scene's may change)
     lo, hi = action_frame_range(action, armature)
     scene.frame_start, scene.frame_end = int(lo), int(hi)
     return action

@@ -16,10 +16,15 @@ bone names stay the H-Anim ones), bone axes as in Blender (primary Y, secondary 
 
 BVH: Y up by default (BVH's own convention, and what Blender's BVH importer expects), i.e.
 the H-Anim spec frame: +Y up, +Z the figure's front, +X its left; ``up="Z"`` writes
-Blender's Z-up armature space instead. Rotation order ZXY (``CHANNELS ... Zrotation
-Xrotation Yrotation``), degrees; position channels on the root only. Blender's exporter
-writes the root's OFFSET as its rest position and the root's position channels as absolute
-positions (the rest position included).
+Blender's Z-up space instead; either way in the world (the armature object's placement
+included). Rotation order ZXY (``CHANNELS ... Zrotation Xrotation Yrotation``), degrees;
+position channels on the root only. The root's position channels are absolute positions
+(Blender's exporter writes them so) and its OFFSET is zero: readers that add the OFFSET to
+them (three.js) and readers that do not (Blender, pymo) then agree.
+
+Both take the frame rate and the frame range of the take itself (the rate it was baked at,
+kept on the action: the scene's may have changed since), refuse a take with no keys or a
+key that is not a number, and add the file's extension when the name has none.
 """
 
 from __future__ import annotations
@@ -52,6 +57,65 @@ def _writable(path, what: str) -> Path:
     if not os.access(path.parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
         raise TakeError(f"the {what} {path} is not writable.", "choose a writable output folder.")
     return path
+
+
+def _named(path, ext: str, what: str) -> Path:
+    """``_writable`` for a file of type ``ext`` (".fbx"): the extension added when the name
+    has none; another one is refused (an FBX named .bvh opens nowhere)."""
+    if path is not None and str(path).strip() and not Path(str(path)).suffix and \
+            not Path(os.path.expanduser(str(path))).is_dir():
+        path = str(path) + ext
+    path = _writable(path, what)
+    if path.suffix.lower() != ext:
+        raise TakeError(f"the {what} name {path.name} ends in {path.suffix}, not {ext}.",
+                        f"name it {path.stem}{ext}.")
+    return path
+
+
+def _take(armature):
+    """The armature's action, checked for export: there, given a slot when Blender left it
+    none (``bake.ensure_slot``), with keys, every key a number."""
+    import numpy as np
+
+    from .bake import action_fcurves, ensure_slot
+
+    ad = armature.animation_data
+    action = ad.action if ad is not None else None
+    if action is None:
+        raise TakeError(f"the armature {armature.name!r} has no take (action) to export.",
+                        "bake a take, or pick one in the Export panel.")
+    ensure_slot(armature)
+    curves = [fc for fc in action_fcurves(action, armature) if len(fc.keyframe_points)]
+    if not curves:
+        raise TakeError(f"the take {action.name!r} has no keys for {armature.name!r}.",
+                        "bake the take again, or pick another one.")
+    for fc in curves:
+        co = np.empty(2 * len(fc.keyframe_points))
+        fc.keyframe_points.foreach_get("co", co)
+        bad = ~np.isfinite(co)
+        if bad.any():
+            frame = co[2 * (int(np.flatnonzero(bad)[0]) // 2)]
+            where = f"at frame {frame:g}" if np.isfinite(frame) else "at a frame"
+            raise TakeError(f"the take {action.name!r} has a key that is not a number: "
+                            f"{fc.data_path}[{fc.array_index}] {where}.",
+                            "bake the take again, or fix that key in the Graph Editor.")
+    return action
+
+
+@contextlib.contextmanager
+def _take_rate(scene, action):
+    """The scene at the take's own frame rate (``bake.FPS_KEY``) while an exporter reads
+    it (both write the scene's); the scene's own rate afterwards."""
+    from .bake import FPS_KEY, set_fps
+
+    saved = scene.render.fps, scene.render.fps_base
+    fps = action.get(FPS_KEY)
+    try:
+        if fps:
+            set_fps(scene, float(fps))
+        yield
+    finally:
+        scene.render.fps, scene.render.fps_base = saved
 
 
 def _partial(path: Path) -> Path:
@@ -124,9 +188,12 @@ def _scene_for(armature, scene):
     raise TakeError(f"the armature {armature.name!r} is in no scene.", "link it to a scene.")
 
 
-def _frame_range(scene, frame_start, frame_end) -> tuple[int, int]:
-    a = scene.frame_start if frame_start is None else int(frame_start)
-    b = scene.frame_end if frame_end is None else int(frame_end)
+def _frame_range(action, armature, frame_start, frame_end) -> tuple[int, int]:
+    from .bake import action_frame_range
+
+    lo, hi = action_frame_range(action, armature)
+    a = int(lo) if frame_start is None else int(frame_start)
+    b = int(hi) if frame_end is None else int(frame_end)
     if b < a:
         raise TakeError(f"the frame range {a}-{b} is empty.", "pass frame_end >= frame_start.")
     return a, b
@@ -135,7 +202,7 @@ def _frame_range(scene, frame_start, frame_end) -> tuple[int, int]:
 def export_fbx(path, armature, frame_start: int | None = None, frame_end: int | None = None,
                *, scene=None, body: bool = True, **options) -> Path:
     """Write ``armature`` (and its body mesh when ``body``) with its animation over
-    ``frame_start..frame_end`` (default: the scene's range) as FBX. ``options`` override
+    ``frame_start..frame_end`` (default: the take's range) as FBX. ``options`` override
     the exporter's keyword arguments (``bpy.ops.export_scene.fbx``). The file's animation
     take is named after the armature's action (Blender's exporter names it after the scene,
     so the scene carries the action's name while it writes): game engines show that name
@@ -144,9 +211,10 @@ def export_fbx(path, armature, frame_start: int | None = None, frame_end: int | 
 
     from .rig import body_of
 
-    path = _writable(path, "FBX file")
+    path = _named(path, ".fbx", "FBX file")
     scene = _scene_for(armature, scene)
-    a, b = _frame_range(scene, frame_start, frame_end)
+    action = _take(armature)
+    a, b = _frame_range(action, armature, frame_start, frame_end)
     selected = [armature] + ([body_of(armature)] if body and body_of(armature) else [])
     tmp = _partial(path)
     kwargs = dict(
@@ -162,13 +230,10 @@ def export_fbx(path, armature, frame_start: int | None = None, frame_end: int | 
     kwargs.update(options)
     saved = scene.frame_start, scene.frame_end, scene.frame_current
     scene_name = scene.name
-    ad = armature.animation_data
-    take = ad.action.name if ad is not None and ad.action is not None else None
     try:
         scene.frame_start, scene.frame_end = a, b
-        if take:
-            scene.name = take
-        with _context(scene, armature, selected), _quiet():
+        scene.name = action.name
+        with _context(scene, armature, selected), _take_rate(scene, action), _quiet():
             result = bpy.ops.export_scene.fbx(**kwargs)
         return _finish(tmp, path, "FBX", result)
     except (RuntimeError, OSError) as err:
@@ -186,7 +251,7 @@ def export_fbx(path, armature, frame_start: int | None = None, frame_end: int | 
 def export_bvh(path, armature, frame_start: int | None = None, frame_end: int | None = None,
                *, scene=None, up: str = "Y", rotation_order: str = BVH_ROTATION_ORDER,
                global_scale: float = 1.0) -> Path:
-    """Write ``armature``'s animation over ``frame_start..frame_end`` (default: the scene's
+    """Write ``armature``'s animation over ``frame_start..frame_end`` (default: the take's
     range) as BVH with Blender's exporter, ``up`` "Y" (default) or "Z" (see the module
     docstring)."""
     import bpy
@@ -196,32 +261,42 @@ def export_bvh(path, armature, frame_start: int | None = None, frame_end: int | 
 
     if up not in ("Y", "Z"):
         raise ValueError(f"up must be 'Y' or 'Z', not {up!r}")
-    path = _writable(path, "BVH file")
+    path = _named(path, ".bvh", "BVH file")
     tmp = _partial(path)
     scene = _scene_for(armature, scene)
-    a, b = _frame_range(scene, frame_start, frame_end)
-    # Blender's BVH exporter writes armature space and ignores the object's transform. For
-    # a Y-up file, export a copy whose bones are turned into the Y-up frame (the same pose
-    # basis then gives the same motion, expressed in Y-up axes); the copy shares the action.
+    action = _take(armature)
+    a, b = _frame_range(action, armature, frame_start, frame_end)
+    scale = armature.matrix_world.to_scale()
+    if max(abs(v - 1.0) for v in scale) > 1e-6:
+        raise TakeError(f"the armature {armature.name!r} is scaled ({scale.x:g}, {scale.y:g}, "
+                        f"{scale.z:g}): BVH has no scale for it.",
+                        "apply the scale (Object > Apply > Scale) or set it to 1.")
+    # Blender's BVH exporter writes armature space and ignores the object's transform:
+    # export a copy whose bones are moved by the object's placement (and, for a Y-up file,
+    # turned into the Y-up frame); the same pose basis then gives the same motion in world
+    # axes. The copy shares the action.
+    to_y_up = Matrix(((1, 0, 0, 0), (0, 0, 1, 0), (0, -1, 0, 0), (0, 0, 0, 1)))
+    place = (to_y_up if up == "Y" else Matrix.Identity(4)) @ armature.matrix_world
     target, temp = armature, None
     mesh = body_of(armature)
     hidden = mesh.hide_viewport if mesh is not None else None
     try:
         if mesh is not None:
             mesh.hide_viewport = True  # the exporter evaluates every frame: skip the skinning
-        if up == "Y":
+        if place != Matrix.Identity(4):
             temp = armature.copy()
             temp.data = armature.data.copy()
             temp.name = armature.name + "_bvh"
             scene.collection.objects.link(temp)
-            to_y_up = Matrix(((1, 0, 0, 0), (0, 0, 1, 0), (0, -1, 0, 0), (0, 0, 0, 1)))
-            temp.data.transform(to_y_up)
-            temp.matrix_world = armature.matrix_world @ to_y_up.inverted()
+            temp.data.transform(place)
+            temp.matrix_world = armature.matrix_world @ place.inverted()
             target = temp
-        with _context(scene, target, [target]), _quiet():
+        with _context(scene, target, [target]), _take_rate(scene, action), _quiet():
             result = bpy.ops.export_anim.bvh(
                 filepath=str(tmp), frame_start=a, frame_end=b, global_scale=global_scale,
                 rotate_mode=rotation_order, root_transform_only=True)
+        _check_written(tmp, "BVH", result)
+        _zero_root_offset(tmp)
         return _finish(tmp, path, "BVH", result)
     except (RuntimeError, OSError) as err:
         raise TakeError(f"BVH export to {path} failed: {_failure(err)}",
@@ -238,6 +313,17 @@ def export_bvh(path, armature, frame_start: int | None = None, frame_end: int | 
             bpy.data.armatures.remove(data)
 
 
+def _zero_root_offset(path: Path) -> None:
+    """Write the BVH root's OFFSET as zero (its position channels are absolute)."""
+    lines = path.read_text().split("\n")
+    for i, line in enumerate(lines):
+        if line.strip().startswith("OFFSET"):
+            indent = line[:len(line) - len(line.lstrip())]
+            lines[i] = f"{indent}OFFSET 0.000000 0.000000 0.000000"
+            break
+    path.write_text("\n".join(lines))
+
+
 def export_take(poses: Sequence[Pose], skeleton: Skeleton, fps: float, *, blend=None,
                 fbx=None, bvh=None, name: str = "Golem Take", frame_start: int = 1,
                 keep_scene: bool = False) -> dict[str, Path]:
@@ -252,8 +338,8 @@ def export_take(poses: Sequence[Pose], skeleton: Skeleton, fps: float, *, blend=
 
     if len(poses) == 0:
         raise TakeError("the take has no poses to export.", "track at least one frame.")
-    paths = {k: _writable(p, k) for k, p in (("blend", blend), ("fbx", fbx), ("bvh", bvh))
-             if p is not None}
+    paths = {k: _named(p, f".{k}", f"{k.upper() if k != 'blend' else 'Blender'} file")
+             for k, p in (("blend", blend), ("fbx", fbx), ("bvh", bvh)) if p is not None}
     scene = bpy.data.scenes.new(name)
     created = [scene]
     try:

@@ -175,6 +175,12 @@ def _run(args) -> int:
         raise SourceError(f"--fps {args.fps:g} is not a frame rate.",
                           "give the image sequences' frame rate in frames per second, e.g. "
                           "--fps 30")
+    for flag, ext in (("blend", ".blend"), ("fbx", ".fbx"), ("bvh", ".bvh")):
+        name = getattr(args, flag)
+        suffix = Path(name).suffix if name else ""
+        if suffix and suffix.lower() != ext:  # (none: the exporter adds it)
+            raise GolemError(f"--{flag} {name} ends in {suffix}, not {ext}.",
+                             f"name it {Path(name).stem}{ext}")
     body = BodySettings(min_cutoff=args.min_cutoff, beta=args.beta)
     calib = load_calibration(args.calib)
     out = Path(args.output)
