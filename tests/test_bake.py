@@ -141,3 +141,12 @@ def test_bake_arrays_and_frame_rate(rig):
         bakemod.set_fps(scene, 0.0)
     with pytest.raises(TakeError, match="rotations of shape"):
         bake_arrays(rig, root, rot[:, :5], "Bad")
+    # a pose that is not a number is refused before anything is made (it left an empty
+    # take with a fake user behind), and the armature keeps its take
+    rot[3, 2, 0] = np.nan
+    actions = len(bpy.data.actions)
+    with pytest.raises(TakeError, match="some poses have NaN or infinite values"):
+        bake_arrays(rig, root, rot, "NaN take")
+    assert len(bpy.data.actions) == actions and rig.animation_data.action.name == "Arrays"
+    assert scene.render.fps / scene.render.fps_base == pytest.approx(29.97)
+    assert bpy.data.actions["Arrays"][bakemod.FPS_KEY] == pytest.approx(29.97)

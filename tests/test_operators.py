@@ -798,6 +798,61 @@ def test_record_waits_for_the_cameras_to_open(ready, s, videos, cameras):
         assert bpy.ops.golem.live_stop() == {"FINISHED"}
 
 
+def test_a_recording_that_cannot_start_leaves_no_journal(ready, s, videos):
+    from golem_addon.errors import GolemError
+
+    use_videos(s, videos, realtime=False)
+    bpy.ops.golem.live_start()
+    session = live().active_session()
+    try:
+        running(session)
+        first = session.start_recording("First", bpy.context)
+        takes = common.user_dir("takes")
+        before = sorted(takes.iterdir())
+        with pytest.raises(GolemError, match="already recording the take 'First'"):
+            session.start_recording("Second", bpy.context)
+        assert sorted(takes.iterdir()) == before  # no empty 'Second' journal to recover
+        session.stop_recording(bake=False)
+        first.unlink()
+    finally:
+        assert bpy.ops.golem.live_stop() == {"FINISHED"}
+
+
+def test_a_stalled_camera_reads_zero_fps(ready, s, videos, cameras):
+    """The worker's rate changes only when it finishes a frame: when a camera stalls (no
+    frame, no error yet), the panel's rate falls to 0 after a second (it kept the last
+    rate until the camera's timeout)."""
+    import threading as th
+
+    stall = th.Event()
+
+    class Stalling(FileCamera):
+        def grab(self):
+            if self.grabs >= 20:
+                stall.wait(10)
+            return super().grab()
+
+    cameras(lambda i: Stalling(videos[i]))
+    bpy.ops.golem.live_start()
+    session = live().active_session()
+    try:
+        drive(session, until=lambda: session.worker.processed >= 15, timeout=15)
+        w = session.worker
+        assert live().STATUS.fps > 0
+        # tick until 1.4 s after the last frame (the source gives up after 2 s)
+        last, changed = w.processed, time.monotonic()
+        while time.monotonic() - changed < 1.4:
+            session.tick(bpy.context)
+            if w.processed != last:
+                last, changed = w.processed, time.monotonic()
+            time.sleep(0.02)
+        assert w.fps > 0 and w.state.value == "running"  # the worker's rate is the old one
+        assert live().STATUS.fps == 0.0  # the panel's is not
+    finally:
+        stall.set()
+        assert bpy.ops.golem.live_stop() == {"FINISHED"}
+
+
 def test_a_bug_while_applying_a_pose_ends_the_session(ready, s, videos, monkeypatch):
     """An error that is not Golem's own in the tick (a bug) ends the session with a
     message: it escaped the tick, leaving the worker and the cameras running with

@@ -160,6 +160,9 @@ def bake_arrays(armature: bpy.types.Object, root_translation: np.ndarray,
     scene = scene or bpy.context.scene
     mapper = PoseMapper(armature)
     api = keyframe_api(bpy.app.version)
+    # (the poses checked before anything is made: a bad pose leaves no empty action)
+    loc, quat = mapper.basis_arrays(root_translation=root_translation, rotations=rotations,
+                                    continuous=False)
     ad = armature.animation_data
     action = ad.action if (append and ad is not None and ad.action is not None) else None
     new_action = action is None
@@ -170,8 +173,6 @@ def bake_arrays(armature: bpy.types.Object, root_translation: np.ndarray,
         action.use_fake_user = True
     container = _assign_action(armature, action, api)
     chans = channels()
-    loc, quat = mapper.basis_arrays(root_translation=root_translation, rotations=rotations,
-                                    continuous=False)
     first = int(frame_start)
     last_q = None
     if not new_action:

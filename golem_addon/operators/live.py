@@ -38,6 +38,7 @@ from .common import PREVIEW_IMAGE, armature_of, fail, settings, tag_redraw, user
 
 TIMER_INTERVAL = 1.0 / 100.0  # s: the tick's period (latency adds at most this)
 REDRAW_INTERVAL = 0.2  # s: panel and readout refresh
+STALLED_AFTER = 1.0  # s without a frame after which the panel's rate reads 0
 STOP_WAIT = 1.0  # s: how long Stop waits for the worker; a camera stuck in a driver call
 # is left to its daemon thread (it closes the source itself) rather than freezing Blender
 
@@ -90,6 +91,7 @@ class LiveSession:
         self.end_reason = ""
         self._last_redraw = 0.0
         self._latency = None
+        self._last_seen = None  # when the tick last got a frame (the worker's clock)
         self.last_frame = None  # the LiveFrame whose pose was applied last
         self.hindsight = 0  # frames of the last take whose labels hindsight corrected
         self.hindsight_note = ""  # why the last take got none, when hindsight failed
@@ -102,6 +104,7 @@ class LiveSession:
         frame = w.frames.take()
         now = w.clock()
         if frame is not None:
+            self._last_seen = now
             if frame.pose is not None and self.mapper.apply(frame.pose) is not False:
                 STATUS.applied += 1
                 self.last_frame = frame
@@ -112,7 +115,9 @@ class LiveSession:
             STATUS.part_states = [_STATE_LABELS[int(s)] for s in states]
             STATUS.tick_ms = (w.clock() - now) * 1e3
         STATUS.state = w.state.value
-        STATUS.fps = w.fps
+        # (the worker's rate changes only when a frame is done: a stalled camera shows 0)
+        stalled = self._last_seen is not None and now - self._last_seen > STALLED_AFTER
+        STATUS.fps = 0.0 if stalled else w.fps
         STATUS.process_ms = w.process_ms
         STATUS.dropped = w.frames.dropped
         rec = w.recording
@@ -152,7 +157,12 @@ class LiveSession:
         path = journal_path(user_dir("takes"), take)
         journal = JournalWriter(path, take, fps=self.take_fps, armature=self.armature_name,
                                 meta=self.take_meta, **extra)
-        self.worker.start_recording(take, journal)
+        try:
+            self.worker.start_recording(take, journal)
+        except GolemError:
+            journal.close(finished=False)  # nothing recorded: no empty take to recover
+            path.unlink(missing_ok=True)
+            raise
         STATUS.recording = take
         STATUS.recorded = 0
         return path
