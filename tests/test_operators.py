@@ -551,6 +551,13 @@ def test_a_file_load_while_recording_keeps_the_take_for_recover(ready, s, videos
     assert f"recovered {rec.frames} frames" in s.recording_status
 
 
+def start_live(cameras, factory):
+    """Start live tracking on the cameras ``factory`` makes; the session."""
+    cameras(factory)
+    assert bpy.ops.golem.live_start() == {"FINISHED"}
+    return live().active_session()
+
+
 def running(session):
     """Drive the session until its cameras are open (Record needs them: the journal
     records the frame rate they deliver)."""
@@ -785,9 +792,7 @@ def test_record_waits_for_the_cameras_to_open(ready, s, videos, cameras):
             gate.wait(10)
             return super().isOpened()
 
-    cameras(lambda i: Slow(videos[i]))
-    bpy.ops.golem.live_start()
-    session = live().active_session()
+    session = start_live(cameras, lambda i: Slow(videos[i]))
     try:
         assert not bpy.ops.golem.record.poll()
         gate.set()
@@ -832,9 +837,7 @@ def test_a_stalled_camera_reads_zero_fps(ready, s, videos, cameras):
                 stall.wait(10)
             return super().grab()
 
-    cameras(lambda i: Stalling(videos[i]))
-    bpy.ops.golem.live_start()
-    session = live().active_session()
+    session = start_live(cameras, lambda i: Stalling(videos[i]))
     try:
         drive(session, until=lambda: session.worker.processed >= 15, timeout=15)
         w = session.worker
