@@ -173,6 +173,21 @@ def test_frame_subrange_and_z_up_bvh(tmp_path):
     assert arm.animation_data.action.name.endswith("|Sub")
 
 
+def test_the_fbx_take_keeps_its_name_beside_a_scene_of_that_name(tmp_path):
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    ob = load_rig(scene, height=1.7)
+    bake_poses(ob, motion(8, seed=9), "Walk", fps=FPS)
+    walk = bpy.data.scenes.new("Walk")  # the user's own scene of that name
+    name = scene.name
+    export_fbx(tmp_path / "walk.fbx", ob, body=False)
+    assert scene.name == name and walk.name == "Walk"  # both names back
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.import_scene.fbx(filepath=str(tmp_path / "walk.fbx"), anim_offset=0.0)
+    arm = next(o for o in bpy.context.scene.objects if o.type == "ARMATURE")
+    assert arm.animation_data.action.name.endswith("|Walk")  # not 'Walk.001'
+
+
 def test_a_failed_export_keeps_the_old_file_and_leaves_no_partial_one(tmp_path):
     """Exporters write beside the target and rename over it: when the export fails (here
     its temporary file cannot be created), the earlier file stays whole, nothing

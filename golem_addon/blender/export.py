@@ -230,8 +230,14 @@ def export_fbx(path, armature, frame_start: int | None = None, frame_end: int | 
     kwargs.update(options)
     saved = scene.frame_start, scene.frame_end, scene.frame_current
     scene_name = scene.name
+    # another scene of the take's name steps aside meanwhile (else this one would get the
+    # name with a number: the take 'Walk.001')
+    other = bpy.data.scenes.get(action.name)
+    other = other if other is not None and other != scene else None
     try:
         scene.frame_start, scene.frame_end = a, b
+        if other is not None:
+            other.name = f"{action.name} (golem: renamed while exporting)"
         scene.name = action.name
         with _context(scene, armature, selected), _take_rate(scene, action), _quiet():
             result = bpy.ops.export_scene.fbx(**kwargs)
@@ -244,6 +250,8 @@ def export_fbx(path, armature, frame_start: int | None = None, frame_end: int | 
         with contextlib.suppress(OSError):
             tmp.unlink(missing_ok=True)  # (gone once renamed)
         scene.name = scene_name
+        if other is not None:
+            other.name = action.name
         scene.frame_start, scene.frame_end = saved[0], saved[1]
         scene.frame_set(saved[2])
 
