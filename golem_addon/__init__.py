@@ -72,5 +72,10 @@ def register() -> None:
 
 
 def unregister() -> None:
+    if _registered:
+        # the running jobs first: their modal operators go with their classes, unasked
+        from .operators import jobop
+
+        jobop.shutdown()
     while _registered:
         _unregister_module(_registered.pop())

@@ -23,6 +23,11 @@ from bpy.props import (
 
 from .body.smoothing import DEFAULT_BETA, DEFAULT_MIN_CUTOFF
 
+# Blender 5.0 warns when a file path property that does not declare it is given a "//"
+# (blend-relative) path; Golem's do (``operators.common.abspath`` resolves them). The flag
+# is unknown to older versions.
+PATH_OPTIONS = {"PATH_SUPPORTS_BLEND_RELATIVE"} if bpy.app.version >= (5, 0, 0) else set()
+
 
 def _is_armature(_self, ob) -> bool:
     return ob is not None and ob.type == "ARMATURE"
@@ -49,9 +54,11 @@ class GolemSettings(bpy.types.PropertyGroup):
         name="Right", description="Device index of the right camera", default=1, min=0,
         max=63)
     left_video: StringProperty(
-        name="Left", description="Video file of the left camera", subtype="FILE_PATH")
+        name="Left", description="Video file of the left camera", subtype="FILE_PATH",
+        options=PATH_OPTIONS)
     right_video: StringProperty(
-        name="Right", description="Video file of the right camera", subtype="FILE_PATH")
+        name="Right", description="Video file of the right camera", subtype="FILE_PATH",
+        options=PATH_OPTIONS)
     width: IntProperty(
         name="Width", description="Image width to ask the cameras for, in pixels",
         default=640, min=64, max=4096)
@@ -79,17 +86,17 @@ class GolemSettings(bpy.types.PropertyGroup):
         "(0-based)", default=0, min=0)
     background_path: StringProperty(
         name="Background Model", description="The learned background model file (in the "
-        "user data folder)", subtype="FILE_PATH")
+        "user data folder)", subtype="FILE_PATH", options=PATH_OPTIONS)
     background_status: StringProperty(
         name="Background Status", description="What the last background learning found")
 
     # --- Calibration ----------------------------------------------------------------------
     calibration_path: StringProperty(
         name="Calibration", description="Calibration file (JSON) of the two cameras",
-        subtype="FILE_PATH")
+        subtype="FILE_PATH", options=PATH_OPTIONS)
     points_path: StringProperty(
         name="Points File", description="Calibration points file: known 3D points and their "
-        "pixels in both images", subtype="FILE_PATH")
+        "pixels in both images", subtype="FILE_PATH", options=PATH_OPTIONS)
     points_model: EnumProperty(
         name="Model", description="Camera model to fit to the points",
         items=(("projective", "Projective", "Full 3x4 projection per camera (at least 6 "
@@ -129,7 +136,7 @@ class GolemSettings(bpy.types.PropertyGroup):
         "(0-based; no countdown)", default=0, min=0)
     performer_path: StringProperty(
         name="Performer Model", description="The learned performer model file (in the "
-        "user data folder)", subtype="FILE_PATH")
+        "user data folder)", subtype="FILE_PATH", options=PATH_OPTIONS)
     performer_height: FloatProperty(
         name="Height", description="Performer's height measured in the reference pose",
         unit="LENGTH", precision=3)
@@ -165,9 +172,10 @@ class GolemSettings(bpy.types.PropertyGroup):
         default="Take")
     offline_left: StringProperty(
         name="Left", description="Left video of a recorded take to process into keyframes",
-        subtype="FILE_PATH")
+        subtype="FILE_PATH", options=PATH_OPTIONS)
     offline_right: StringProperty(
-        name="Right", description="Right video of a recorded take", subtype="FILE_PATH")
+        name="Right", description="Right video of a recorded take", subtype="FILE_PATH",
+        options=PATH_OPTIONS)
     offline_background: StringProperty(
         name="Background Frames", description="Frames of the empty scene in the videos, "
         "START:END (0-based, end exclusive). Leave both ranges empty to use the learned "

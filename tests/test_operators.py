@@ -1066,7 +1066,7 @@ def test_job_operator_modal_path_in_a_thread(ready, s, videos):
     reports = []
     op = modal_job_operator(cls, reports)
     job = Job(op._make(bpy.context), name="golem-background").start()  # what invoke does
-    jobop.JOBS[cls.step] = job
+    jobop.JOBS[cls.step] = op._job = job
     assert cls.poll(bpy.context) is False  # one job per step
     t0 = time.monotonic()
     while (result := op.modal(bpy.context, timer)) == {"PASS_THROUGH"}:
@@ -1076,7 +1076,7 @@ def test_job_operator_modal_path_in_a_thread(ready, s, videos):
     assert cls.step not in jobop.JOBS and reports[-1][0] == {"INFO"}
     # ESC cancels; the next timer event concludes.
     job = Job(op._make(bpy.context), name="golem-background").start()
-    jobop.JOBS[cls.step] = job
+    jobop.JOBS[cls.step] = op._job = job
     assert op.modal(bpy.context, types.SimpleNamespace(type="ESC", value="PRESS")) \
         == {"RUNNING_MODAL"}
     while (result := op.modal(bpy.context, timer)) == {"PASS_THROUGH"}:
@@ -1084,7 +1084,7 @@ def test_job_operator_modal_path_in_a_thread(ready, s, videos):
     assert result == {"CANCELLED"} and s.background_status == "cancelled"
     # Blender's cancel (file load): the job is stopped and forgotten.
     job = Job(op._make(bpy.context), name="golem-background").start()
-    jobop.JOBS[cls.step] = job
+    jobop.JOBS[cls.step] = op._job = job
     op.cancel(bpy.context)
     assert job.join(2) and cls.step not in jobop.JOBS
 
@@ -1092,3 +1092,100 @@ def test_job_operator_modal_path_in_a_thread(ready, s, videos):
 def test_threads_are_ours_only_while_needed():
     time.sleep(0.1)
     assert not [t.name for t in threading.enumerate() if t.name.startswith("golem-live")]
+
+
+def test_recover_take_leaves_the_take_being_recorded_alone(ready, s, videos):
+    """The take being recorded has an unfinished journal, like an interrupted one: Recover
+    Take neither lists nor accepts it (recovering it baked a partial copy and wrote an end
+    record the recorder then overwrote)."""
+    from golem_addon.operators.recover import _journal_items
+
+    use_videos(s, videos, realtime=False)
+    s.take_name = "Still recording"
+    bpy.ops.golem.live_start()
+    session = live().active_session()
+    try:
+        running(session)
+        assert bpy.ops.golem.record() == {"FINISHED"}
+        path = session.worker.recording.journal.path
+        assert str(path) not in [item[0] for item in _journal_items(None, bpy.context)]
+        with pytest.raises(RuntimeError, match=f"{path.name} is the take being recorded now"):
+            bpy.ops.golem.recover_take(filepath=str(path))
+        session.stop_recording(bake=False)
+        path.unlink()
+    finally:
+        assert bpy.ops.golem.live_stop() == {"FINISHED"}
+
+
+def test_disabling_the_add_on_during_a_job_stops_it_and_its_timer(ready, s):
+    """Blender frees a running modal operator with its class, without its cancel: the job
+    and its window timer are stopped first (the timer kept firing, the progress cursor
+    stuck)."""
+    from golem_addon.live.jobs import Job
+    from golem_addon.operators import jobop
+
+    def endless(ctl):
+        while True:
+            ctl.check()
+            time.sleep(0.01)
+
+    wm = bpy.context.window_manager
+    timer = wm.event_timer_add(0.1)  # what a modal job's invoke adds
+    jobop.TIMERS.append((wm, timer))
+    job = jobop.JOBS["offline"] = Job(endless, name="golem-offline").start()
+    golem_addon.unregister()
+    try:
+        assert job.join(2) and job.cancelled
+        assert jobop.JOBS == {} and jobop.TIMERS == []
+    finally:
+        golem_addon.register()
+
+
+def test_a_cancel_after_the_jobs_last_check_still_cancels(ready, s):
+    """ESC pressed while the job's last, unchecked step ran: its result is not used (it
+    was baked as if nothing had been asked)."""
+    from golem_addon.live.jobs import Job
+    from golem_addon.operators.background import GOLEM_OT_learn_background as cls
+
+    reports = []
+    op = modal_job_operator(cls, reports)
+    job = Job(lambda ctl: "done", name="golem-background").start()
+    assert job.join(2) and job.error is None and not job.cancelled
+    job.ctl.cancel()  # too late for the job to see it
+    assert op._conclude(bpy.context, job) == {"CANCELLED"}
+    assert s.background_status == "cancelled"
+
+
+def test_process_videos_checks_the_armature_before_processing(ready, s, videos):
+    from golem_addon.operators import jobop
+
+    data = bpy.data.armatures.new("Plain")
+    plain = bpy.data.objects.new("Plain rig", data)
+    bpy.context.scene.collection.objects.link(plain)
+    rig = s.armature
+    s.armature = plain
+    s.offline_left, s.offline_right = (str(p) for p in videos)
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(RuntimeError, match="H-Anim"):
+            bpy.ops.golem.process_videos()
+        assert time.monotonic() - t0 < 1.0 and "offline" not in jobop.JOBS
+        assert "H-Anim" in s.recording_status
+    finally:
+        s.armature = rig
+        bpy.data.objects.remove(plain)
+
+
+def test_a_recovered_journal_that_cannot_be_marked_is_a_warning(ready, s, take,
+                                                               monkeypatch):
+    from golem_addon.operators import recover
+
+    path = journal_of_truth(take, common.user_dir("takes"), name="Unmarked")
+
+    def full(*_args):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(recover, "mark_recovered", full)
+    assert bpy.ops.golem.recover_take(filepath=str(path)) == {"FINISHED"}
+    assert s.export_action.startswith("Unmarked")
+    path.unlink()

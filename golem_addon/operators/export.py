@@ -7,6 +7,7 @@ from bpy.props import EnumProperty, StringProperty
 from bpy_extras.io_utils import ExportHelper
 
 from ..errors import GolemError, TakeError
+from ..props import PATH_OPTIONS
 from .common import abspath, armature_of, fail, settings
 
 
@@ -35,14 +36,9 @@ def _take_and_armature(context):
     return ob, action, int(lo), int(hi)
 
 
-# Blender 5.0 warns when a file path property that does not declare it is given a "//"
-# (blend-relative) path; these do (``abspath``). The flag is unknown to older versions.
-_PATH_OPTIONS = {"PATH_SUPPORTS_BLEND_RELATIVE"} if bpy.app.version >= (5, 0, 0) else set()
-
-
 class _ExportTake(ExportHelper):
     filepath: StringProperty(name="File Path", description="Where to write the take",
-                             maxlen=1024, subtype="FILE_PATH", options=_PATH_OPTIONS)
+                             maxlen=1024, subtype="FILE_PATH", options=PATH_OPTIONS)
 
     @classmethod
     def poll(cls, context):

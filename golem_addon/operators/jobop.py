@@ -26,6 +26,9 @@ from .common import fail, tag_redraw
 
 JOBS: dict[str, Job] = {}  # step name -> its running job
 CANCEL_WAIT = 1.0  # s: how long a cancel waits for the job's thread
+# The running modal jobs' window timers: Blender frees a modal operator whose class is
+# unregistered without calling its ``cancel``, so ``shutdown`` removes them.
+TIMERS: list = []  # (window manager, timer)
 
 
 def running(step: str) -> Job | None:
@@ -37,6 +40,25 @@ def cancel_all(timeout: float = 1.0) -> None:
     for job in list(JOBS.values()):
         job.cancel(timeout)
     JOBS.clear()
+
+
+def remove_timer(wm, timer) -> None:
+    """Remove a modal's window timer and end the window's progress (gone after a file
+    load: nothing to do)."""
+    TIMERS[:] = [(w, t) for w, t in TIMERS if t is not timer]
+    try:
+        wm.event_timer_remove(timer)
+        wm.progress_end()
+    except (ReferenceError, AttributeError, ValueError):
+        pass
+
+
+def shutdown() -> None:
+    """The add-on is being disabled: cancel the jobs and remove their modals' timers
+    (their operators are freed with their classes, without ``cancel``)."""
+    cancel_all()
+    for wm, timer in list(TIMERS):
+        remove_timer(wm, timer)
 
 
 class JobOperator:
@@ -66,9 +88,10 @@ class JobOperator:
             setattr(context.scene.golem, self.status_prop, text)
 
     def _conclude(self, context, job: Job) -> set[str]:
-        JOBS.pop(self.step, None)
+        if JOBS.get(self.step) is job:
+            JOBS.pop(self.step)
         tag_redraw(context)
-        if job.cancelled:
+        if job.cancelled or job.ctl.cancelled:  # (a cancel after the job's last check too)
             self._status(context, "cancelled")
             self.report({"WARNING"}, f"{self.bl_label}: cancelled")
             return {"CANCELLED"}
@@ -113,27 +136,24 @@ class JobOperator:
         if fn is None:
             return {"CANCELLED"}
         job = Job(fn, name=f"golem-{self.step}")
-        JOBS[self.step] = job
+        JOBS[self.step] = self._job = job
         wm = context.window_manager
         self._timer = wm.event_timer_add(self.timer_interval, window=context.window)
+        TIMERS.append((wm, self._timer))
         wm.progress_begin(0.0, 1.0)
         wm.modal_handler_add(self)
         job.start()
         return {"RUNNING_MODAL"}
 
     def _cleanup(self, context) -> None:
-        wm = context.window_manager
         timer, self._timer = getattr(self, "_timer", None), None
-        try:
-            if timer is not None:
-                wm.event_timer_remove(timer)
-            wm.progress_end()
-        except (ReferenceError, AttributeError, ValueError):  # after a file load
-            pass
+        if timer is not None:
+            remove_timer(context.window_manager, timer)
 
     def modal(self, context, event):
-        job = JOBS.get(self.step)
-        if job is None:  # cancelled from elsewhere (file load, unregister)
+        job = getattr(self, "_job", None)  # (its own: the step may have a newer one)
+        if job is None or JOBS.get(self.step) is not job:
+            # cancelled from elsewhere (file load, unregister)
             self._cleanup(context)
             return {"CANCELLED"}
         if event.type == "ESC" and event.value == "PRESS":
@@ -150,7 +170,9 @@ class JobOperator:
     def cancel(self, context):
         # Blender calls this on file load and window close: never wait long for the job
         # (a camera may hang); it ends on its own, its result unused.
-        job = JOBS.pop(self.step, None)
+        job = getattr(self, "_job", None)
+        if job is not None and JOBS.get(self.step) is job:
+            JOBS.pop(self.step)
         if job is not None:
             job.cancel(CANCEL_WAIT)
         self._cleanup(context)

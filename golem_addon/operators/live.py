@@ -34,6 +34,7 @@ from ..live.timeline import take_frames
 from ..live.worker import LiveWorker, Recording, WorkerState
 from ..tracking.hindsight import summary
 from ..tracking.types import N_PARTS, PARTS, PartState
+from . import jobop
 from .common import PREVIEW_IMAGE, armature_of, fail, settings, tag_redraw, user_dir, write_image
 
 TIMER_INTERVAL = 1.0 / 100.0  # s: the tick's period (latency adds at most this)
@@ -495,6 +496,7 @@ class GOLEM_OT_live_start(bpy.types.Operator):
         self._session = session
         wm = context.window_manager
         self._timer = wm.event_timer_add(TIMER_INTERVAL, window=context.window)
+        jobop.TIMERS.append((wm, self._timer))  # (removed at unregister: see jobop)
         wm.modal_handler_add(self)
         self.report({"INFO"}, "Live tracking started: ESC or Stop ends it")
         return {"RUNNING_MODAL"}
@@ -503,8 +505,10 @@ class GOLEM_OT_live_start(bpy.types.Operator):
         timer, self._timer = getattr(self, "_timer", None), None
         if timer is None:
             return
+        wm = context.window_manager
+        jobop.TIMERS[:] = [(w, t) for w, t in jobop.TIMERS if t is not timer]
         try:
-            context.window_manager.event_timer_remove(timer)
+            wm.event_timer_remove(timer)
         except (ReferenceError, AttributeError, ValueError):
             pass  # the window manager went away with a file load
 

@@ -14,7 +14,7 @@ from .jobop import JobOperator
 
 class GOLEM_OT_process_videos(JobOperator, bpy.types.Operator):
     """Track two video files of a recorded take and bake it into an action on the target
-    armature (progress in the status bar; ESC cancels)"""
+    armature (progress in the Recording panel; ESC or its Cancel button cancels)"""
 
     bl_idname = "golem.process_videos"
     bl_label = "Process Videos"
@@ -32,6 +32,9 @@ class GOLEM_OT_process_videos(JobOperator, bpy.types.Operator):
         if armature_of(context) is None:
             raise TakeError("no target armature.", "pick one in the Tracking panel, or "
                             "press Create Rig")
+        from ..blender.posemap import PoseMapper
+
+        PoseMapper(armature_of(context))  # its bones checked now, not after the processing
         self._take = s.take_name.strip() or "Take"
         self._armature = armature_of(context).name
         return offline_job(left, right, abspath(s.calibration_path),

@@ -12,6 +12,7 @@ from ..body.stage import BodySettings, BodyStage
 from ..errors import TakeError
 from ..live.journal import Journal, list_journals, mark_recovered, read_journal
 from ..live.timeline import take_frames
+from ..props import PATH_OPTIONS
 from ..tracking.hindsight import summary
 from .common import abspath, armature_of, settings, user_dir
 from .jobop import JobOperator
@@ -19,9 +20,21 @@ from .jobop import JobOperator
 _items_cache: list[tuple[str, str, str]] = []  # Blender needs the enum strings kept alive
 
 
+def _recording_now() -> Path | None:
+    """The journal of the take being recorded live (unfinished, but not interrupted)."""
+    from .live import active_session
+
+    session = active_session()
+    rec = session.worker.recording if session is not None else None
+    return rec.journal.path if rec is not None and rec.journal is not None else None
+
+
 def _journal_items(_self, _context):
     _items_cache.clear()
+    now = _recording_now()
     for info in list_journals(user_dir("takes"), unfinished_only=True):
+        if now is not None and info.path == now:
+            continue
         size = f"{info.size / 1024:.0f} KB"
         _items_cache.append((str(info.path), f"{info.take} ({info.created[:16]})",
                              f"{info.path.name}, {size}, interrupted"))
@@ -77,7 +90,8 @@ class GOLEM_OT_recover_take(JobOperator, bpy.types.Operator):
     journal: EnumProperty(name="Journal", description="Interrupted recording to recover",
                           items=_journal_items)
     filepath: StringProperty(name="Journal File", description="A journal file to recover "
-                             "instead (a .golemtake file)", subtype="FILE_PATH")
+                             "instead (a .golemtake file)", subtype="FILE_PATH",
+                             options=PATH_OPTIONS)
     from_dialog: BoolProperty(name="From Dialog", description="Internal: confirmed in the "
                               "journal dialog", options={"HIDDEN", "SKIP_SAVE"})
 
@@ -92,11 +106,17 @@ class GOLEM_OT_recover_take(JobOperator, bpy.types.Operator):
 
     def _path(self) -> Path:
         if self.filepath:
-            return Path(abspath(self.filepath))
-        if self.journal in ("", "NONE"):
+            path = Path(abspath(self.filepath))
+        elif self.journal in ("", "NONE"):
             raise TakeError("there is no interrupted recording to recover.",
                             "Nothing was lost: every take was baked.")
-        return Path(self.journal)
+        else:
+            path = Path(self.journal)
+        now = _recording_now()
+        if now is not None and path.resolve() == now.resolve():
+            raise TakeError(f"{path.name} is the take being recorded now.",
+                            "Stop the recording: it is baked then, nothing to recover.")
+        return path
 
     def execute(self, context):
         if self.from_dialog and not self.filepath and context.window is not None:
@@ -107,7 +127,10 @@ class GOLEM_OT_recover_take(JobOperator, bpy.types.Operator):
                 settings(context).recording_status = str(err)
                 self.report({"ERROR"}, str(err))
                 return {"CANCELLED"}
-            return bpy.ops.golem.recover_take("INVOKE_DEFAULT", filepath=str(path))
+            started = bpy.ops.golem.recover_take("INVOKE_DEFAULT", filepath=str(path))
+            # (this operator is done: the one started runs the job; RUNNING_MODAL from an
+            # execute would keep this one alive)
+            return {"FINISHED"} if started & {"RUNNING_MODAL", "FINISHED"} else {"CANCELLED"}
         return JobOperator.execute(self, context)
 
     def make_job(self, context):
@@ -127,7 +150,12 @@ class GOLEM_OT_recover_take(JobOperator, bpy.types.Operator):
             ob = load_rig(context.scene, height=result.body.height)
             s.armature = ob
         action = bake_poses(ob, result.frames, journal.take, result.fps)
-        mark_recovered(journal.path, len(journal.points))
+        try:
+            mark_recovered(journal.path, len(journal.points))
+        except OSError as err:  # the take is baked: say the journal still looks interrupted
+            self.report({"WARNING"}, f"Recovered, but {journal.path.name} could not be marked "
+                        f"as recovered ({err.strerror or err}): it is still listed; delete it "
+                        "from the data folder's takes/")
         damaged = ""
         if journal.torn or journal.skipped:
             damaged = f"; dropped {int(journal.torn) + journal.skipped} damaged line(s)"

@@ -302,7 +302,8 @@ class GOLEM_PT_recording(_GolemPanel, bpy.types.Panel):
         col.prop(s, "offline_reference", text="Reference Frames")
         if not _job(col, "offline"):
             col.operator("golem.process_videos", icon="FILE_MOVIE")
-        layout.operator("golem.recover_take", icon="RECOVER_LAST")
+        if not _job(layout, "recover"):
+            layout.operator("golem.recover_take", icon="RECOVER_LAST")
         _status(layout, s.recording_status)
 
 
