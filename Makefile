@@ -41,5 +41,10 @@ clean:
 	rm -rf $(OUT) build dist wheels
 
 # Rebuild assets/hanim_rig.blend from golem_addon/body/skeleton.py (never edit it by hand).
-rig: $(STAMP)
-	$(BIN)/python scripts/build_rig.py
+# The rig asset is saved by the oldest Blender the extension supports (4.2: it cannot read
+# the file format of 5.0), from its own bpy in .venv-rig.
+RIG_VENV := .venv-rig
+rig:
+	test -x $(RIG_VENV)/bin/python || $(PYTHON) -m venv $(RIG_VENV)
+	$(RIG_VENV)/bin/python -m pip install --quiet "bpy==4.2.0"
+	$(RIG_VENV)/bin/python scripts/build_rig.py

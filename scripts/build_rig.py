@@ -1,9 +1,11 @@
 """Build ``assets/hanim_rig.blend`` from the skeleton definition (never edit it by hand).
 
-Usage: ``.venv/bin/python scripts/build_rig.py [--out PATH] [--height METRES]`` (the ``bpy``
-module). The file holds one scene with the armature ``Golem_HAnim`` (H-Anim 2.0 bone names,
-see ``golem_addon/blender/rig.py`` for the bone layout and rolls) and its skinned body
-``Golem_HAnim_body``, for a 1.75 m performer by default.
+Usage: ``make rig``, or ``PYTHON scripts/build_rig.py [--out PATH] [--height METRES]`` with
+the ``bpy`` module of Blender 4.2 (the oldest supported: it cannot read files that 5.0
+saves; ``make rig`` installs it in ``.venv-rig``). The file holds one scene with the
+armature ``Golem_HAnim`` (H-Anim 2.0 bone names, see ``golem_addon/blender/rig.py`` for
+the bone layout and rolls) and its skinned body ``Golem_HAnim_body``, for a 1.75 m
+performer by default.
 """
 
 from __future__ import annotations

@@ -46,7 +46,7 @@ def test_asset_matches_the_skeleton_definition(scene):
     assert ob.name == rigmod.RIG_NAME
     assert ob[rigmod.PROP_HEIGHT] == pytest.approx(1.75)
     assert ob[rigmod.PROP_DIGEST] == rigmod.definition_digest(1.75), (
-        "assets/hanim_rig.blend is stale: run .venv/bin/python scripts/build_rig.py")
+        "assets/hanim_rig.blend is stale: run make rig")
     assert [b.name for b in ob.data.bones] == list(JOINTS)
     assert {b.name: b.parent.name if b.parent else None for b in ob.data.bones} == PARENT
     heads = np.array([ob.data.bones[j].head_local for j in JOINTS])
@@ -86,6 +86,20 @@ def test_rebuilding_with_the_script_gives_the_same_bones(scene, tmp_path):
         assert (parent, connect) == (p2, c2)
         np.testing.assert_allclose(mat, m2, atol=1e-6, err_msg=name)
         np.testing.assert_allclose(tail, t2, atol=1e-6, err_msg=name)
+
+
+def test_the_asset_is_readable_by_the_oldest_blender_supported(scene):
+    """Blender 4.2 cannot read the file format Blender 5.0 writes (it fell back to
+    building the rig, with an error in the console): the asset is saved by 4.2."""
+    import tomllib
+
+    manifest = tomllib.loads((ROOT / "blender_manifest.toml").read_text())
+    oldest = tuple(int(v) for v in manifest["blender_version_min"].split("."))
+    with bpy.data.libraries.load(str(ASSET), link=True) as (src, dst):
+        dst.objects = src.objects[:1]
+    (lib,) = [lib for lib in bpy.data.libraries if Path(lib.filepath) == ASSET]
+    assert tuple(lib.version)[:2] <= oldest[:2], (
+        f"assets/hanim_rig.blend was saved by Blender {tuple(lib.version)}: run make rig")
 
 
 def test_fallback_build_is_the_asset(scene):
