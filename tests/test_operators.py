@@ -1189,3 +1189,25 @@ def test_a_recovered_journal_that_cannot_be_marked_is_a_warning(ready, s, take,
     assert bpy.ops.golem.recover_take(filepath=str(path)) == {"FINISHED"}
     assert s.export_action.startswith("Unmarked")
     path.unlink()
+
+
+def test_process_videos_cancels_while_it_learns(ready, s, videos):
+    """Learning the models (seconds on a real take) checks for a cancel on every frame:
+    ESC took effect only once learning was over (2 s on this take)."""
+    from golem_addon.live.jobs import Job
+    from golem_addon.live.steps import offline_job
+
+    fn = offline_job(str(videos[0]), str(videos[1]), bpy.path.abspath(s.calibration_path))
+    seen = []
+    job = Job(fn, name="golem-offline",
+              on_progress=lambda _f, message: seen.append(message)).start()
+    t0 = time.monotonic()
+    while not any(m.startswith("learning") for m in seen):
+        assert time.monotonic() - t0 < 30 and not job.done
+        time.sleep(0.005)
+    time.sleep(0.1)  # inside the learning
+    t = time.monotonic()
+    job.ctl.cancel()
+    assert job.join(5) and job.cancelled
+    assert time.monotonic() - t < 0.5
+    assert not any(m.startswith("measuring") or m.startswith("frame ") for m in seen)

@@ -343,10 +343,10 @@ def offline_job(left: str, right: str, calibration_path: str, *, background: str
                 reference = parse_frame_range(reference_range, n)
             elif not (background and performer):
                 ctl.progress(0.01, "finding the empty-scene and reference frames ...")
-                background_rng, reference = detect_ranges(src)
+                background_rng, reference = detect_ranges(src, check=ctl.check)
             if reference is not None:
                 ctl.progress(0.02, "learning the background and the performer ...")
-                models = learn_models(src, background_rng, reference)
+                models = learn_models(src, background_rng, reference, check=ctl.check)
                 bgs, pfs = models.backgrounds, models.performers
             else:
                 bgs = load_backgrounds(background, size)
@@ -357,13 +357,18 @@ def offline_job(left: str, right: str, calibration_path: str, *, background: str
             if warm:
                 ctl.progress(0.04, "measuring the performer ...")
                 probe = FrameProcessor(StereoModels(bgs, pfs, calib, height or 1.75))
-                h = measure_height([probe.points(p)[0] for p in warm]).height
+                measured = []
+                for p in warm:
+                    ctl.check()
+                    measured.append(probe.points(p)[0])
+                h = measure_height(measured).height
             if not h or h <= 0:
                 raise LearningError("the performer's height is unknown.",
                                     "give the reference frames, or learn the performer.")
             proc = FrameProcessor(StereoModels(bgs, pfs, calib, h),
                                   BodySettings(height=h, **(body or {})))
             for pair in warm:  # start the tracks (and the poses' smoothing) in the reference
+                ctl.check()
                 proc(pair, False)
             proc.pipeline.pose_solver = None  # the poses wait for hindsight
             first = reference[1] if reference is not None else 0

@@ -147,10 +147,12 @@ def run(pipeline: Pipeline, source, start: int = 0, stop: int | None = None,
 
 
 # --- learning -------------------------------------------------------------------------
-def _read_range(source, rng: tuple[int, int], what: str) -> tuple[list, list]:
+def _read_range(source, rng: tuple[int, int], what: str, check=None) -> tuple[list, list]:
     a, b = rng
     left, right = [], []
     for pair in source.frames(a, b):
+        if check is not None:
+            check()
         left.append(pair.left)
         right.append(pair.right)
     if len(left) < b - a:
@@ -160,15 +162,20 @@ def _read_range(source, rng: tuple[int, int], what: str) -> tuple[list, list]:
     return left, right
 
 
-def learn_models(source, background: tuple[int, int], reference: tuple[int, int]) -> Models:
-    """Learn each camera's background (empty-scene frames) and performer (reference pose)."""
+def learn_models(source, background: tuple[int, int], reference: tuple[int, int],
+                 check=None) -> Models:
+    """Learn each camera's background (empty-scene frames) and performer (reference pose).
+    ``check()``, when given, is called for each frame read and between the models (a job's
+    cancel: it raises)."""
     from .background import BackgroundModel
     from .colour import learn_performer
 
-    bl, br = _read_range(source, background, "background")
-    rl, rr = _read_range(source, reference, "reference")
+    bl, br = _read_range(source, background, "background", check)
+    rl, rr = _read_range(source, reference, "reference", check)
     bgs, perf = [], []
     for side, bframes, rframes in zip(SIDES, (bl, br), (rl, rr), strict=True):
+        if check is not None:
+            check()
         bg = BackgroundModel.learn(bframes, side=side)
         bgs.append(bg)
         perf.append(learn_performer(rframes, bg, side=side))
@@ -214,18 +221,21 @@ def build_pipeline(source, calibration: Calibration, background: tuple[int, int]
 
 # --- automatic ranges -------------------------------------------------------------------
 def detect_ranges(source, max_frames: int = 900, min_background: int = 5,
-                  min_reference: int = 10, max_reference: int = 30, scale: int = 8
-                  ) -> tuple[tuple[int, int], tuple[int, int]]:
+                  min_reference: int = 10, max_reference: int = 30, scale: int = 8,
+                  check=None) -> tuple[tuple[int, int], tuple[int, int]]:
     """Find the empty-scene and reference-pose ranges at the start of a take.
 
     On small grey copies of the left view: the background is the frames before anything
     differs from the first frame by more than the sensor noise; the reference range
     starts a few frames after the performer appears and lasts while the image stays still
     (frame-to-frame change at the noise level), ``max_reference`` frames at most.
+    ``check()``, when given, is called for each frame read (a job's cancel: it raises).
     """
     grey = []
     stop = source.frame_count if source.frame_count is not None else max_frames
     for pair in source.frames(0, min(stop, max_frames)):
+        if check is not None:
+            check()
         g = cv2.cvtColor(pair.left, cv2.COLOR_BGR2GRAY)
         grey.append(cv2.resize(g, (g.shape[1] // scale, g.shape[0] // scale),
                                interpolation=cv2.INTER_AREA).astype(np.float32))
