@@ -614,3 +614,27 @@ def test_a_near_tie_of_a_labelling_and_its_mirror_holds_the_hands(calib, cams, m
     else:
         assert events == [(88, "hands: swap_left")]
         assert bad == [] and (states[87, list(HANDS)] == PREDICTED).all()
+
+
+@pytest.mark.parametrize("frames", [0, 1, 3])
+def test_a_mirror_tie_holds_the_labels_for_at_most_mirror_frames(calib, frames):
+    """Exchanging the right view's labels beats the given labels by far and exchanging
+    the left view's by under the margin: the tie holds the labels for ``mirror_frames``
+    frames, then the better one is adopted (held for good, the tracks coast away: 95 cm
+    off in ten frames on the sample take). A clear winner is adopted at once."""
+    solver = StereoSolver(calib, StereoConfig(mirror_frames=frames))
+    costs = {"tie": [12.0, 0.5, 0.0, 30.0], "clear": [12.0, 5.0, 0.0, 30.0]}
+    state = {"now": "tie"}
+
+    def step(pts, emission, switch, live, dt):
+        solver.labels._cost_list = [list(costs[state["now"]]), [0.0] * 4]
+        return solver.labels._cost_list
+
+    solver._scores = lambda X, res, head: ([[0.0] * 4, [0.0] * 4], None, None)
+    solver.labels.step = step
+    args = (np.zeros((9, 3)), np.zeros(9), None, (True, True), (True, True), None, 1 / 30)
+    got = [solver._check(*args) for _ in range(frames + 1)]
+    assert [c[0] for c, _ in got] == [0] * frames + [2]
+    assert all(held[0] for _, held in got[:frames])
+    state["now"] = "clear"
+    assert solver._check(*args)[0] == [2, 0]  # (renamed: 2 again beats the given labels)

@@ -113,8 +113,11 @@ class StereoConfig:
     follow_margin: float = 4.5
     # A labelling exchanged in one view must also beat its mirror, exchanged in the other
     # view instead (the same points with their names exchanged), by this much; else which
-    # hand (or foot) is which is in doubt, and the tracks hold until it is not
+    # hand (or foot) is which is in doubt, and the tracks hold (a tie that lasts is left to
+    # the better of the two: the tracks coast meanwhile, 12 cm off in one frame on the
+    # sample take, 95 cm in ten)
     mirror_margin: float = 3.0
+    mirror_frames: int = 1  # ... for at most this many frames (then the better one is taken)
     doubt_margin: float = 3.0  # above this, the tracks stop following the given labels ...
     max_doubt_frames: int = 6  # ... for at most this many frames
     hypothesis_gap: float = 1.0  # s without a check after which a group's hypotheses restart
@@ -268,6 +271,7 @@ class StereoSolver:
         self.labels.reset()
         self.perm = [np.arange(N_PARTS), np.arange(N_PARTS)]
         self._doubt = [0, 0]  # per group: consecutive frames held in doubt
+        self._mirror = [0, 0]  # per group: consecutive frames held on a mirror tie
         # per group and view (lists: 2 x 2 numbers are cheaper as floats than as arrays):
         self._calm = [[0.0, 0.0], [0.0, 0.0]]  # frames since the group was not clean
         self._fresh = [[False, False], [False, False]]  # labels not proven
@@ -741,13 +745,16 @@ class StereoSolver:
             # (a labelling exchanged in one view and its mirror, exchanged in the other,
             # pair the same points: only their names differ, so a near tie of the two is
             # a coin toss between right and left; NaN: no tie known)
-            if best != 0 and c[0] - c[best] > cfg.adopt_margin and \
-                    (best == 3 or not c[3 - best] - c[best] <= cfg.mirror_margin):
+            ahead = best != 0 and c[0] - c[best] > cfg.adopt_margin
+            tie = ahead and best != 3 and c[3 - best] - c[best] <= cfg.mirror_margin
+            if ahead and not (tie and self._mirror[gi] < cfg.mirror_frames):
                 choices[gi] = best
                 self.labels.adopt(gi, best)
                 c[0] = c[best]  # the adopted hypothesis is now number 0
+                self._mirror[gi] = 0
             else:
                 held[gi] = c[0] - c[best] > cfg.doubt_margin
+                self._mirror[gi] = self._mirror[gi] + 1 if tie else 0
         self._cost0 = (cost[0][0], cost[1][0])  # = labels.cost[:, 0]
         return choices, held
 
