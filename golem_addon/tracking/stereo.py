@@ -727,6 +727,7 @@ class StereoSolver:
         choices, held = [0, 0], [False, False]
         for gi in (0, 1):
             if not checkable[gi]:
+                self._mirror[gi] = 0  # (a tie's hold counts consecutive checked frames)
                 if followed[gi]:
                     # clean in one view, merged in the other: the merged view cannot tell
                     # its labels (its hypotheses pair off, equal but for their priors),
