@@ -142,6 +142,18 @@ def _solve(calib, height, trackers, n, timing=None):
     return out, st, results
 
 
+def label_trackers(cams, truth, m0: int, seed: int, merged_px: float | None = None):
+    """The label section's synthetic 2D trackers for a take's ``truth`` (motion from frame
+    ``m0``): labels exchanged after a merge with probability 0.3, a one-view swap every 4 s
+    (hands and feet, left and right view in turn), merged parts as ``Tracker2D`` reports
+    them (at the region's centroid, or at their own estimates with ``merged_px`` noise)."""
+    swaps = [(f, k % 2, ("hands", "feet")[(k // 2) % 2])
+             for k, f in enumerate(range(m0 + 30, len(truth), 120))]
+    return make_trackers(cams, truth, FPS, ErrorModel(
+        noise_px=0.5, merge=True, tracker2d_merges=True, merged_px=merged_px,
+        p_swap_after_merge=0.3, swaps=swaps, seed=seed))
+
+
 def _hindsight(results) -> np.ndarray:
     """The positions (T, 5, 3) ``golem track`` writes: the labels with hindsight."""
     return np.array([b.positions for b in correct_labels(results)[0]])
@@ -237,15 +249,11 @@ def run(quick: bool = False) -> list:
                         100 * float(label_errors(out, tm).mean()), _model_error(calib, cams, tm))
         if not sections & {"labels", "speed"}:
             continue
-        swaps = [(f, s, g) for k, f in enumerate(range(m0 + 30, n, 120))
-                 for s, g in [((k % 2), ("hands", "feet")[(k // 2) % 2])]]
         for where, merged_px in (("centroid", None), ("own (2 px)", 2.0)):
             rates, injected, ok, events, err = [], 0, 0, 0, []
             off_rates, off_ok = [], 0
             for seed in LABEL_SEEDS:
-                trk = make_trackers(cams, truth, FPS, ErrorModel(
-                    noise_px=0.5, merge=True, tracker2d_merges=True, merged_px=merged_px,
-                    p_swap_after_merge=0.3, swaps=swaps, seed=seed))
+                trk = label_trackers(cams, truth, m0, seed, merged_px)
                 out, _, results = _solve(calibs["projective (markers)"], height, trk, n,
                                          timing)
                 out, off = out[m0:], _hindsight(results)[m0:]

@@ -5,7 +5,7 @@ a one-view exchange says was wrong."""
 import numpy as np
 import pytest
 
-from bench.bench_stereo import FPS, _truth
+from bench.bench_stereo import FPS, _truth, label_trackers
 from bench.stereo_views import ErrorModel, label_errors, make_trackers
 from golem_addon.body.stage import BodySettings, BodyStage
 from golem_addon.live.worker import Recording
@@ -89,11 +89,7 @@ def face(calib, cams):
     config = StudioConfig()
     parts, height, m0 = _truth("mocap_143_33", None, config)
     n = len(parts)
-    swaps = [(f, k % 2, ("hands", "feet")[(k // 2) % 2])
-             for k, f in enumerate(range(m0 + 30, n, 120))]
-    trk = make_trackers(cams, parts, FPS, ErrorModel(
-        noise_px=0.5, merge=True, tracker2d_merges=True, p_swap_after_merge=0.3,
-        swaps=swaps, seed=5))
+    trk = label_trackers(cams, parts, m0, seed=5)
     res, pos = _solve(calib, StereoSolver(calib, height=height), trk, n)
     return parts, res, pos, height
 
@@ -225,11 +221,7 @@ def test_feet_let_out_of_a_merge_exchanged_in_one_view_are_put_right(calib, cams
     config = StudioConfig()
     parts, height, m0 = _truth("turn", 20.0, config)
     n = len(parts)
-    swaps = [(f, k % 2, ("hands", "feet")[(k // 2) % 2])
-             for k, f in enumerate(range(m0 + 30, n, 120))]
-    trk = make_trackers(cams, parts, FPS, ErrorModel(
-        noise_px=0.5, merge=True, tracker2d_merges=True, merged_px=2.0,
-        p_swap_after_merge=0.3, swaps=swaps, seed=3))
+    trk = label_trackers(cams, parts, m0, seed=3, merged_px=2.0)
     res, pos = _solve(calib, StereoSolver(calib, height=height), trk, n)
     t = 483
     assert res[t].feet_one_view == (1, 10) and "(one view, floor)" in res[t].events[0]

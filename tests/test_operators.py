@@ -1156,8 +1156,14 @@ def test_a_cancel_after_the_jobs_last_check_still_cancels(ready, s):
     assert s.background_status == "cancelled"
 
 
-def test_process_videos_checks_the_armature_before_processing(ready, s, videos):
-    from golem_addon.operators import jobop
+def test_process_videos_checks_the_armature_before_processing(ready, s, videos,
+                                                             monkeypatch):
+    """A target armature without the H-Anim bones is refused before the videos are
+    processed (it was refused at the bake, after all the processing)."""
+    from golem_addon.operators import jobop, offline
+
+    made = []
+    monkeypatch.setattr(offline, "offline_job", lambda *a, **k: made.append(a))
 
     data = bpy.data.armatures.new("Plain")
     plain = bpy.data.objects.new("Plain rig", data)
@@ -1166,10 +1172,9 @@ def test_process_videos_checks_the_armature_before_processing(ready, s, videos):
     s.armature = plain
     s.offline_left, s.offline_right = (str(p) for p in videos)
     try:
-        t0 = time.monotonic()
         with pytest.raises(RuntimeError, match="H-Anim"):
             bpy.ops.golem.process_videos()
-        assert time.monotonic() - t0 < 1.0 and "offline" not in jobop.JOBS
+        assert made == [] and "offline" not in jobop.JOBS  # refused before any job
         assert "H-Anim" in s.recording_status
     finally:
         s.armature = rig
@@ -1191,23 +1196,42 @@ def test_a_recovered_journal_that_cannot_be_marked_is_a_warning(ready, s, take,
     path.unlink()
 
 
-def test_process_videos_cancels_while_it_learns(ready, s, videos):
-    """Learning the models (seconds on a real take) checks for a cancel on every frame:
-    ESC took effect only once learning was over (2 s on this take)."""
+def test_process_videos_cancels_while_it_learns(ready, s, videos, monkeypatch):
+    """Learning the models (seconds on a real take) checks for a cancel on every frame it
+    reads: cancelled on the first frame of the empty-scene range, the job reads no other
+    (it read all 50 frames of both ranges and learned both models first: ESC took effect
+    4.6 s later on this take)."""
     from golem_addon.live.jobs import Job
     from golem_addon.live.steps import offline_job
+    from golem_addon.tracking import sources
 
-    fn = offline_job(str(videos[0]), str(videos[1]), bpy.path.abspath(s.calibration_path))
-    seen = []
-    job = Job(fn, name="golem-offline",
-              on_progress=lambda _f, message: seen.append(message)).start()
-    t0 = time.monotonic()
-    while not any(m.startswith("learning") for m in seen):
-        assert time.monotonic() - t0 < 30 and not job.done
-        time.sleep(0.005)
-    time.sleep(0.1)  # inside the learning
-    t = time.monotonic()
-    job.ctl.cancel()
-    assert job.join(5) and job.cancelled
-    assert time.monotonic() - t < 0.5
-    assert not any(m.startswith("measuring") or m.startswith("frame ") for m in seen)
+    read, job = [], {}
+    open_stereo = sources.open_stereo
+
+    class Counting:  # the job's source, counting what is read and cancelling at once
+        def __init__(self, src):
+            self.src = src
+
+        def __enter__(self):
+            self.src.__enter__()
+            return self
+
+        def __exit__(self, *exc):
+            return self.src.__exit__(*exc)
+
+        def __getattr__(self, name):
+            return getattr(self.src, name)
+
+        def frames(self, *args):
+            for pair in self.src.frames(*args):
+                read.append(pair.index)
+                if len(read) == 1:
+                    job["job"].ctl.cancel()
+                yield pair
+
+    monkeypatch.setattr(sources, "open_stereo", lambda *a, **k: Counting(open_stereo(*a, **k)))
+    fn = offline_job(str(videos[0]), str(videos[1]), bpy.path.abspath(s.calibration_path),
+                     background_range="0:20", reference_range="20:50")
+    job["job"] = Job(fn, name="golem-offline")
+    assert job["job"].start().join(30) and job["job"].cancelled
+    assert read == [0]

@@ -588,15 +588,11 @@ def test_a_near_tie_of_a_labelling_and_its_mirror_holds_the_hands(calib, cams, m
     exchanged in 3D, until the second recovery system relabelled them two frames later.
     With the margin the tracks hold one frame, and the left view's labels are exchanged
     when continuity has told the two apart."""
-    from bench.bench_stereo import FPS, _truth
+    from bench.bench_stereo import _truth, label_trackers
 
     parts, height, m0 = _truth("mocap_143_33", None, StudioConfig())
     n = len(parts)
-    swaps = [(f, k % 2, ("hands", "feet")[(k // 2) % 2])
-             for k, f in enumerate(range(m0 + 30, n, 120))]
-    trk = make_trackers(cams, parts, FPS, ErrorModel(
-        noise_px=0.5, merge=True, tracker2d_merges=True, merged_px=2.0,
-        p_swap_after_merge=0.3, swaps=swaps, seed=2))
+    trk = label_trackers(cams, parts, m0, seed=2, merged_px=2.0)
     solver = StereoSolver(calib, StereoConfig(mirror_margin=margin), height=height)
     pos, events = np.full(parts.shape, np.nan), []
     states = np.zeros((n, 5), np.int8)

@@ -42,13 +42,14 @@ def cancel_all(timeout: float = 1.0) -> None:
     JOBS.clear()
 
 
-def remove_timer(wm, timer) -> None:
-    """Remove a modal's window timer and end the window's progress (gone after a file
-    load: nothing to do)."""
+def remove_timer(wm, timer, *, progress: bool = True) -> None:
+    """Remove a modal's window timer (from ``TIMERS`` too) and, with ``progress``, end the
+    window's progress (gone after a file load: nothing to do)."""
     TIMERS[:] = [(w, t) for w, t in TIMERS if t is not timer]
     try:
         wm.event_timer_remove(timer)
-        wm.progress_end()
+        if progress:
+            wm.progress_end()
     except (ReferenceError, AttributeError, ValueError):
         pass
 

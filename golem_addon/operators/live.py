@@ -314,8 +314,8 @@ def end_session(reason: str, *, bake: bool = True) -> tuple[LiveSession | None, 
 
 
 def _take_status(take: str, action, error: str | None, session: LiveSession) -> None:
-    """The Recording panel's line (and the take to export) for a recording that ended with
-    the session (Stop, ESC, the video's end, a failed camera)."""
+    """The Recording panel's line (and the take to export) for a recording that stopped:
+    with Record, or with the session (Stop, ESC, the video's end, a failed camera)."""
     try:
         s = settings(bpy.context)
     except (AttributeError, ReferenceError):  # no scene (the file is closing)
@@ -503,14 +503,8 @@ class GOLEM_OT_live_start(bpy.types.Operator):
 
     def _remove_timer(self, context) -> None:
         timer, self._timer = getattr(self, "_timer", None), None
-        if timer is None:
-            return
-        wm = context.window_manager
-        jobop.TIMERS[:] = [(w, t) for w, t in jobop.TIMERS if t is not timer]
-        try:
-            wm.event_timer_remove(timer)
-        except (ReferenceError, AttributeError, ValueError):
-            pass  # the window manager went away with a file load
+        if timer is not None:  # (no progress of its own: a job's may be showing)
+            jobop.remove_timer(context.window_manager, timer, progress=False)
 
     def modal(self, context, event):
         session = self._session
@@ -603,9 +597,7 @@ class GOLEM_OT_record(bpy.types.Operator):
         except GolemError as err:
             s.recording_status = str(err)
             return fail(self, err)
-        s.recording_status = (f"take baked into {action.name!r}" + summary(session.hindsight)
-                              + session.hindsight_note + session.journal_note)
-        s.export_action = action.name
+        _take_status(action.name, action, None, session)
         self.report({"INFO"}, f"Take baked into {action.name!r}")
         return {"FINISHED"}
 
