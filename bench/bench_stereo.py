@@ -25,10 +25,16 @@
    label errors, and the frame rate with its breakdown (decoding measured separately).
 4. **Speed** of stereo + label check + 3D filter per frame pair (CPU time of the solver's
    thread, independent of OpenBLAS's thread count).
+5. **The paper's Table 2 protocol**: one body part moved along a known trajectory (a rigid
+   translation), at constant depth and at varying depth, triangulated from its exact
+   projections and with 0.5 px noise, at 640x480 and at the paper's 160x120, with the affine
+   model calibrated where the part moves and with the projective model. The paper's 3.5 cm
+   at constant depth is a single part's error on such a trajectory; section 1 measures whole
+   bodies, head to feet, over the motion.
 
 Subsets while iterating (the full run takes about ten minutes): ``GOLEM_BENCH_MOTIONS``
 (comma-separated motion names) and ``GOLEM_BENCH_STEREO`` (comma-separated sections among
-``accuracy``, ``labels``, ``e2e``, ``speed``), e.g.
+``accuracy``, ``labels``, ``e2e``, ``speed``, ``protocol``), e.g.
 ``GOLEM_BENCH_STEREO=labels,speed GOLEM_BENCH_MOTIONS=hands_cross .venv/bin/python -m bench
 stereo``.
 """
@@ -191,7 +197,33 @@ def _depth_kind(truth) -> str:
     return "varying" if np.nanmax(y) - np.nanmin(y) > 0.4 else "constant"
 
 
-SECTIONS = ("accuracy", "labels", "e2e", "speed")
+SECTIONS = ("accuracy", "labels", "e2e", "speed", "protocol")
+# The paper's Table 2 protocol (section 5): one part's trajectories through the studio's
+# centre at the part's height (head 1.6 m, hand 1.2 m, foot 0.06 m), 300 points each; at
+# constant depth parallel to the cameras' baseline (y = 0), at varying depth towards the
+# cameras: (part, depth, trajectory(s) for s in [0, 1] -> (x, y, z)).
+_HEIGHTS = {"head": 1.6, "hand": 1.2, "foot": 0.06}
+
+
+def _line(part: str, dx: float, dy: float):
+    z = _HEIGHTS[part]
+    return lambda s: (dx * (s - 0.5), dy * (s - 0.5), z + 0 * s)
+
+
+PROTOCOL_PATHS = {
+    "head, lateral line 1 m": ("head", "constant", _line("head", 1.0, 0.0)),
+    "hand, lateral line 1 m": ("hand", "constant", _line("hand", 1.0, 0.0)),
+    "hand, circle 0.6 m across": ("hand", "constant", lambda s: (
+        0.3 * np.cos(2 * np.pi * s), 0 * s, 1.2 + 0.3 * np.sin(2 * np.pi * s))),
+    "hand, lateral line 1.5 m": ("hand", "constant", _line("hand", 1.5, 0.0)),
+    "foot, lateral line 1 m": ("foot", "constant", _line("foot", 1.0, 0.0)),
+    "head, depth line 2 m": ("head", "varying", _line("head", 0.0, 2.0)),
+    "hand, depth line 1 m": ("hand", "varying", _line("hand", 0.0, 1.0)),
+    "hand, depth line 2 m": ("hand", "varying", _line("hand", 0.0, 2.0)),
+    "foot, depth line 2 m": ("foot", "varying", _line("foot", 0.0, 2.0)),
+}
+PROTOCOL_SIZES = ((640, 480), (160, 120))
+
 
 
 def _selection(quick: bool) -> tuple[tuple[str, ...], set[str]]:
@@ -302,6 +334,8 @@ def run(quick: bool = False) -> list:
                   "exchanged); injected, events and recovered are summed over the seeds, "
                   "all (cm) is the median of the seeds' medians"]
     tables = [t for t, name in ((acc, "accuracy"), (lab, "labels")) if name in sections]
+    if "protocol" in sections:
+        tables.append(_paper_protocol())
     if "e2e" in sections:
         tables.append(_end_to_end(config, motions, 4.0 if quick else 10.0))
     if "speed" not in sections:
@@ -327,6 +361,54 @@ def run(quick: bool = False) -> list:
                     "runs of the same code)"]
     tables.append(speed)
     return tables
+
+
+def _paper_protocol(noise_px: float = 0.5, repeats: int = 5) -> Table:
+    """The paper's Table 2 protocol (module doc, section 5): per trajectory and image size,
+    the median 3D error (cm) from the exact projections (the model's own error) and with
+    ``noise_px`` Gaussian noise (``repeats`` draws of the whole trajectory, pooled)."""
+    t = Table("The paper's Table 2 protocol: one part along a known trajectory (rigid "
+              "translation), median 3D error (cm)",
+              ["trajectory", "depth", "image", "affine (local): exact pixels",
+               f"affine (local): {noise_px} px noise", f"projective (markers): {noise_px} px "
+               "noise", "paper (affine, rigid)"])
+    paper = {("head", "constant"): 3.5, ("hand", "constant"): 3.3, ("foot", "constant"): 3.6,
+             ("head", "varying"): 10.3, ("hand", "varying"): 10.4, ("foot", "varying"): 11.0}
+    rng = np.random.default_rng(0)
+    s = np.linspace(0.0, 1.0, 300)
+    X = calibration_points()
+    for size in PROTOCOL_SIZES:
+        cams = studio_cameras(StudioConfig(size=size))
+        projective = calibrate_points(X, cams[0].project(X), cams[1].project(X),
+                                      (size, size))
+        for name, (part, kind, path) in PROTOCOL_PATHS.items():
+            pts = np.stack(path(s), axis=1)
+            affine = _local_affine(cams, (pts.min(0) - 0.1, pts.max(0) + 0.1))
+            uv = [c.project(pts) for c in cams]
+            row = [name, kind, f"{size[0]}x{size[1]}",
+                   100 * float(np.median(np.linalg.norm(affine.triangulate(*uv)[0] - pts,
+                                                        axis=1)))]
+            for calib in (affine, projective):
+                err = [np.linalg.norm(calib.triangulate(
+                    *[u + rng.normal(0.0, noise_px, u.shape) for u in uv])[0] - pts, axis=1)
+                    for _ in range(repeats)]
+                row.append(100 * float(np.median(np.concatenate(err))))
+            t.add(*row, paper[part, kind])
+    t.notes += ["the paper's Table 2 measures one tracked part (head, hand or foot) moving "
+                "along a known trajectory (rigid: a translation without change of shape) "
+                "with the affine model, at 160x120, with its tracker's 2D errors: 3.3-3.6 cm "
+                "at constant depth, 10.3-11.0 cm at varying depth (the non-rigid hand, its "
+                "fingers opening and closing, 4.7 / 11.6 cm, is not reproduced here); the "
+                "paper gives no trajectory lengths",
+                "trajectories through the studio's centre at the part's height (head 1.6 m, "
+                "hand 1.2 m, foot 0.06 m); constant depth: parallel to the cameras' "
+                "baseline; affine (local): calibrated from "
+                "markers on a 3x3x3 grid over the trajectory's box, at least 1 m along each "
+                "axis (as in section 1); projective: the studio's 18 markers",
+                "section 1 is the issue's measure (head, hands and feet of whole takes): a "
+                "body spans 1.7 m in height and the cameras are 60 degrees apart, so the "
+                "affine model's own error there is larger than on one part's trajectory"]
+    return t
 
 
 def _numpy_add_us(n: int = 20000) -> float:

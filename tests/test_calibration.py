@@ -113,6 +113,32 @@ def test_affine_on_perspective_cameras_has_the_papers_systematic_error(cams):
     assert local < 0.035
 
 
+def test_affine_on_one_parts_trajectory_reproduces_the_papers_table_2(cams):
+    """The paper's protocol (one part along a known trajectory, the affine model calibrated
+    where it moves, as ``bench stereo``'s protocol section does): from exact pixels the
+    model's own error is small at constant depth and about the paper's 10 cm along 2 m of
+    depth; the projective model is exact on both."""
+    from bench.bench_stereo import PROTOCOL_PATHS, _local_affine
+
+    X = calibration_points()
+    projective = calibrate_points(X, cams[0].project(X), cams[1].project(X), (SIZE, SIZE))
+    s = np.linspace(0.0, 1.0, 300)
+
+    def errors(name):
+        pts = np.stack(PROTOCOL_PATHS[name][2](s), axis=1)
+        affine = _local_affine(cams, (pts.min(0) - 0.1, pts.max(0) + 0.1))
+        uv = [c.project(pts) for c in cams]
+        return [np.median(np.linalg.norm(c.triangulate(*uv)[0] - pts, axis=1))
+                for c in (affine, projective)]
+
+    for name in ("head, lateral line 1 m", "hand, lateral line 1 m", "foot, lateral line 1 m"):
+        affine, proj = errors(name)
+        assert affine < 0.02 and proj < 1e-6, name  # measured 1.4-1.7 cm
+    affine, proj = errors("hand, depth line 2 m")
+    assert 0.06 < affine < 0.12 and proj < 1e-6  # measured 8.6 cm (paper: 10.4)
+    assert errors("hand, lateral line 1.5 m")[0] > 0.03  # wider: the error grows (4.6 cm)
+
+
 def test_decompose_P_recovers_K_R_t(cams):
     for cam in cams:
         K, R, t = decompose_P(-3.7 * cam.P)  # any scale and sign
