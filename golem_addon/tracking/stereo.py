@@ -1182,7 +1182,7 @@ class LabelHypotheses:
         # squared, summed over the coordinates, over the variance, capped, summed over the
         # parts (into the scratch arrays, through their views)
         d, d2, total = self._d, self._d2, self._total
-        np.take(self._pz_flat, _PRED_SPREAD, out=self._pe, mode="clip")  # (valid indices)
+        self._pz_flat.take(_PRED_SPREAD, out=self._pe, mode="clip")  # (valid indices)
         np.subtract(pts.take(_PTS_SPREAD), self._pe_x, out=d)
         d *= d
         dx, dy, dz = self._dv
@@ -1220,7 +1220,7 @@ class LabelHypotheses:
             prevs.append(prev)
         # each hypothesis' track: its source's predecessor's prediction updated with its
         # points (the mirror's points, exchanged, are its own)
-        np.take(self._pz_flat, idx, axis=1, out=self._zg_flat, mode="clip")  # (valid)
+        self._pz_flat.take(idx, axis=1, out=self._zg_flat, mode="clip")  # (valid)
         x, xv, pxx, pxv, pvv, var = self._zg
         # position and velocity gains (2, 2, 2, 4) (plane by plane: a broadcast operand
         # costs numpy four times a same-shape one)
