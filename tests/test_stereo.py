@@ -612,6 +612,33 @@ def test_a_near_tie_of_a_labelling_and_its_mirror_holds_the_hands(calib, cams, m
         assert bad == [] and (states[87, list(HANDS)] == PREDICTED).all()
 
 
+def test_a_foot_planted_now_on_its_own_ray_vetoes_the_merges_stale_anchor(calib, cams):
+    """turn under the label benchmark's errors (seed 5, merged parts at their own
+    estimates): the feet merge in both views at frame 286, where the left foot's anchor
+    is where it stood before (the merge's anchors); it then lifts and moves 12 cm. When
+    the right view sees the feet apart again (288), the right foot is planted and its
+    track lies on its own right ray, while the stale anchor lies on the right foot's ray.
+    The anchor used to exchange the right view's labels on frame 289 (a false exchange:
+    the feet stayed swapped in 3D on frames 292-296, until the floor test put them back);
+    the planted foot's fresher evidence now vetoes it."""
+    from bench.bench_stereo import _truth, label_trackers
+
+    parts, height, m0 = _truth("turn", 20.0, StudioConfig())
+    n = 300
+    trk = label_trackers(cams, parts, m0, seed=5, merged_px=2.0)
+    solver = StereoSolver(calib, height=height)
+    pos, events = np.full((n, 5, 3), np.nan), []
+    for i in range(n):
+        r = solver.solve(trk[0].track(i), trk[1].track(i))
+        for side, a, b in r.swaps:
+            trk[side].swap_labels(a, b)
+        pos[i] = r.body.positions
+        events += [(i, e) for e in r.events]
+    assert not [e for e in trk[0].injected + trk[1].injected if 275 <= e[0] < n]
+    assert not [e for e in events if 275 <= e[0] < n]
+    assert not label_errors(pos[275:], parts[275:n]).any()
+
+
 @pytest.mark.parametrize("frames", [0, 1, 3])
 def test_a_mirror_tie_holds_the_labels_for_at_most_mirror_frames(calib, frames):
     """Exchanging the right view's labels beats the given labels by far and exchanging

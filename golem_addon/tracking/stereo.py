@@ -806,7 +806,7 @@ class StereoSolver:
             self._merge_frames -= 1
             if self._merge_frames < 0:
                 self._merge_anchors = None
-            elif self._anchored(o, d, self._merge_anchors):
+            elif self._anchored(o, d, self._merge_anchors) and not self._own_rays(o, d):
                 state[1] = 0
                 self._merge_anchors = None
                 return 1 + side, True
@@ -859,6 +859,11 @@ class StereoSolver:
             out.append(p if ok else None)
         return out
 
+    def _own_rays(self, o, d) -> bool:
+        """Whether a foot planted now lies on its own ray of the clean view (``_anchored``'s
+        veto): fresher evidence than the merge's anchors, which a foot may have left since."""
+        return self._ray_evidence(o, d, self._planted_feet()) < 0
+
     def _anchored(self, o, d, planted: list | None = None) -> bool:
         """Whether the planted feet say the clean view's foot rays (origins o, unit
         directions d, 2 rows of 3 floats each, as labelled) are exchanged: a planted
@@ -867,10 +872,17 @@ class StereoSolver:
         foot's track lies on its own ray in the same way. (Only evidence for an exchange:
         tracks that followed a consistent mislabelling would defend it.) ``planted``: the
         planted feet's positions to judge (``_planted_feet``; default: the tracks now)."""
+        return self._ray_evidence(o, d, self._planted_feet() if planted is None
+                                  else planted) > 0
+
+    def _ray_evidence(self, o, d, planted: list) -> int:
+        """``_anchored``'s rule for the feet's positions ``planted`` (None: no evidence):
+        -1 if one lies on its own ray (no exchange), else 1 if one lies on the other's,
+        else 0."""
         cfg = self.config
         near, far, ratio = cfg.anchor_near, cfg.anchor_far, cfg.anchor_ratio
-        exchanged = False
-        for k, p in enumerate(self._planted_feet() if planted is None else planted):
+        exchanged = 0
+        for k, p in enumerate(planted):
             if p is None:
                 continue
             x, y, z = p
@@ -881,9 +893,9 @@ class StereoSolver:
                 dist.append(math.sqrt(max(px * px + py * py + pz * pz - t * t, 0.0)))
             own, other = dist[k], dist[1 - k]
             if other < near and own > max(far, ratio * other):
-                exchanged = True
+                exchanged = 1
             elif own < near and other > max(far, ratio * own):
-                return False  # a planted foot is on its own ray: no exchange
+                return -1  # a planted foot is on its own ray: no exchange
         return exchanged
 
     def _single_floats(self, Z, single, half, va, vb, cl, cr):
