@@ -97,7 +97,9 @@ def test_track_writes_positions_that_match_the_truth(take, calib_file, tmp_path,
 def test_track_finds_the_ranges_itself(take, calib_file, tmp_path, capsys):
     assert _track(take, calib_file, tmp_path, "--stop", "70") == 0
     msg = capsys.readouterr().out
-    assert "after background 0:20 and reference 2" in msg  # found where the take has them
+    # found where the take has them (the background ends two frames early: a first sliver
+    # of the performer may go unseen)
+    assert "after background 0:18 and reference 2" in msg
     frames, pos, _ = read_positions(tmp_path / "positions.csv")
     ref_end = int(msg.split("reference ")[1].split(":")[1].split(";")[0].split(")")[0])
     assert frames[0] == ref_end and 40 <= ref_end <= 55 and frames[-1] == 69
@@ -113,6 +115,9 @@ def test_track_finds_the_ranges_itself(take, calib_file, tmp_path, capsys):
     (["--background", "0:20", "--reference", "20:50", "--stop", "30"],
      "--stop 30 is not after the reference range 20:50: no frame would be tracked"),
     (["--stop", "-5"], "--stop -5 is negative"),
+    # the reference range found in the take (23:53), before anything is learned
+    (["--stop", "40"], "--stop 40 is not after the reference range 23:53 found in the take: "
+     "no frame would be tracked. Fix: give --stop above 53"),
     (["--background", "5:5", "--reference", "20:50"],
      "the --background range '5:5' is empty or open-ended"),
     (["--min-cutoff", "0"], "smoothing --min-cutoff 0 / --beta 4 is out of range"),

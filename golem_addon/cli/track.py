@@ -83,9 +83,22 @@ def track_source(source, calibration, background: tuple[int, int] | None = None,
     could be measured); ``body=None`` skips the poses. ``progress(n)`` is called per
     tracked pair; ``on_start(first_frame)`` once learning is done (ranges given or
     detected); ``keep_live`` keeps the bodies as output live too (``TrackRun.live``)."""
-    from ..tracking.pipeline import build_pipeline, finish_take, run
+    from ..tracking.pipeline import build_pipeline, detect_ranges, finish_take, run
 
     t0 = perf_counter()
+    if background is None or reference is None:
+        found = reference is None
+        bg, ref = detect_ranges(source)
+        background, reference = background or bg, reference or ref
+        n = source.frame_count
+        if found and stop is not None and stop <= reference[1] and (n is None or stop < n):
+            # a --stop before the reference range found in the take: said before learning
+            # (a take that ends there is the "no frame pairs" error after it)
+            raise SourceError(f"--stop {stop} is not after the reference range "
+                              f"{reference[0]}:{reference[1]} found in the take: no frame "
+                              "would be tracked.",
+                              f"give --stop above {reference[1]}, or omit it to track to the "
+                              "end")
     pipe = build_pipeline(source, calibration, background, reference,
                           tracker_config=tracker_config, stereo_config=stereo_config)
     pipe.pose_solver = None  # the poses wait for hindsight

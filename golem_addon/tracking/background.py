@@ -425,7 +425,9 @@ def _check_static(frames: list[np.ndarray], config: BackgroundLearningConfig, si
     yuv = np.stack([to_yuv(np.ascontiguousarray(f[::st, ::st])) for f in frames]).astype(np.int16)
     # Against the first frame and against the median: a camera that moved half-way shows in
     # the first, an object passing by in both.
-    d = np.maximum(np.abs(yuv - yuv[0]), np.abs(yuv - np.median(yuv, axis=0)).astype(np.int16))
+    # (the median rounded back to int16: its float64 difference would be 4x the frames)
+    med = np.rint(np.median(yuv, axis=0)).astype(np.int16)
+    d = np.maximum(np.abs(yuv - yuv[0]), np.abs(yuv - med))
     m = np.maximum(d[..., 0], 4 * np.maximum(d[..., 1], d[..., 2]))
     # A noisy camera is not a moving scene: the level follows the typical difference.
     # (Its low quantile: robust even when most pixels changed, as when the camera moved.)

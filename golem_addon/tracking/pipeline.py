@@ -147,17 +147,30 @@ def run(pipeline: Pipeline, source, start: int = 0, stop: int | None = None,
 
 
 # --- learning -------------------------------------------------------------------------
-def _read_range(source, rng: tuple[int, int], what: str, check=None) -> tuple[list, list]:
+# frames of a range kept for learning (spread evenly over it): a long background range
+# (the empty room until the performer enters, up to 30 s) would otherwise be held whole
+LEARN_FRAMES = 60
+
+
+def _read_range(source, rng: tuple[int, int], what: str, check=None,
+                keep: int = LEARN_FRAMES) -> tuple[list, list]:
+    """The frame pairs of a range (left and right lists), at most ``keep`` of them spread
+    evenly over it (every frame is still read: a range shorter than it claims is refused)."""
     a, b = rng
+    kept = set(np.linspace(0, b - a - 1, keep).round().astype(int).tolist()) \
+        if b - a > keep else None
     left, right = [], []
+    count = 0  # (the pairs' position in the range)
     for pair in source.frames(a, b):
         if check is not None:
             check()
-        left.append(pair.left)
-        right.append(pair.right)
-    if len(left) < b - a:
+        if kept is None or count in kept:
+            left.append(pair.left)
+            right.append(pair.right)
+        count += 1
+    if count < b - a:
         raise SourceError(f"the {what} range {a}:{b} asks for {b - a} frames but the source "
-                          f"gave {len(left)}.",
+                          f"gave {count}.",
                           f"choose a {what} range inside the take (--{what} A:B)")
     return left, right
 
@@ -220,52 +233,97 @@ def build_pipeline(source, calibration: Calibration, background: tuple[int, int]
 
 
 # --- automatic ranges -------------------------------------------------------------------
+def _tile_changes(small: list, tile: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame of one view's small grey copies (T, h, w): the largest tile's mean absolute
+    change from the first frame, and from the previous frame (0 for the first). A tile is
+    ``tile`` x ``tile`` small pixels: a performer walking in at the image's edge or an arm
+    waving changes a tile far more than it changes the whole image's mean."""
+    g = np.stack(small)
+    t, h, w = g.shape
+    ty, tx = max(h // tile, 1), max(w // tile, 1)
+    hh, ww = ty * (h // ty), tx * (w // tx)
+
+    def tile_max(d: np.ndarray) -> np.ndarray:
+        d = d[:, :hh, :ww].reshape(len(d), ty, hh // ty, tx, ww // tx)
+        return d.mean(axis=(2, 4)).max(axis=(1, 2))
+
+    d0 = tile_max(np.abs(g - g[0]))
+    dd = np.r_[0.0, tile_max(np.abs(np.diff(g, axis=0)))] if t > 1 else np.zeros(1)
+    return d0, dd
+
+
 def detect_ranges(source, max_frames: int = 900, min_background: int = 5,
-                  min_reference: int = 10, max_reference: int = 30, scale: int = 8,
-                  check=None) -> tuple[tuple[int, int], tuple[int, int]]:
+                  min_reference: int = 10, max_reference: int = 30, scale: int | None = None,
+                  check=None, tile: int = 10, guard: int = 2, settle: int = 2,
+                  still_level: float = 1.0) -> tuple[tuple[int, int], tuple[int, int]]:
     """Find the empty-scene and reference-pose ranges at the start of a take.
 
-    On small grey copies of the left view: the background is the frames before anything
-    differs from the first frame by more than the sensor noise; the reference range
-    starts a few frames after the performer appears and lasts while the image stays still
-    (frame-to-frame change at the noise level), ``max_reference`` frames at most.
-    ``check()``, when given, is called for each frame read (a job's cancel: it raises).
+    On small grey copies (1/``scale``; by default about 80 pixels wide) of both views, cut
+    into tiles of ``tile`` small
+    pixels, the change of the most changed tile: the background is the frames before
+    either view's change from its first frame exceeds the sensor noise, less ``guard``
+    frames (a performer's first sliver of an arm is too small to be seen); the reference
+    range is the first run of at least ``min_reference`` still frames in both views after
+    the performer appears (no tile's frame-to-frame change above 1.5 times the noise's
+    plus ``still_level`` grey levels: a walk-in may take its time, a wave is not still; a
+    performer's sway moves well under a pixel a frame), from
+    ``settle`` frames into the run, ``max_reference`` frames at most, ending as soon as a
+    tile moves. ``check()``, when given, is called for each frame read (a job's cancel: it
+    raises).
     """
-    grey = []
+    small: tuple[list, list] = ([], [])
     stop = source.frame_count if source.frame_count is not None else max_frames
     for pair in source.frames(0, min(stop, max_frames)):
         if check is not None:
             check()
-        g = cv2.cvtColor(pair.left, cv2.COLOR_BGR2GRAY)
-        grey.append(cv2.resize(g, (g.shape[1] // scale, g.shape[0] // scale),
-                               interpolation=cv2.INTER_AREA).astype(np.float32))
-    if len(grey) < min_background + min_reference + 2:
+        for out, img in zip(small, (pair.left, pair.right), strict=True):
+            g = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY) if img.ndim == 3 else img
+            k = scale or max(1, round(g.shape[1] / 80))
+            out.append(cv2.resize(g, (max(g.shape[1] // k, 1), max(g.shape[0] // k, 1)),
+                                  interpolation=cv2.INTER_AREA).astype(np.float32))
+    n = len(small[0])
+    if n < min_background + guard + min_reference + settle + 1:
         raise LearningError(
-            f"the take has only {len(grey)} frames: too short to find the empty-scene and "
+            f"the take has only {n} frames: too short to find the empty-scene and "
             "reference ranges.", "give --background A:B and --reference C:D")
-    g = np.stack(grey)
-    d0 = np.abs(g - g[0]).mean(axis=(1, 2))  # change from the first frame
-    dd = np.r_[0.0, np.abs(np.diff(g, axis=0)).mean(axis=(1, 2))]  # frame to frame
-    base = np.median(dd[1:min_background + 1]) if min_background > 0 else 0.0
-    noise = max(base, 0.05)
-    changed = np.flatnonzero(d0 > 4 * noise + 0.5)
-    if len(changed) == 0 or changed[0] < min_background:
-        why = (f"the scene changes from frame {changed[0]}" if len(changed) else
+    enters, still = [], np.ones(n, dtype=bool)
+    for view in small:
+        d0, dd = _tile_changes(view, tile)
+        base = np.median(dd[1:min_background + 1]) if min_background > 0 else 0.0
+        noise = max(float(base), 0.05)
+        changed = np.flatnonzero(d0 > 4 * noise + 0.5)
+        enters.append(int(changed[0]) if len(changed) else None)
+        still &= dd < 1.5 * noise + still_level
+    seen = [e for e in enters if e is not None]
+    if not seen or min(seen) - guard < min_background:
+        why = (f"the scene changes from frame {min(seen)}" if seen else
                "the scene never changes: no performer enters")
         raise LearningError(
             f"could not find an empty-scene stretch at the start of the take ({why}).",
             "start the recording before the performer enters, or give --background A:B "
             "and --reference C:D")
-    enter = int(changed[0])
-    start = enter + 3  # let the entrance settle
-    still = dd < 3 * noise + 0.3
-    end = start
-    while end < len(g) and still[end] and end - start < max_reference:
-        end += 1
-    if end - start < min_reference:
+    enter = min(seen)
+    # the first run of min_reference + settle still frames after the performer appears
+    run_start, k = None, enter + 1
+    while k < n:
+        if not still[k]:
+            k += 1
+            continue
+        j = k
+        while j < n and still[j]:
+            j += 1
+        if j - k >= min_reference + settle:
+            run_start = k
+            break
+        k = j
+    if run_start is None:
         raise LearningError(
             f"could not find {min_reference} still frames of the reference pose after the "
             f"performer appears (frame {enter}).",
             "stand still in the reference pose for a second after entering, or give "
             "--reference C:D")
-    return (0, enter), (start, end)
+    start = run_start + settle
+    end = start
+    while end < n and still[end] and end - start < max_reference:
+        end += 1
+    return (0, enter - guard), (start, end)
