@@ -87,6 +87,46 @@ def test_baked_action_has_the_bones_frames_and_values(rig):
         np.testing.assert_allclose(world_heads(rig, 11 + k), poses[k].joints, atol=1e-4)
 
 
+@pytest.mark.parametrize("performer", [1.5, 1.95])
+def test_a_rig_of_another_height_keeps_its_feet_on_the_floor(rig, performer):
+    """The rig is built for 1.7 m, the performer is shorter or taller: the root's translation
+    is scaled by the legs' ratio, so the rig's ankles stand where its rest puts them (they
+    sank 3 cm for 1.5 m and floated 4 cm for 1.95 m) and a stride covers the rig's own
+    length; live (``PoseMapper.apply``) as baked. The factor is kept on the action."""
+    from golem_addon.blender.posemap import PoseMapper, leg_length
+
+    sk = skeleton_for_height(performer)
+    n = 40
+    t = np.arange(n) / 30.0
+    rot = np.tile([1.0, 0.0, 0.0, 0.0], (n, len(JOINTS), 1))
+    root = sk.rest[0] + np.stack([0.5 * t, 0.2 * t, 0 * t], -1)  # gliding, standing tall
+    joints = K.forward_kinematics(sk, root, rot)
+    poses = [Pose(i, float(t[i]), root[i], rot[i], joints[i]) for i in range(n)]
+    ankles = [JOINTS.index("l_talocrural"), JOINTS.index("r_talocrural")]
+    rest = np.array([rig.data.bones[j].head_local for j in JOINTS])
+    k = leg_length(rest) / leg_length(joints)
+    assert k == pytest.approx(1.7 / performer, rel=0.01)
+    action = bake_poses(rig, poses, "Glide", fps=30)
+    assert action["golem_root_scale"] == pytest.approx(k, rel=1e-6)
+    for i in (0, 39):
+        heads = world_heads(rig, 1 + i)
+        np.testing.assert_allclose(heads[ankles, 2], rest[ankles, 2], atol=1e-4)
+        np.testing.assert_allclose(heads[0], k * root[i], atol=1e-4)
+    rig.animation_data.action = None
+    mapper = PoseMapper(rig)
+    assert mapper.apply(poses[39])
+    bpy.context.view_layer.update()
+    m = np.array(rig.matrix_world)
+    heads = np.array([rig.pose.bones[j].head for j in JOINTS]) @ m[:3, :3].T + m[:3, 3]
+    np.testing.assert_allclose(heads[ankles, 2], rest[ankles, 2], atol=1e-4)
+    np.testing.assert_allclose(heads[0], k * root[39], atol=1e-4)
+
+
+def test_a_rig_of_the_performers_height_is_not_scaled(rig):
+    action = bake_poses(rig, motion(5), "Same", fps=30)
+    assert action["golem_root_scale"] == 1.0
+
+
 def test_quaternion_keys_stay_on_one_hemisphere(rig):
     poses = motion(60, seed=2)
     for i, p in enumerate(poses):  # the same rotations, with random signs

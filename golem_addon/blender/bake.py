@@ -118,6 +118,7 @@ def _last_keys(container, mapper_channels) -> tuple[float | None, np.ndarray | N
 
 
 FPS_KEY = "golem_fps"  # custom property of a baked action: its frame rate
+ROOT_SCALE_KEY = "golem_root_scale"  # its root translation's factor (PoseMapper.root_scale)
 
 
 def ensure_slot(armature: bpy.types.Object) -> None:
@@ -145,7 +146,8 @@ def set_fps(scene: bpy.types.Scene, fps: float) -> None:
 def bake_arrays(armature: bpy.types.Object, root_translation: np.ndarray,
                 rotations: np.ndarray, action_name: str = DEFAULT_ACTION,
                 fps: float | None = None, frame_start: int = 1, *, append: bool = False,
-                scene: bpy.types.Scene | None = None) -> bpy.types.Action:
+                scene: bpy.types.Scene | None = None,
+                joints: np.ndarray | None = None) -> bpy.types.Action:
     """Bake N poses given as arrays (root translations (N, 3), local rotations
     (N, N_JOINTS, 4), as in ``Pose``) onto ``armature`` at frames ``frame_start ...``.
 
@@ -155,14 +157,17 @@ def bake_arrays(armature: bpy.types.Object, root_translation: np.ndarray,
     frame, at least one after the last key; ``action_name`` is used only when the armature
     has no action). The scene's frame range covers the whole action; ``fps`` sets its frame
     rate. A new action gets a fake user: the take is kept in the saved file when another one
-    replaces it on the armature. Returns the action.
+    replaces it on the armature. ``joints`` (N, N_JOINTS, 3), the poses' joint centres,
+    scale the root's translation to the rig (``PoseMapper.root_scale``; the factor is kept
+    on the action as ``golem_root_scale``). Returns the action.
     """
     scene = scene or bpy.context.scene
     mapper = PoseMapper(armature)
     api = keyframe_api(bpy.app.version)
+    scale = mapper.root_scale(joints) if joints is not None and len(joints) else 1.0
     # (the poses checked before anything is made: a bad pose leaves no empty action)
     loc, quat = mapper.basis_arrays(root_translation=root_translation, rotations=rotations,
-                                    continuous=False)
+                                    continuous=False, root_scale=scale)
     ad = armature.animation_data
     action = ad.action if (append and ad is not None and ad.action is not None) else None
     new_action = action is None
@@ -196,6 +201,8 @@ def bake_arrays(armature: bpy.types.Object, root_translation: np.ndarray,
         if j != JOINTS[ROOT]:
             pb.location = (0.0, 0.0, 0.0)
         pb.scale = (1.0, 1.0, 1.0)
+    if new_action or ROOT_SCALE_KEY not in action:
+        action[ROOT_SCALE_KEY] = scale
     if fps is not None:
         set_fps(scene, fps)
         action[FPS_KEY] = float(fps)  # the take's own rate, for its exports (scene's may change)
@@ -210,8 +217,9 @@ def bake_poses(armature: bpy.types.Object, poses: Sequence[Pose],
                scene: bpy.types.Scene | None = None) -> bpy.types.Action:
     """Bake ``poses`` (one per frame) onto ``armature``; see ``bake_arrays``."""
     root, rot = stack_poses(poses)
+    joints = np.array([p.joints for p in poses]) if len(poses) else None
     return bake_arrays(armature, root, rot, action_name, fps, frame_start, append=append,
-                       scene=scene)
+                       scene=scene, joints=joints)
 
 
 def action_fcurves(action: bpy.types.Action, armature: bpy.types.Object | None = None):

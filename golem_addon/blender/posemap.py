@@ -19,8 +19,12 @@ the rig's point x must go to ``O^-1 (p_j + s W_j (x - r_j)) = O^-1 p_j + R_O^-1 
 so ``M_j = T(O^-1 p_j) R_O^-1 W_j B_j``: the non-root bones keep ``B_j^-1 L_j B_j`` and only
 the root changes, to rotation ``B_root^-1 R_O^-1 L_root B_root`` and location
 ``B_root^-1 (O^-1 root_translation - h_root)``. This is exact when the rig's rest (times s)
-is the pose's skeleton (``load_rig(height=...)``); otherwise the root lands exactly and the
-limbs keep the rig's proportions.
+is the pose's skeleton (``load_rig(height=...)``); otherwise the limbs keep the rig's
+proportions, and the root's translation is scaled (about the world origin) by the rig's
+leg length over the performer's (``root_scale``: hip, knee and ankle from the root, both
+sides): a rig built for a taller or shorter performer, or a character of other
+proportions, keeps its feet on the floor and its strides in step, as retargeted motion
+does. A matching rig gets a scale of exactly 1.
 
 ``PoseMapper`` keeps the armature's and bones' *names* (not Python references, which undo and
 file loads invalidate) and writes all bones at once with ``foreach_set``; the bake uses
@@ -40,6 +44,24 @@ from ..errors import TakeError
 from ..tracking.types import Pose
 
 ROOT = 0  # humanoid_root is JOINTS[0]
+# the legs' chains from the root (index pairs into JOINTS), both sides: their total length
+# measures a rig against a performer (``root_scale``)
+_LEG = [(JOINTS.index(a), JOINTS.index(b)) for a, b in (
+    ("humanoid_root", "sacroiliac"), ("sacroiliac", "l_hip"), ("l_hip", "l_knee"),
+    ("l_knee", "l_talocrural"), ("sacroiliac", "r_hip"), ("r_hip", "r_knee"),
+    ("r_knee", "r_talocrural"))]
+_SAME_SCALE = 1e-4  # a relative difference of leg lengths below this is float noise: 1
+
+
+def leg_length(joints: np.ndarray) -> float:
+    """The legs' chain length (m) of joint centres (..., N_JOINTS, 3) (the median over
+    poses): the root to each ankle through the sacroiliac, hip and knee, both sides summed.
+    NaN if none is finite."""
+    j = np.asarray(joints, dtype=np.float64).reshape(-1, N_JOINTS, 3)
+    a, b = np.array(_LEG).T
+    total = np.linalg.norm(j[:, b] - j[:, a], axis=-1).sum(axis=-1)
+    total = total[np.isfinite(total)]
+    return float(np.median(total)) if len(total) else float("nan")
 
 
 def hemisphere_continuous(q: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
@@ -111,6 +133,7 @@ class PoseMapper:
         # by B_j^-1: one (3, 3) matrix per bone, applied to all frames at once.
         self._rest_inv = np.ascontiguousarray(np.transpose(rest, (0, 2, 1)))  # R(B_j)^T
         self._rest_root = mats[ROOT, :3, 3].copy()  # h_root, armature space
+        self._rest_leg = leg_length(mats[:, :3, 3])  # armature space (times the object's scale)
         self._index_bones(ob)
         for j in JOINTS:
             ob.pose.bones[j].rotation_mode = "QUATERNION"
@@ -138,8 +161,20 @@ class PoseMapper:
         left = np.array([[w, -x, -y, -z], [x, w, -z, y], [y, z, w, -x], [z, -y, x, w]])
         return left, np.array(mw.inverted_safe(), dtype=np.float64)
 
-    def _basis(self, root: np.ndarray, rot: np.ndarray, ob) -> tuple[np.ndarray, np.ndarray]:
+    def root_scale(self, joints: np.ndarray) -> float:
+        """The factor (rig's leg length over the performer's, ``leg_length``) the root's
+        translation is scaled by, for poses whose joint centres are ``joints``
+        (..., N_JOINTS, 3): 1.0 for a rig of the performer's proportions (or when the
+        joints say nothing)."""
+        scale = np.array(self.object.matrix_world.to_scale(), dtype=np.float64).mean()
+        k = self._rest_leg * scale / leg_length(joints)
+        return 1.0 if not (np.isfinite(k) and k > 0) or abs(k - 1.0) < _SAME_SCALE else float(k)
+
+    def _basis(self, root: np.ndarray, rot: np.ndarray, ob, root_scale: float = 1.0
+               ) -> tuple[np.ndarray, np.ndarray]:
         left, inv_o = self._object_frame(ob)
+        if root_scale != 1.0:
+            root = root * root_scale
         q = np.empty_like(rot)
         q[..., 0] = rot[..., 0]
         q[..., 1:] = np.einsum("jab,njb->nja", self._rest_inv, rot[..., 1:])
@@ -153,16 +188,19 @@ class PoseMapper:
     def basis_arrays(self, poses: Sequence[Pose] | None = None, *,
                      root_translation: np.ndarray | None = None,
                      rotations: np.ndarray | None = None,
-                     continuous: bool = True) -> tuple[np.ndarray, np.ndarray]:
+                     continuous: bool = True, root_scale: float = 1.0
+                     ) -> tuple[np.ndarray, np.ndarray]:
         """Pose-bone basis of a pose sequence: root locations (N, 3) (the root bone's
         ``location``) and quaternions (N, N_JOINTS, 4) (w, x, y, z; ``rotation_quaternion``
-        of each bone in ``JOINTS`` order). Give ``poses`` or the two arrays. With
+        of each bone in ``JOINTS`` order). Give ``poses`` (the root scaled by
+        ``root_scale`` of their joints) or the two arrays (scaled by ``root_scale``). With
         ``continuous`` each bone's quaternions stay on one hemisphere across frames."""
         if poses is not None:
             root_translation, rotations = stack_poses(poses)
+            root_scale = self.root_scale(np.array([p.joints for p in poses]))
         root, rot = _checked(root_translation, rotations)
         rot = rot / np.linalg.norm(rot, axis=-1, keepdims=True)
-        loc, q = self._basis(root, rot, self.object)
+        loc, q = self._basis(root, rot, self.object, root_scale)
         if continuous:
             q = hemisphere_continuous(q)
         return loc, q
@@ -180,7 +218,7 @@ class PoseMapper:
         pbones = ob.pose.bones
         if len(pbones) != self._n_pose_bones:
             self._index_bones(ob)
-        loc, q = self._basis(root[None], rot[None], ob)
+        loc, q = self._basis(root[None], rot[None], ob, self.root_scale(pose.joints))
         if self._only_ours:
             quats = np.empty((N_JOINTS, 4), dtype=np.float32)
             locs = np.zeros((N_JOINTS, 3), dtype=np.float32)
