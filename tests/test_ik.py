@@ -17,7 +17,7 @@ from golem_addon.body.ik import (
 from golem_addon.body.skeleton import JOINT_INDEX, N_JOINTS, part_centres, skeleton_for_height
 from golem_addon.errors import LearningError
 from golem_addon.studio import StudioConfig, motion_truth
-from golem_addon.tracking.types import BodyPoints, PartState
+from golem_addon.tracking.types import BodyPoints, PartState, Pose
 
 J = JOINT_INDEX
 rng = np.random.default_rng(11)
@@ -184,6 +184,51 @@ def test_heading_follows_a_rotated_body():
     sol = solver.solve_take(positions=part_centres(joints, skel.height), timestamps=t)
     assert np.degrees(_angle_diff(sol.heading, turning)).max() < 12.0
     assert np.degrees(_angle_diff(sol.heading[-1], turning[-1])) < 8.0
+
+
+@pytest.mark.parametrize("motion", ["mocap_07_01", "mocap_16_18"])
+def test_a_solver_started_mid_walk_never_locks_onto_a_backwards_heading(motion):
+    """A body stage started at any frame of a real walk (a hindsight stretch, a recovered
+    take): mid-stride the feet's layout is up to 90 degrees off the heading, and the travel
+    direction must be taken forwards, not whichever way the first guess points."""
+    joints, H, fps = _studio_truth(motion)
+    truth = heading_of_joints(joints)
+    skel = skeleton_for_height(H)
+    noisy = part_centres(joints, H) + np.random.default_rng(1).normal(0, 0.01, (len(joints), 5, 3))
+    worst = []
+    for start in range(10, len(joints) - 45):
+        sol = BodySolver(skel).solve_take(positions=noisy[start:],
+                                          timestamps=np.arange(start, len(joints)) / fps)
+        err = np.degrees(_angle_diff(sol.heading, truth[start:]))
+        worst.append(err[30:].max())  # a second after the start
+    assert max(worst) < 45.0, (int(np.argmax(worst)) + 10, max(worst))
+
+
+def test_a_heading_seeded_backwards_turns_round():
+    """Continuing from a pose that faces the wrong way (``previous``): the feet's and hands'
+    layouts point left, so the heading is turned round within a few frames, standing or
+    walking."""
+    for motion in ("mocap_143_33", "mocap_07_01", "walk_depth"):
+        joints, H, fps = _studio_truth(motion)
+        truth = heading_of_joints(joints)
+        parts = part_centres(joints, H) + rng.normal(0, 0.01, (len(joints), 5, 3))
+        skel = skeleton_for_height(H)
+        half_turn = kin.from_axis_angle([0, 0, 1], np.pi)
+        for start in range(20, len(joints) - 30, 10):
+            solver = BodySolver(skel)
+            prev = solver.solve(BodyPoints(start - 1, (start - 1) / fps, parts[start - 1]))
+            c = prev.joints[0]
+            backwards = Pose(index=start - 1, timestamp=prev.timestamp, root_translation=c,
+                             rotations=prev.rotations,
+                             joints=kin.rotate(half_turn, prev.joints - c) + c)
+            solver.reset()
+            pose = backwards
+            errs = []
+            for k in range(start, start + 30):
+                pose = solver.solve(BodyPoints(k, k / fps, parts[k]),
+                                    previous=backwards if k == start else None)
+                errs.append(_angle_diff(heading_of_joints(pose.joints), truth[k]))
+            assert np.degrees(max(errs[15:])) < 30.0, (motion, start)
 
 
 def _median_flexion_error(solved, truth, limbs):

@@ -20,7 +20,13 @@ the H-Anim LOA1 skeleton (``skeleton.py``), following the ``Pose`` convention in
    height (a raised or swinging hand says little) and apart. A robust (Cauchy)
    circular mean of these cues, started from the candidate that the others agree with
    most, is the measurement, so hands and travel turning together overrule a stale
-   heading. It is then smoothed One-Euro style: steady when standing, quick when turning.
+   heading. Forwards or backwards along the travel is told by the body's left as the feet's
+   and hands' layouts give it, low-passed (sign-definite: a stride or an arm swing turns
+   them by less than 90 degrees, to either side in turn), not by the heading, which a
+   solver started mid-stride may have more than 90 degrees off (travel would then push it
+   to 180 and the feet, counted by their agreement, never pull it back); a heading that
+   layout and its low-pass both point more than ``flip_angle`` from is turned round.
+   It is then smoothed One-Euro style: steady when standing, quick when turning.
 3. **External DOFs** (whole-body translation and rotation, paper fig. 7), and the trunk.
    The humanoid root is placed horizontally over the feet (the paper's rule: the body's
    centroid stays above the feet), i.e. under the head less the head's offset from its rest
@@ -135,6 +141,13 @@ class SolverConfig:
     hands_below_head: tuple[float, float] = (0.12, 0.25)
     hands_level: float = 0.05
     travel_heading_weight: float = 2.0  # weight of the travel direction (walking forwards)
+    # The feet's and hands' layouts (weighted as cues, but not by their agreement with the
+    # heading) low-passed: the body's left, sign-definite (a stride or an arm swing turns
+    # them by less than 90 degrees, to either side in turn). Travel is forwards along it; a
+    # heading whose left it and this frame's layouts both point more than flip_angle from
+    # is turned round (a heading locked 180 degrees wrong).
+    left_time_constant: float = 0.5  # s
+    flip_angle: float = math.radians(120.0)
     heading_prior_weight: float = 0.5  # weight of the previous heading among the cues
     walking_foot_discount: float = 0.7  # the feet's weight drops by this share when walking
     feet_apart: float = 0.15  # x H: feet farther apart than this count less (striding)
@@ -306,6 +319,7 @@ class _Heading:
     sway: tuple[float, float] | None = None  # low-passed head offset from over the feet, m
     feet: tuple[float, float, float, float] | None = None  # last feet positions (l x, y, r)
     foot_speed: float = 0.0  # low-passed speed of the faster foot, m/s
+    left: tuple[float, float] = (0.0, 0.0)  # low-passed left cue of feet and hands layouts
 
 
 @dataclass
@@ -436,7 +450,7 @@ class BodySolver:
             head = part_centres(previous.joints, self.skeleton.height)[HEAD, :2]
             theta = pose_heading(previous)
             hist = _History(heading=_Heading(theta, (0.0, 0.0), (float(head[0]), float(head[1])),
-                                             theta),
+                                             theta, left=(math.cos(theta), math.sin(theta))),
                             parts=part_centres(previous.joints, self.skeleton.height),
                             timestamp=float(previous.timestamp), pose=previous)
         positions = np.asarray(points.positions, dtype=np.float64).reshape(1, 5, 3)
@@ -607,8 +621,10 @@ class BodySolver:
         * the hands' layout ``l_hand - r_hand`` when both hands hang low and apart (a raised
           or crossed hand says nothing about the shoulders' line);
         * while walking, the travel direction of the head (people walk forwards, or
-          backwards; travel across the heading, a side step, is ignored);
-        * the previous heading itself (temporal continuity).
+          backwards; travel across the heading, a side step, is ignored), forwards along
+          the low-passed layouts of feet and hands (``left``, sign-definite);
+        * the previous heading itself (temporal continuity), turned round first when
+          ``left`` and this frame's layouts both point more than ``flip_angle`` from it.
 
         The measurement is their robust circular mean (Cauchy weights, scale
         ``heading_cue_scale``), started from the candidate of least robust cost so that
@@ -629,10 +645,38 @@ class BodySolver:
         hand_w = c.hand_heading_weight * min(max((low - lo) / (full - lo), 0.0), 1.0)
         if c.hands_level < 1.0:  # both hands at about one height (none raised alone)
             hand_w *= max(1.0 - abs(lz - rz) / (c.hands_level * H), 0.0)
-        if hand_w > 0.0 and ng > c.min_hand_spread:
+        hands = hand_w > 0.0 and ng > c.min_hand_spread
+        if hands:
             cues.append((gx / ng, gy / ng, hand_w))
+        foot_w = 0.0
+        if nf > 1e-6:
+            spread = max(nf / H - c.feet_apart, 0.0) / c.feet_apart
+            foot_w = c.foot_heading_weight / (1.0 + spread * spread)
+        # The body's left, sign-definite: this frame's layouts of feet and hands, and their
+        # low-pass (a stride swings the feet's layout to either side in turn).
+        ix = foot_w * fx / nf if foot_w > 0.0 else 0.0
+        iy = foot_w * fy / nf if foot_w > 0.0 else 0.0
+        if hands:
+            ix += hand_w * gx / ng
+            iy += hand_w * gy / ng
+        lx, ly = ix, iy
         vx = vy = walking = 0.0
         if state is not None:
+            a_l = dt / (c.left_time_constant + dt)
+            lx, ly = state.left
+            lx += a_l * (ix - lx)
+            ly += a_l * (iy - ly)
+            prev_theta, prev_meas = state.theta, state.meas
+            px, py = math.cos(prev_theta), math.sin(prev_theta)
+            # A heading whose left both the layouts and their low-pass point away from (by
+            # more than flip_angle) is backwards: turned round.
+            cf = math.cos(c.flip_angle)
+            nl, ni = math.hypot(lx, ly), math.hypot(ix, iy)
+            if (nl > 1e-9 and ni > 1e-9 and lx * px + ly * py < cf * nl
+                    and ix * px + iy * py < cf * ni):
+                prev_theta = float(_wrap(prev_theta + math.pi))
+                prev_meas = float(_wrap(prev_meas + math.pi))
+                px, py = -px, -py
             # Travel: the head's horizontal velocity, low-passed (it sways with the steps).
             a_v = dt / (c.velocity_time_constant + dt)
             vx, vy = state.velocity
@@ -640,7 +684,6 @@ class BodySolver:
             vy += a_v * ((hy - state.head[1]) / dt - vy)
             speed = math.hypot(vx, vy)
             walking = min(max((speed - c.travel_speed) / c.travel_speed, 0.0), 1.0)
-            px, py = math.cos(state.theta), math.sin(state.theta)
             if walking > 0.0:
                 sx, sy = -vy / speed, vx / speed  # the travel direction turned to the left
                 # Forwards or backwards along the heading or the hands' layout; travel
@@ -649,21 +692,23 @@ class BodySolver:
                             abs(sx * gx + sy * gy) / ng if hand_w > 0.0 and ng > 1e-6 else 0.0)
                 gate = min(max((along - c.travel_gate_cos[0])
                                / (c.travel_gate_cos[1] - c.travel_gate_cos[0]), 0.0), 1.0)
-                k = math.copysign(1.0, sx * px + sy * py)
+                # Forwards or backwards: from the sign-definite left (a heading off by more
+                # than 90 degrees would otherwise be pushed to 180), else from the heading.
+                side = sx * lx + sy * ly
+                k = math.copysign(1.0, side if abs(side) > 1e-9 else sx * px + sy * py)
                 if gate > 0.0:
                     cues.append((k * sx, k * sy, c.travel_heading_weight * walking * gate))
             cues.append((px, py, c.heading_prior_weight))
-        if nf > 1e-6:
-            spread = max(nf / H - c.feet_apart, 0.0) / c.feet_apart
-            foot_w = c.foot_heading_weight / (1.0 + spread * spread)
+        if foot_w > 0.0:
             foot_w *= 1.0 - c.walking_foot_discount * walking
             if state is not None:
                 agree = (fx * px + fy * py) / nf
                 foot_w *= max(agree, 0.0) ** c.agreement_power
             cues.append((fx / nf, fy / nf, foot_w))
         if not cues:
-            theta = 0.0 if state is None else state.theta
-            return _Heading(theta=theta, velocity=(vx, vy), head=(hx, hy), meas=theta)
+            theta = 0.0 if state is None else prev_theta
+            return _Heading(theta=theta, velocity=(vx, vy), head=(hx, hy), meas=theta,
+                            left=(lx, ly))
         # Disagreements as squared chords 2 (1 - cos r), which is r^2 for small angles.
         scale = 2.0 / c.heading_cue_scale ** 2
         best, mx, my = math.inf, 1.0, 0.0
@@ -685,14 +730,16 @@ class BodySolver:
             mx, my = sx / n, sy / n
         meas = math.atan2(my, mx)
         if state is None:
-            return _Heading(theta=meas, velocity=(vx, vy), head=(hx, hy), meas=meas)
+            return _Heading(theta=meas, velocity=(vx, vy), head=(hx, hy), meas=meas,
+                            left=(lx, ly))
         # One-Euro on the heading: smooth when it holds still, little lag when it turns.
         rate = state.rate + _alpha(c.heading_rate_cutoff, dt) * (
-            _wrap(meas - state.meas) / dt - state.rate)
+            _wrap(meas - prev_meas) / dt - state.rate)
         cutoff = (c.heading_cutoff + walking * (c.walking_cutoff - c.heading_cutoff)
                   + c.heading_beta * abs(rate))
-        theta = float(_wrap(state.theta + _alpha(cutoff, dt) * _wrap(meas - state.theta)))
-        return _Heading(theta=theta, velocity=(vx, vy), head=(hx, hy), meas=meas, rate=rate)
+        theta = float(_wrap(prev_theta + _alpha(cutoff, dt) * _wrap(meas - prev_theta)))
+        return _Heading(theta=theta, velocity=(vx, vy), head=(hx, hy), meas=meas, rate=rate,
+                        left=(lx, ly))
 
     def _sway_step(self, state: _Heading, previous: _Heading | None, p: list,
                    dt: float) -> _Heading:
