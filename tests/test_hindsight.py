@@ -136,8 +136,9 @@ def test_a_recording_gets_hindsight_and_its_corrected_stretch_solved_again(face)
     a, b = changed[0], changed[-1] + 1
     assert changed == list(range(a, b)) and a >= 10 and b + 15 < len(res)
     assert all(rec.poses[i] is shown[i] for i in range(len(res)) if not a <= i < b + 15)
-    again = BodyStage(settings)
-    redo = [again(rec.points[i]) for i in range(a - 10, b + 15)][10:]
+    again = BodyStage(settings)  # continued from the pose shown before it
+    redo = [again(rec.points[i], previous=shown[i - 1] if i == a - 10 else None)
+            for i in range(a - 10, b + 15)][10:]
     assert all(np.array_equal(rec.poses[i].joints, q.joints)
                for i, q in zip(range(a, b + 15), redo, strict=True))
     assert any(not np.array_equal(rec.poses[i].joints, shown[i].joints) for i in range(a, b))

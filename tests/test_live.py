@@ -277,8 +277,9 @@ def test_job_progress_result_cancel_and_errors():
 
 def test_recording_hindsight_solves_only_the_corrected_stretches_again(monkeypatch):
     """The poses solved again after hindsight: each corrected stretch (two less than 15
-    frames apart are one) from 10 frames before it to 15 after, by a fresh body stage;
-    the other frames keep the poses shown live."""
+    frames apart are one) from 10 frames before it to 15 after, by a fresh body stage
+    continued from the pose shown just before; the other frames keep the poses shown
+    live."""
     from golem_addon.live import worker as wk
 
     n = 100
@@ -288,16 +289,95 @@ def test_recording_hindsight_solves_only_the_corrected_stretches_again(monkeypat
     monkeypatch.setattr(wk, "correct_labels", lambda res: (
         [BodyPoints(index=r.body.index, timestamp=r.body.timestamp) if i in fixed else r.body
          for i, r in enumerate(res)], len(fixed)))
-    calls, stages = [], []
+    calls, stages, seeds = [], [], []
 
     def new_stage():
         stages.append(len(calls))
-        return lambda body: calls.append(body.index) or ("again", body.index)
+
+        def stage(body, previous=None):
+            if previous is not None:
+                seeds.append((body.index, previous))
+            calls.append(body.index)
+            return ("again", body.index)
+        return stage
 
     rec = wk.Recording("t", None, points=list(bodies), poses=[("live", i) for i in range(n)],
                        stereo=stereo)
     assert rec.hindsight(new_stage) == len(fixed)
     assert calls == list(range(10, 47)) + list(range(70, 96)) and len(stages) == 2
+    assert seeds == [(10, ("live", 9)), (70, ("live", 69))]
     again = {*range(20, 47), *range(80, 96)}
     assert rec.poses == [("again", i) if i in again else ("live", i) for i in range(n)]
     assert [i for i, p in enumerate(rec.points) if p is not bodies[i]] == sorted(fixed)
+
+
+def _walk(name: str = "mocap_07_01", noise: float = 0.01):
+    """A real walk (CMU 07_01) as noisy tracks: bodies, truth headings, height."""
+    from golem_addon.body.ik import heading_of_joints
+    from golem_addon.body.skeleton import part_centres
+    from golem_addon.studio import StudioConfig, motion_truth
+
+    mt = motion_truth(name, config=StudioConfig(background_frames=0, reference_frames=10))
+    parts = part_centres(mt.joints, mt.height)
+    parts = parts + np.random.default_rng(0).normal(0, noise, parts.shape)
+    bodies = [BodyPoints(index=i, timestamp=i / mt.fps, positions=p,
+                         states=np.zeros(N_PARTS, np.int8), residuals=np.zeros(N_PARTS))
+              for i, p in enumerate(parts)]
+    return bodies, heading_of_joints(mt.joints), mt.height
+
+
+def _heading_errors(poses, truth):
+    from golem_addon.body.ik import heading_of_joints
+
+    d = heading_of_joints(np.array([p.joints for p in poses])) - truth
+    return np.degrees(np.abs((d + np.pi) % (2 * np.pi) - np.pi))
+
+
+def test_a_hindsight_stretch_mid_walk_is_solved_facing_the_way_the_performer_walks(
+        monkeypatch):
+    """A corrected stretch of a real walk solved again (``Recording.hindsight``) from any
+    frame: its stage starts from the pose shown live before it, so it faces the way the
+    live poses did and joins them again at its end (before: a stage started cold there
+    could lock onto a backwards heading, 39 cm off the live pose at the join)."""
+    from golem_addon.body.stage import BodySettings, BodyStage
+    from golem_addon.live import worker as wk
+
+    bodies, truth, height = _walk()
+    settings = BodySettings(height=height)
+    live = BodyStage(settings)
+    shown = [live(b) for b in bodies]
+    worst_heading, worst_join = 0.0, 0.0
+    for a in range(25, len(bodies) - 40, 3):
+        stretch = set(range(a, a + 5))
+        stereo = [types.SimpleNamespace(body=b) for b in bodies]
+        monkeypatch.setattr(wk, "correct_labels", lambda res, s=stretch: (
+            [BodyPoints(index=r.body.index, timestamp=r.body.timestamp,
+                        positions=r.body.positions, states=r.body.states,
+                        residuals=r.body.residuals) if i in s else r.body
+             for i, r in enumerate(res)], len(s)))
+        rec = wk.Recording("t", None, points=list(bodies), poses=list(shown), stereo=stereo)
+        assert rec.hindsight(lambda: BodyStage(settings)) == 5
+        stop = a + 5 + 15
+        worse = (_heading_errors(rec.poses[a:stop], truth[a:stop])
+                 - _heading_errors(shown[a:stop], truth[a:stop]))
+        worst_heading = max(worst_heading, worse.max())
+        worst_join = max(worst_join, np.linalg.norm(
+            rec.poses[stop - 1].joints - shown[stop - 1].joints, axis=-1).max())
+    # (degrees further from the truth's heading than the live poses, metres at the join)
+    assert worst_heading < 15.0 and worst_join < 0.1, (worst_heading, worst_join)
+
+
+def test_a_warm_started_stage_faces_the_right_way_from_a_take_begun_mid_walk():
+    """*Recover Take* solves a journal from its first frame, which may be mid-stride:
+    ``BodyStage.warm_start`` starts it from the state a stage reaches at that frame
+    running back over the first frames, so it faces the right way from the start."""
+    from golem_addon.body.stage import BodySettings, BodyStage
+
+    bodies, truth, height = _walk()
+    worst = 0.0
+    for start in range(10, len(bodies) - 45, 3):
+        stage = BodyStage(BodySettings(height=height))
+        stage.warm_start(bodies[start:])
+        poses = [stage(b) for b in bodies[start:start + 30]]
+        worst = max(worst, _heading_errors(poses, truth[start:start + 30]).max())
+    assert worst < 45.0, worst

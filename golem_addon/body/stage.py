@@ -13,6 +13,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from ..errors import BodyError, TakeError
 from ..tracking.types import BodyPoints, Pose
 from .ik import BodySolver
@@ -53,20 +55,53 @@ class BodySettings:
 
 
 class BodyStage:
-    """Frame by frame: ``body(points) -> Pose`` (keeps the filter and solver state)."""
+    """Frame by frame: ``body(points) -> Pose`` (keeps the filter and solver state).
+
+    A stage started mid-take (a stretch solved again, a recovered take) is best started from
+    a known state: ``body(points, previous=pose)`` continues the solver from ``pose`` (its
+    heading and parts), ``warm_start(points)`` from the first frames solved backwards."""
 
     def __init__(self, settings: BodySettings | None = None):
         self.settings = settings or BodySettings()
         s = self.settings
         self.smoother = PointSmoother(min_cutoff=s.min_cutoff, beta=s.beta)
         self.solver = BodySolver(skeleton_for_height(s.height))
+        self._seed: Pose | None = None
 
     def reset(self) -> None:
         self.smoother.reset()
         self.solver.reset()
+        self._seed = None
 
-    def __call__(self, points: BodyPoints) -> Pose:
-        return self.solver.solve(self.smoother(points))
+    def __call__(self, points: BodyPoints, previous: Pose | None = None) -> Pose:
+        if previous is None and self._seed is not None and _seen(points):
+            previous, self._seed = self._seed, None
+        return self.solver.solve(self.smoother(points), previous)
+
+    def warm_start(self, points: Sequence[BodyPoints], frames: int = 45) -> None:
+        """Start the next frame from the state a fresh stage reaches at ``points[0]`` when
+        run backwards in time over the first ``frames`` (the heading settles there, with
+        the take itself to go on), instead of from nothing: a take that starts mid-walk.
+        (Frames before the first part is seen keep the rest pose, as from nothing.)"""
+        first = next((k for k, p in enumerate(points) if _seen(p)), len(points))
+        head = list(points[first:first + max(1, int(frames))])
+        if len(head) < 2:
+            return
+        back = BodyStage(self.settings)
+        pose = None
+        for p in reversed(head):  # time reversed: timestamps negated, so they increase
+            pose = back(BodyPoints(index=p.index, timestamp=-float(p.timestamp),
+                                   positions=p.positions, states=p.states,
+                                   residuals=p.residuals))
+        t0, t1 = float(head[0].timestamp), float(head[1].timestamp)
+        step = t1 - t0 if t1 > t0 else 1.0 / self.solver.config.frame_rate
+        self._seed = Pose(index=int(head[0].index) - 1, timestamp=t0 - step,
+                          root_translation=pose.root_translation, rotations=pose.rotations,
+                          joints=pose.joints)
+
+
+def _seen(points: BodyPoints) -> bool:
+    return bool(np.isfinite(np.asarray(points.positions, dtype=np.float64)).all(axis=-1).any())
 
 
 def solve_points(points: Sequence[BodyPoints], settings: BodySettings | None = None

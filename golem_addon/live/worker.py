@@ -93,14 +93,16 @@ class Recording:
     def frames(self) -> int:
         return len(self.points)
 
-    def hindsight(self, new_stage: Callable[[], Callable[[BodyPoints], Pose | None]],
+    def hindsight(self, new_stage: Callable[[], Callable[..., Pose | None]],
                   warm: int = 10, settle: int = 15) -> int:
         """Once recorded, before the bake (on Blender's main thread): the left/right labels
         with hindsight (``tracking.hindsight.correct_labels``, as ``golem track`` does),
         and the poses of the corrected stretches solved again, each by a fresh body stage
         from ``new_stage()`` started ``warm`` frames before it (its smoothing settles
-        there) and run ``settle`` frames past it (where the smoothing catches up with the
-        right labels); every other pose stays the one shown live. So the work is that of
+        there) from the pose shown just before that (``stage(points, previous=pose)``: the
+        heading is known there, a stage started cold mid-walk could face backwards) and
+        run ``settle`` frames past it (where the smoothing catches up with the right
+        labels); every other pose stays the one shown live. So the work is that of
         the corrected frames, not of the take: a long take does not freeze Blender. Nothing
         changes when a frame has no stereo result. Returns the number of frames corrected.
         (The journal keeps the points as they were recorded, and what hindsight needs:
@@ -121,8 +123,10 @@ class Recording:
                 j += 1
             stop = min(n, j + settle)
             stage = new_stage()
-            for k in range(max(0, i - warm), stop):
-                pose = stage(bodies[k])
+            start = max(0, i - warm)
+            for k in range(start, stop):
+                seed = poses[k - 1] if k == start and k > 0 else None
+                pose = stage(bodies[k], previous=seed) if seed is not None else stage(bodies[k])
                 if k >= i:
                     poses[k] = pose
             i = stop

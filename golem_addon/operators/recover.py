@@ -65,6 +65,7 @@ def recover_job(path: Path, default_fps: float):
         body = BodySettings.from_header(journal.header)
         solve = BodyStage(body)
         points, fixed = journal.hindsight()
+        solve.warm_start(points)  # from a settled state, not cold (a take begun mid-walk)
         poses = []
         n = len(points)
         for k, p in enumerate(points):
