@@ -796,3 +796,32 @@ def test_a_camera_that_hangs_while_opening_is_named_with_its_own_fix(videos, mon
                 t.join(timeout=5.0)
     assert e.value.side == "right" and "camera index 5 did not finish" in str(e.value)
     assert e.value.fix == "fix for index 5"
+
+
+class _RacyLateCount:
+    """The camera worker as the reader sees it while the capture thread keeps overwriting
+    pairs: every look at ``late`` finds one more pair overwritten than the look before
+    (the capture thread increments it between any two reads)."""
+
+    def __init__(self, worker):
+        self._worker, self._late = worker, 0
+
+    @property
+    def late(self):
+        self._late += 1
+        return self._late
+
+    def __getattr__(self, name):
+        return getattr(self._worker, name)
+
+
+def test_late_pairs_counted_while_the_capture_thread_overwrites_are_all_reported():
+    """The late count is read once per read: an increment landing between two reads of
+    it was marked as seen but never reported (the race of ``w.late - seen, w.late``)."""
+    cams, factory = fake_pair()
+    with open_stereo(0, 1, capture_factory=factory, queue_size=KEEP_ALL) as src:
+        src._worker = _RacyLateCount(src._worker)
+        for _ in range(5):
+            src.read()
+        seen = src._late_seen
+    assert seen >= 5 and src.events.total("late") == seen

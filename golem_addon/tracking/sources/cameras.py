@@ -397,7 +397,8 @@ class CameraStereoSource(StereoSource):
                 "again.", side=side) from None
         if isinstance(item, SourceError):
             raise item
-        late, self._late_seen = w.late - self._late_seen, w.late
+        total = w.late  # once: the capture thread may add to it between two reads
+        late, self._late_seen = total - self._late_seen, total
         if late > 0:
             self.events.add("late", None, item.index,
                             f"{late} live pair{'s' * (late != 1)} overwritten before pair "
