@@ -825,3 +825,16 @@ def test_late_pairs_counted_while_the_capture_thread_overwrites_are_all_reported
             src.read()
         seen = src._late_seen
     assert seen >= 5 and src.events.total("late") == seen
+
+
+def test_a_printf_width_is_a_minimum_like_printf(tmp_path):
+    """``%04d`` writes 9999, then 10000: frames past 9999 belong to the sequence, in
+    numeric order; a longer name with a leading zero is not what %04d writes."""
+    img = pattern_frame(0, "left")
+    for n in (9998, 9999, 10000, 10001):
+        cv2.imwrite(str(tmp_path / f"l_{n:04d}.png"), img)
+    cv2.imwrite(str(tmp_path / "l_09997.png"), img)  # %05d's, not %04d's
+    names = [Path(f).name for f in expand_image_pattern(tmp_path / "l_%04d.png")]
+    assert names == ["l_9998.png", "l_9999.png", "l_10000.png", "l_10001.png"]
+    assert [Path(f).name for f in expand_image_pattern(tmp_path / "l_%05d.png")] == [
+        "l_09997.png", "l_10000.png", "l_10001.png"]

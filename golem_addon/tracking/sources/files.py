@@ -194,7 +194,10 @@ def expand_image_pattern(pattern: str | os.PathLike, side: str | None = None) ->
     elif _PRINTF.search(p.name):
         m = _PRINTF.search(p.name)
         width = m.group(1)
-        digits = rf"\d{{{int(width)}}}" if width.startswith("0") and len(width) > 1 else r"\d+"
+        n = int(width or 0)
+        # printf's width is a minimum: %04d writes 0001, 9999, then 10000 (longer names
+        # never start with a zero)
+        digits = rf"\d{{{n}}}|[1-9]\d{{{n},}}" if width.startswith("0") and n > 1 else r"\d+"
         rx = re.compile(re.escape(p.name[:m.start()]) + f"({digits})"
                         + re.escape(p.name[m.end():]) + r"\Z")
         parent = p.parent if str(p.parent) else Path(".")
