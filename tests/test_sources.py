@@ -838,3 +838,48 @@ def test_a_printf_width_is_a_minimum_like_printf(tmp_path):
     assert names == ["l_9998.png", "l_9999.png", "l_10000.png", "l_10001.png"]
     assert [Path(f).name for f in expand_image_pattern(tmp_path / "l_%05d.png")] == [
         "l_09997.png", "l_10000.png", "l_10001.png"]
+
+
+class FormatCamera(FakeCamera):
+    """A fake camera delivering its frames in another pixel format (``convert(bgr8)``)."""
+
+    def __init__(self, side: str, convert, **kwargs):
+        super().__init__(side, **kwargs)
+        self.convert = convert
+
+    def retrieve(self):
+        ok, frame = super().retrieve()
+        return ok, self.convert(frame)
+
+
+def test_camera_frames_become_8_bit_bgr():
+    """BGRA and 16-bit frames (a camera or backend that does not convert) reach the
+    tracker as the 8-bit BGR it works on, the 16-bit ones with a settings event; a pixel
+    format that cannot be converted is refused at once, naming it."""
+    formats = {
+        "BGRA": (lambda f: cv2.cvtColor(f, cv2.COLOR_BGR2BGRA), False),
+        "16-bit BGR": (lambda f: f.astype(np.uint16) * 257, True),
+        "16-bit gray": (lambda f: cv2.cvtColor(f, cv2.COLOR_BGR2GRAY).astype(np.uint16) * 257,
+                        True),
+    }
+    for name, (convert, sixteen) in formats.items():
+        cams = {0: FakeCamera("left"), 1: FormatCamera("right", convert)}
+        with open_stereo(0, 1, capture_factory=cams.__getitem__, queue_size=KEEP_ALL) as src:
+            pairs = [src.read() for _ in range(3)]
+        for p in pairs:
+            assert p.right.shape == (H, W, 3) and p.right.dtype == np.uint8, name
+            expected = convert(pattern_frame(decode_index(p.left), "right"))
+            if expected.dtype == np.uint16:
+                expected = (expected // 257).astype(np.uint8)
+            if expected.ndim == 2:
+                expected = cv2.cvtColor(expected, cv2.COLOR_GRAY2BGR)
+            assert np.array_equal(p.right, expected[:, :, :3]), name
+            assert decode_index(p.right) == decode_index(p.left), name
+        notes = [e for e in src.events.of("settings", "right") if "16-bit" in e.message]
+        assert len(notes) == int(sixteen), name
+    cams = {0: FakeCamera("left"),
+            1: FormatCamera("right", lambda f: f.astype(np.float32) / 255)}
+    with pytest.raises(SourceError) as e:
+        open_stereo(0, 1, capture_factory=cams.__getitem__)
+    assert e.value.side == "right" and "32-bit floating-point, 3 channels" in str(e.value)
+    assert "MJPG" in e.value.fix

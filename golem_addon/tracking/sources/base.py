@@ -8,6 +8,9 @@ import re
 import weakref
 from collections.abc import Iterator
 
+import cv2
+import numpy as np
+
 from ...errors import SourceError
 from ..types import FramePair
 from .events import SourceEvents
@@ -32,6 +35,42 @@ def _fourcc_text(value: float) -> str:
 
 def _natural_key(path: str) -> list:
     return [int(s) if s.isdigit() else s.lower() for s in re.split(r"(\d+)", path)]
+
+
+def data_bits(max_value: int) -> int:
+    """The bit depth of 16-bit pixel data whose largest value is ``max_value``: the
+    smallest of 10, 12, 14 and 16 bits that holds it (cameras and raw converters store
+    10-, 12- and 14-bit data in 16-bit files, in the low bits)."""
+    for bits in (10, 12, 14):
+        if int(max_value) < 1 << bits:
+            return bits
+    return 16
+
+
+def pixel_format(frame: np.ndarray) -> str:
+    """``frame``'s pixel format in words, e.g. "16-bit unsigned, 4 channels"."""
+    dt = frame.dtype
+    kind = {"u": "unsigned", "i": "signed", "f": "floating-point"}.get(dt.kind, dt.kind)
+    channels = frame.shape[2] if frame.ndim == 3 else 1
+    return f"{dt.itemsize * 8}-bit {kind}, {channels} channel{'s' * (channels != 1)}"
+
+
+def to_bgr8(frame: np.ndarray, bits: int = 16) -> np.ndarray | None:
+    """8-bit BGR from a gray, BGR or BGRA frame of 8 or 16 bits; None for any other pixel
+    format. 16-bit data holds ``bits`` bits: 0 .. 2**bits - 1 becomes 0 .. 255 (larger
+    values saturate at 255)."""
+    if frame.dtype not in (np.uint8, np.uint16) or frame.ndim not in (2, 3):
+        return None
+    channels = frame.shape[2] if frame.ndim == 3 else 1
+    if channels == 1:
+        frame = cv2.cvtColor(frame.reshape(frame.shape[:2]), cv2.COLOR_GRAY2BGR)
+    elif channels == 4:
+        frame = cv2.cvtColor(frame, cv2.COLOR_BGRA2BGR)
+    elif channels != 3:
+        return None
+    if frame.dtype == np.uint16:
+        frame = cv2.convertScaleAbs(frame, alpha=255.0 / ((1 << bits) - 1))
+    return frame
 
 
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import cv2
+import numpy as np
 
 from ...errors import SourceError
 from ..types import SIDES, FramePair
@@ -25,9 +26,14 @@ from .base import (
     _fourcc_text,
     _natural_key,
     _ocv_message,
+    pixel_format,
+    to_bgr8,
 )
 from .events import SourceEvents, _Monitor
 
+_FIX_FORMAT = ("set the camera to an 8-bit colour format, MJPG or YUYV (on Linux: v4l2-ctl "
+               "-d /dev/videoN --set-fmt-video=pixelformat=MJPG), and leave OpenCV's "
+               "conversion to colour on (CAP_PROP_CONVERT_RGB)")
 CaptureFactory = Callable[[int], Any]  # index -> a cv2.VideoCapture-like object
 
 
@@ -196,7 +202,13 @@ class _CameraWorker:
                 raise SourceError(
                     f"camera index {self.indices[k]} opened but delivered no frame.",
                     _camera_open_fix(self.indices[k]), side=SIDES[k])
-            frames.append(frame)
+            if getattr(frame, "dtype", None) == np.uint16:
+                self.events.add(
+                    "settings", SIDES[k], 0,
+                    f"{SIDES[k]} camera delivers 16-bit frames ({pixel_format(frame)}): "
+                    "read as 16-bit data, 0-65535 scaled to 0-255 (10- or 12-bit data then "
+                    f"looks dark). Fix: {_FIX_FORMAT}.")
+            frames.append(self._bgr8(k, frame))
         sizes = [(f.shape[1], f.shape[0]) for f in frames]
         if sizes[0] != sizes[1]:
             (lw, lh), (rw, rh) = sizes
@@ -210,6 +222,17 @@ class _CameraWorker:
                 self.negotiated[k] = CameraSettings(self.size[0], self.size[1], neg.fps,
                                                     neg.fourcc, neg.backend)
         self.ready.set()
+
+    def _bgr8(self, k: int, frame) -> np.ndarray:
+        """``frame`` as 8-bit BGR (gray, BGRA and 16-bit frames converted)."""
+        out = to_bgr8(frame) if isinstance(frame, np.ndarray) else None
+        if out is None:
+            what = pixel_format(frame) if isinstance(frame, np.ndarray) else type(frame).__name__
+            raise SourceError(
+                f"camera index {self.indices[k]} delivers frames in a pixel format Golem "
+                f"cannot use ({what}; it reads 8- or 16-bit gray, colour or colour with "
+                "alpha).", f"{_FIX_FORMAT}, then start capture again.", side=SIDES[k])
+        return out
 
     @staticmethod
     def _configure(cap, req: CameraSettings) -> CameraSettings:
@@ -271,8 +294,7 @@ class _CameraWorker:
                         f"{self.captured} pairs.",
                         "use MJPG or a lower resolution, check the cable, then start capture "
                         "again.", side=SIDES[k])
-                if frame.ndim == 2:
-                    frame = cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
+                frame = self._bgr8(k, frame)
                 if (frame.shape[1], frame.shape[0]) != self.size:
                     raise SourceError(
                         f"camera index {self.indices[k]} changed its size to "
