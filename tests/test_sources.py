@@ -883,3 +883,54 @@ def test_camera_frames_become_8_bit_bgr():
         open_stereo(0, 1, capture_factory=cams.__getitem__)
     assert e.value.side == "right" and "32-bit floating-point, 3 channels" in str(e.value)
     assert "MJPG" in e.value.fix
+
+
+def test_16_bit_image_sequences_are_read_at_their_data_bit_depth(tmp_path):
+    """12-bit data in 16-bit PNG and TIFF files (a machine-vision camera's export) reads
+    as the 8-bit images it shows, not divided by 256 into near black; full 16-bit images
+    read as they are; an image brighter than the first ones is clipped with a warning, and
+    floating-point images are refused naming the file and the fix."""
+    def to12(img):
+        return np.round(img * (4095 / 255)).astype(np.uint16)
+
+    for ext in ("png", "tif"):
+        d = tmp_path / ext
+        d.mkdir()
+        for i in range(4):
+            cv2.imwrite(str(d / f"l_{i:04d}.{ext}"), to12(pattern_frame(i, "left")))
+            cv2.imwrite(str(d / f"r_{i:04d}.{ext}"), to12(pattern_frame(i, "right")))
+        with open_stereo(d / f"l_%04d.{ext}", d / f"r_%04d.{ext}") as src:
+            pairs = list(src)
+        assert len(pairs) == 4
+        for i, p in enumerate(pairs):
+            assert p.left.dtype == np.uint8 and np.array_equal(p.left, pattern_frame(i, "left"))
+            assert np.array_equal(p.right, pattern_frame(i, "right"))
+        (ev,) = src.events.of("settings")
+        assert ev.side is None and "12-bit" in ev.message and "4095" in ev.message
+    d = tmp_path / "full"
+    d.mkdir()
+    for i in range(3):
+        for side in ("left", "right"):
+            cv2.imwrite(str(d / f"{side}_{i:04d}.png"), pattern_frame(i, side).astype(np.uint16)
+                        * 257)
+    # a later image brighter than 12 bits, in a sequence whose first images are 12-bit
+    cv2.imwrite(str(tmp_path / "png" / "r_0004.png"), pattern_frame(4, "right").astype(
+        np.uint16) * 257)
+    cv2.imwrite(str(tmp_path / "png" / "l_0004.png"), to12(pattern_frame(4, "left")))
+    with open_stereo(d / "left_%04d.png", d / "right_%04d.png") as src:
+        pairs = list(src)
+    assert all(np.array_equal(p.left, pattern_frame(p.index, "left")) for p in pairs)
+    assert not src.events.of("settings")
+    with open_stereo(tmp_path / "png" / "l_%04d.png", tmp_path / "png" / "r_%04d.png") as src:
+        pairs = list(src)
+    (clip,) = [e for e in src.events.of("settings") if "clipped" in e.message]
+    assert clip.side == "right" and clip.index == 4 and "r_0004.png" in clip.message
+    assert "8-bit" in clip.message
+    f = tmp_path / "float"
+    f.mkdir()
+    for side in ("left", "right"):
+        cv2.imwrite(str(f / f"{side}_0000.tif"), pattern_frame(0, side).astype(np.float32))
+    with pytest.raises(SourceError) as e:
+        open_stereo(f / "left_%04d.tif", f / "right_%04d.tif")
+    assert e.value.side == "left" and "left_0000.tif" in str(e.value)
+    assert "32-bit floating-point" in str(e.value) and "8- or 16-bit" in e.value.fix

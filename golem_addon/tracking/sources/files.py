@@ -29,6 +29,9 @@ from .base import (
     _fourcc_text,
     _natural_key,
     _ocv_message,
+    data_bits,
+    pixel_format,
+    to_bgr8,
 )
 from .events import _Monitor
 from .realtime import END as _PLAYER_END
@@ -55,6 +58,8 @@ class _SideReader:
         self.fps = DEFAULT_FPS
         self.count = 0
         self.name = ""
+        self.first_max: int | None = None  # 16-bit images: the first one's largest value
+        self.clipped: tuple[int, str, int] | None = None  # the first image above ``bits``
 
     def read(self):  # pragma: no cover - interface
         raise NotImplementedError
@@ -247,15 +252,24 @@ class _ImageReader(_SideReader):
             self.numbers = [float(i) for i in range(len(self.paths))]
         first = self._load(0)
         self.size = (first.shape[1], first.shape[0])
+        if first.dtype == np.uint16:
+            self.first_max = int(first.max())
+        self.bits = 16 if self.first_max is None else data_bits(self.first_max)  # 16-bit
         self._cache = (0, first)
 
+    def use_bits(self, bits: int) -> None:
+        """Read 16-bit images as ``bits``-bit data (0 .. 2**bits - 1 -> 0 .. 255)."""
+        self.bits = int(bits)
+
     def _load(self, i: int) -> np.ndarray:
+        """Image ``i`` as the file holds it: BGR, 8 or 16 bits."""
         path = self.paths[i]
         img = None
+        flags = cv2.IMREAD_COLOR | cv2.IMREAD_ANYDEPTH
         try:
-            img = cv2.imread(path, cv2.IMREAD_COLOR)
+            img = cv2.imread(path, flags)
             if img is None and os.path.isfile(path):  # non-ASCII paths on Windows
-                img = cv2.imdecode(np.fromfile(path, dtype=np.uint8), cv2.IMREAD_COLOR)
+                img = cv2.imdecode(np.fromfile(path, dtype=np.uint8), flags)
         except (cv2.error, OSError, ValueError) as err:
             raise self.error(f"{path} could not be read ({_ocv_message(err)}).",
                              "replace or re-export the damaged image.") from None
@@ -267,7 +281,18 @@ class _ImageReader(_SideReader):
             raise self.error(f"{path} is {img.shape[1]}x{img.shape[0]} but the sequence "
                              f"started at {w}x{h}.",
                              "export every image of the sequence at the same size.")
+        if img.dtype not in (np.uint8, np.uint16):
+            raise self.error(f"{path} holds {pixel_format(img)} pixels; Golem reads 8- and "
+                             "16-bit images.",
+                             "export the sequence as 8- or 16-bit PNG or TIFF images.")
         return img
+
+    def _bgr8(self, i: int, img: np.ndarray) -> np.ndarray:
+        if img.dtype == np.uint16 and self.bits < 16 and self.clipped is None:
+            top = int(img.max())
+            if top >= 1 << self.bits:
+                self.clipped = (i, self.paths[i], top)
+        return to_bgr8(img, self.bits)
 
     def read(self):
         i = self.pos
@@ -279,7 +304,7 @@ class _ImageReader(_SideReader):
         else:
             img = self._load(i)
         self.pos += 1
-        return (i, img, self.numbers[i] / self.fps)
+        return (i, self._bgr8(i, img), self.numbers[i] / self.fps)
 
     def seek(self, index: int) -> None:
         self.pos = index
@@ -401,6 +426,8 @@ class FileStereoSource(StereoSource):
         count = min(lr.count, rr.count)
         super().__init__(fps=lr.fps, size=lr.size, frame_count=count, timeout=timeout,
                          realtime=realtime)
+        self._clip_noted: set[str] = set()
+        self._note_depth()
         if lr.count != rr.count:
             self.events.add("length", None, 0,
                             f"the left {lr.noun} has {lr.count} frames and the right one "
@@ -441,6 +468,40 @@ class FileStereoSource(StereoSource):
                 "the mismatch (golem track --allow-length-mismatch, open_stereo(..., "
                 f"allow_length_mismatch=True)) to use the first {min(lr.count, rr.count)} "
                 "frames of each.")
+
+    def _note_depth(self) -> None:
+        """Both sides' 16-bit images read at one bit depth: the smallest of 10, 12, 14
+        and 16 bits holding the largest value of their first images (a settings event
+        when below 16)."""
+        highs = [r for r in self._readers if r.first_max is not None]
+        if not highs:
+            return
+        top = max(r.first_max for r in highs)
+        bits = data_bits(top)
+        for r in highs:
+            r.use_bits(bits)
+        if bits < 16:
+            which = ("the image sequences hold" if len(highs) == 2 else
+                     f"the {highs[0].side} image sequence holds")
+            self.events.add(
+                "settings", None if len(highs) == 2 else highs[0].side, 0,
+                f"{which} 16-bit images whose first values reach {top}: read as {bits}-bit "
+                f"data (0-{(1 << bits) - 1} scaled to 0-255). If they look too dark or too "
+                "bright, export them as 8-bit images.")
+
+    def _note_clipping(self, index: int) -> None:
+        """A settings event for the first image brighter than its side's bit depth, with
+        the pair holding it (the decoders may be reading ahead)."""
+        for r in self._readers:
+            if (r.clipped is not None and r.clipped[0] <= index
+                    and r.side not in self._clip_noted):
+                self._clip_noted.add(r.side)
+                i, path, top = r.clipped
+                self.events.add(
+                    "settings", r.side, i,
+                    f"{r.side} image sequence: {path} has values up to {top}, above the "
+                    f"{r.bits}-bit range of the first images: its brighter pixels are "
+                    "clipped to white. Fix: export the sequences as 8-bit images.")
 
     # --- reading ----------------------------------------------------------------------
     @property
@@ -499,6 +560,7 @@ class FileStereoSource(StereoSource):
             raise SourceError(f"the sides lost sync (left frame {il}, right frame {ir}).",
                               "reopen the source.")
         self._stream_pos = il + 1
+        self._note_clipping(il)
         pair = FramePair(il, fl, fr, tl, tr)
         self._monitor.observe(pair)
         return pair
