@@ -202,18 +202,33 @@ def _sequences(tk, folder, n_left, n_right):
 
 def test_track_allows_a_length_mismatch_when_asked(take, calib_file, tmp_path, capsys):
     """Sides of different lengths are refused with the flag that allows them named; with
-    it, the first frames of each (the shorter length) are tracked."""
+    it, the frames both sides have (image sequences: the numbers both have) are tracked."""
     tk, _, _ = take
     left, right = _sequences(tk, tmp_path, 60, 58)
     args = ["track", left, right, "--calib", str(calib_file), "--background", "0:20",
             "--reference", "20:50", "-o"]
     assert main([*args, str(tmp_path / "a")]) == 2
     err = capsys.readouterr().err
-    assert "has 60 frames but the right image sequence has 58" in err
+    assert "numbered 0 to 59 and the right one 0 to 57" in err
     assert "golem track --allow-length-mismatch" in err
     assert main([*args, str(tmp_path / "b"), "--allow-length-mismatch"]) == 0
     frames, _, _ = read_positions(tmp_path / "b" / "positions.csv")
     assert frames.tolist() == list(range(50, 58))
+
+
+def test_track_pairs_image_sequences_by_frame_number(take, calib_file, tmp_path, capsys):
+    """A right sequence that lost image 0055 is tracked, not refused as a length mismatch:
+    the pairs go by the numbers in the names, ``frame`` counts those pairs (0-based, so
+    frame 55 holds the images numbered 0056), and the lost image is a warning."""
+    tk, _, _ = take
+    left, right = _sequences(tk, tmp_path, 60, 60)
+    (tmp_path / "right" / "0055.png").unlink()
+    assert main(["track", left, right, "--calib", str(calib_file), "--background", "0:20",
+                 "--reference", "20:50", "-o", str(tmp_path / "o")]) == 0
+    err = capsys.readouterr().err
+    assert "warning: right: 1 dropped frame" in err
+    frames, _, _ = read_positions(tmp_path / "o" / "positions.csv")
+    assert frames.tolist() == list(range(50, 59))
 
 
 def test_calibrate_says_when_it_cannot_write_and_checks_max_views(take, tmp_path, capsys):

@@ -520,7 +520,7 @@ def test_image_sequences_three_pattern_forms(tmp_path):
 
 def test_image_sequence_errors_and_gaps(tmp_path):
     write_images(tmp_path, "left")
-    write_images(tmp_path, "right", skip=(10, 11))  # two frames lost
+    write_images(tmp_path, "right", n=N - 2)  # the right one stops two frames early
     with pytest.raises(SourceError) as e:
         open_stereo(tmp_path / "nothing_%04d.png", tmp_path / "right_%04d.png")
     assert e.value.side == "left" and "no file matches" in str(e.value)
@@ -531,18 +531,26 @@ def test_image_sequence_errors_and_gaps(tmp_path):
         expand_image_pattern(tmp_path / "empty_dir_that_does_not_exist")
     with pytest.raises(SourceError) as e:
         open_stereo(tmp_path / "left_%04d.png", tmp_path / "right_%04d.png")
-    assert f"{N} frames" in str(e.value) and f"{N - 2}" in str(e.value)
-    # Same length, one gap in the right numbering: a dropped-frame event, not an error.
-    write_images(tmp_path / "g", "left", n=N - 2)
+    assert f"numbered 0 to {N - 1} and the right one 0 to {N - 3}" in str(e.value)
+    assert "--allow-length-mismatch" in e.value.fix and f"0 to {N - 3}" in e.value.fix
+    # A gap in the right numbering (the right camera lost two frames): the pairs go by the
+    # numbers, the left images 10 and 11 are left out, and the gap is a dropped-frame
+    # event, not an error nor a skew.
+    write_images(tmp_path / "g", "left")
     write_images(tmp_path / "g", "right", skip=(10, 11))
     with open_stereo(tmp_path / "g" / "left_%04d.png", tmp_path / "g" / "right_%04d.png") as s:
-        n = sum(1 for _ in s)
-    assert n == N - 2
+        pairs = list(s)
+    assert [p.index for p in pairs] == list(range(N - 2)) and s.frame_count == N - 2
+    assert s.frame_numbers == [i for i in range(N) if i not in (10, 11)]
+    for p in pairs:
+        assert decode_index(p.left) == decode_index(p.right) == s.frame_numbers[p.index]
+        assert p.t_left == p.t_right == pytest.approx(s.frame_numbers[p.index] / 30)
     (ev,) = s.events.of("dropped")
     assert ev.side == "right" and ev.count == 2 and ev.index == 10 and "2 frames" in ev.message
+    assert "numbers 10, 11" in ev.message and "left sequence's images 10, 11" in ev.message
+    assert ev.value == pytest.approx(3 / 30)
     assert s.events.total("dropped", "right") == 2 and "right: 2 dropped" in s.events.summary()
-    # after the gap the right side runs two frames ahead of the left: a skew, reported
-    assert s.events.of("skew") and s.events.max_skew_drift == pytest.approx(2 / 30, rel=0.01)
+    assert not s.events.of("skew") and s.events.max_skew_drift == 0
     # A damaged image mid-sequence is reported with its side and file, during reading.
     bad = tmp_path / "g" / "left_0005.png"
     bad.write_bytes(b"\x89PNG garbage")
@@ -550,6 +558,69 @@ def test_image_sequence_errors_and_gaps(tmp_path):
                      prefetch=2) as s, pytest.raises(SourceError) as e:
         list(s)
     assert e.value.side == "left" and "left_0005.png" in str(e.value)
+
+
+@pytest.mark.parametrize("prefetch", [0, 2])
+def test_image_sequences_pair_images_by_their_frame_number(tmp_path, prefetch):
+    """Two sequences that each lost frames elsewhere: each pair holds the two images of
+    one number (by position, every pair after a lost frame paired different moments);
+    pair k is the k-th number both have, and ``frame_numbers`` names it."""
+    write_images(tmp_path, "left", n=8, skip=(3,))
+    write_images(tmp_path, "right", n=8)
+    left, right = tmp_path / "left_%04d.png", tmp_path / "right_%04d.png"
+    for allow in (True, False):  # a lost frame is not a length mismatch
+        with open_stereo(left, right, prefetch=prefetch, allow_length_mismatch=allow) as s:
+            got = [(decode_index(p.left), decode_index(p.right)) for p in s]
+        assert got == [(n, n) for n in (0, 1, 2, 4, 5, 6, 7)] and s.frame_count == 7
+        (ev,) = s.events.of("dropped")
+        assert (ev.side, ev.index, ev.count) == ("left", 3, 1) and "number 3" in ev.message
+        assert "right sequence's image 3 is left out" in ev.message
+        assert not s.events.of("length")
+    (tmp_path / "right_0006.png").unlink()  # same length now, gaps in other places
+    (tmp_path / "left_0005.png").unlink()
+    (tmp_path / "right_0005.png").unlink()  # lost on both sides
+    with open_stereo(left, right, prefetch=prefetch) as s:
+        pairs = list(s)
+        assert [(decode_index(p.left), decode_index(p.right)) for p in pairs] == [
+            (0, 0), (1, 1), (2, 2), (4, 4), (7, 7)]
+        assert "paired by the numbers in their names (0 to 7)" in s.describe()
+        assert [p.t_left for p in pairs] == pytest.approx([n / 30 for n in (0, 1, 2, 4, 7)])
+        events = [(e.side, e.index, e.count) for e in s.events.of("dropped")]
+        assert events == [("left", 3, 1), ("left", 4, 1), ("right", 4, 2)]
+        _, lost, right_gap = s.events.of("dropped")
+        assert "(number 5); the files themselves have a gap" in lost.message
+        assert "numbers 5, 6" in right_gap.message
+        assert "left sequence's image 6 is left out" in right_gap.message
+        s.seek(3)
+        assert decode_index(s.read().left) == 4
+        assert [decode_index(p.right) for p in s.frames(3, 5)] == [4, 7]
+        assert len(s.events.of("dropped")) == 3  # read again after a seek: said once
+
+
+def test_image_sequences_numbered_differently(tmp_path):
+    """Sequences covering different numbers are refused naming both spans, or with the
+    mismatch allowed use the numbers both have; sequences with no number in common are
+    refused: pairing them by position would be a guess."""
+    write_images(tmp_path, "left", n=10)
+    for i in range(2, 12):
+        cv2.imwrite(str(tmp_path / f"right_{i:04d}.png"), pattern_frame(i, "right"))
+    left, right = tmp_path / "left_%04d.png", tmp_path / "right_%04d.png"
+    with pytest.raises(SourceError) as e:
+        open_stereo(left, right)
+    assert "numbered 0 to 9 and the right one 2 to 11" in str(e.value)
+    assert "numbers 2 to 9" in e.value.fix
+    with open_stereo(left, right, allow_length_mismatch=True) as s:
+        got = [(decode_index(p.left), decode_index(p.right)) for p in s]
+    assert got == [(n, n) for n in range(2, 10)] and s.frame_numbers == list(range(2, 10))
+    (ev,) = s.events.of("length")
+    assert "numbers 2 to 9" in ev.message and not s.events.of("dropped")
+    far = tmp_path / "far"
+    far.mkdir()
+    for i in range(100, 105):
+        cv2.imwrite(str(far / f"r_{i:04d}.png"), pattern_frame(i, "right"))
+    with pytest.raises(SourceError) as e:
+        open_stereo(left, far / "r_%04d.png")
+    assert "no frame number is on both sides" in str(e.value) and "number both" in e.value.fix
 
 
 def test_kinds_must_match(videos, tmp_path):

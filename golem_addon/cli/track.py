@@ -14,8 +14,10 @@ Always writes, for every frame after the reference range (formats in
 ``golem_addon.takefiles``):
 
 * ``OUTDIR/positions.csv``, ``frame,part,x,y,z,state``: ``frame`` is the 0-based input
-  frame index, ``part`` one of head, l_hand, r_hand, l_foot, r_foot, ``state`` tracked,
-  predicted or lost, x, y, z metres in the calibration's world frame (empty when lost);
+  frame index (for two image sequences, paired by the numbers in their names: the index of
+  the pair, counting the numbers both sides have), ``part`` one of head, l_hand, r_hand,
+  l_foot, r_foot, ``state`` tracked, predicted or lost, x, y, z metres in the
+  calibration's world frame (empty when lost);
 * ``OUTDIR/joints.csv``, ``frame,joint,x,y,z``: the 18 H-Anim 2.0 joint centres of the
   solved pose (One-Euro smoothing, then the heuristic IK, on the performer's skeleton).
 
@@ -278,7 +280,8 @@ def register(subparsers) -> None:
                         "of the files' own (frames are then timed by it)")
     p.add_argument("--allow-length-mismatch", action="store_true",
                    help="track videos of different lengths over the first frames of each "
-                        "(both must start on the same moment)")
+                        "(both must start on the same moment), image sequences numbered "
+                        "differently over the numbers both have")
     p.add_argument("--stop", type=int, default=None, metavar="N",
                    help="stop before frame N (default: the end of the take)")
     p.add_argument("--blend", metavar="FILE", help="also write a .blend with the baked take")

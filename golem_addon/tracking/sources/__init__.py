@@ -8,8 +8,10 @@ Pure (numpy and OpenCV, never bpy). One interface, ``StereoSource``, three kinds
   timeout, so a camera stuck inside ``grab()`` cannot freeze the caller (Blender's UI).
 * ``"video"``: two video files, decoded in parallel by two background threads that
   prefetch a few frames ahead (OpenCV releases the GIL while decoding).
-* ``"images"``: two image sequences given as a printf pattern (``left_%04d.png``), a glob
-  (``left/*.png``) or a directory, sorted naturally.
+* ``"images"``: two image sequences given as a printf pattern (``left_%04d.png``, the
+  width a minimum as in printf), a glob (``left/*.png``) or a directory, sorted naturally
+  and paired by the number in the names (a number one side lacks is a dropped frame);
+  16-bit images are read at their data's bit depth (10, 12, 14 or 16 bits).
 
 ``open_stereo(left, right, ...)`` picks the kind from its arguments. Problems a user can
 cause raise ``SourceError`` naming the side and the fix; problems that are not fatal

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import glob as _glob
+import itertools
 import math
 import os
 import queue
@@ -14,6 +15,7 @@ import time
 import weakref
 from collections import Counter
 from collections.abc import Callable
+from dataclasses import dataclass
 from itertools import pairwise
 from pathlib import Path
 
@@ -247,9 +249,12 @@ class _ImageReader(_SideReader):
         steps = [b - a for a, b in pairwise(nums)] if None not in nums else [0]
         if steps and min(steps) > 0:
             step = Counter(steps).most_common(1)[0][0]
-            self.numbers = [(n - nums[0]) / step for n in nums]
+            numbers = [(n - nums[0]) / step for n in nums]
+            self.file_numbers: list[int] | None = nums  # rising: pairs go by them
         else:
-            self.numbers = [float(i) for i in range(len(self.paths))]
+            numbers = [float(i) for i in range(len(self.paths))]
+            self.file_numbers = None
+        self.times = [n / self.fps for n in numbers]
         first = self._load(0)
         self.size = (first.shape[1], first.shape[0])
         if first.dtype == np.uint16:
@@ -304,10 +309,89 @@ class _ImageReader(_SideReader):
         else:
             img = self._load(i)
         self.pos += 1
-        return (i, self._bgr8(i, img), self.numbers[i] / self.fps)
+        return (i, self._bgr8(i, img), self.times[i])
 
     def seek(self, index: int) -> None:
         self.pos = index
+
+    def select(self, keep: list[int], times: list[float]) -> None:
+        """Read only the images at positions ``keep`` (of ``paths``), stamped ``times``."""
+        first = self._cache[1] if self._cache is not None and keep[0] == 0 else None
+        self.paths = [self.paths[i] for i in keep]
+        self.file_numbers = [self.file_numbers[i] for i in keep]
+        self.times = list(times)
+        self.count = len(self.paths)
+        self._cache = None if first is None else (0, first)
+
+
+@dataclass
+class _Pairing:
+    """Two image sequences paired by the numbers in their file names."""
+
+    numbers: list[int]  # the numbers both sides have: pair k holds numbers[k]
+    keep: tuple[list[int], list[int]]  # each side's images in the pairs (positions)
+    times: list[float]  # each pair's timestamp on both sides
+    gaps: dict[int, list[tuple[str, int, list[int], list[int], float]]]  # before pair k:
+    # (side, how many numbers it lacks, the first of them, the other side's images left
+    # out, seconds since the pair before)
+    trimmed: str | None  # what a side has before or after the common numbers
+
+
+def _pair_by_number(lr: _SideReader, rr: _SideReader, fps: float,
+                    allow_length_mismatch: bool) -> _Pairing | None:
+    """The pairs of two numbered image sequences (None when a side has fewer than two
+    images, or names without rising numbers: they pair by position)."""
+    nums = [getattr(r, "file_numbers", None) for r in (lr, rr)]
+    if any(n is None or len(n) < 2 for n in nums):
+        return None
+    ln, rn = nums
+    sets = (set(ln), set(rn))
+    common = sorted(sets[0] & sets[1])
+    spans = (f"the left image sequence is numbered {ln[0]} to {ln[-1]} and the right one "
+             f"{rn[0]} to {rn[-1]}")
+    if not common:
+        raise SourceError(
+            f"{spans}: no frame number is on both sides (the images of two sequences are "
+            "paired by the number in their names).",
+            "number both sequences alike, the same number for the same moment (rename or "
+            "export one side again).")
+    lo, hi = common[0], common[-1]
+    if (ln[0], ln[-1]) != (rn[0], rn[-1]):
+        if not allow_length_mismatch:
+            raise SourceError(
+                f"{spans}.",
+                "trim both to the same frames, or allow the mismatch (golem track "
+                "--allow-length-mismatch, open_stereo(..., allow_length_mismatch=True)) to "
+                f"use the frames both have, numbers {lo} to {hi}.")
+        trimmed = f"{spans}: using the frames both have, numbers {lo} to {hi}."
+    else:
+        trimmed = None
+    union = sorted(sets[0] | sets[1])
+    step = Counter(b - a for a, b in pairwise(union)).most_common(1)[0][0]
+    times = [(n - lo) / step / fps for n in common]
+    gaps: dict[int, list] = {}
+    for k, (a, b) in enumerate(pairwise(common), start=1):
+        expected = range(a + step, b, step)  # (not listed: the numbers may jump far)
+        inside = [sorted(n for n in side if a < n < b) for side in (ln, rn)]
+        for side, mine, theirs in ((0, inside[0], inside[1]), (1, inside[1], inside[0])):
+            have = set(mine)
+            lacking = [n for n in theirs if n not in expected]  # off the usual step
+            count = len(expected) - sum(n in expected for n in mine) + len(lacking)
+            if count:
+                first = sorted([*itertools.islice((n for n in expected if n not in have), 5),
+                                *lacking])[:5]
+                gaps.setdefault(k, []).append((SIDES[side], count, first, theirs,
+                                               times[k] - times[k - 1]))
+    both = set(common)
+    keep = ([i for i, n in enumerate(ln) if n in both], [i for i, n in enumerate(rn) if n in both])
+    return _Pairing(common, keep, times, gaps, trimmed)
+
+
+def _numbers_text(first: list[int], count: int) -> str:
+    """"3", "10, 11", "1, 2, 3, 4, 5 and 7 more": ``count`` numbers, the ``first`` ones."""
+    shown = first[:5]
+    more = f" and {count - len(shown)} more" if count > len(shown) else ""
+    return ", ".join(str(n) for n in shown) + more
 
 
 class _Prefetcher:
@@ -386,6 +470,13 @@ class FileStereoSource(StereoSource):
     the other (no timeout protection). ``allow_length_mismatch`` uses the shorter side's
     length (with a "length" event) instead of raising.
 
+    Two image sequences whose names carry rising numbers are paired by those numbers:
+    pair k holds the images of the k-th number both sides have (``frame_numbers[k]``), a
+    number only one side has (or neither, inside the span) is a "dropped" event for the
+    side lacking it, and both sides are stamped by the number. Sequences that start or end
+    on different numbers are a length mismatch (``allow_length_mismatch``: the numbers both
+    have); sequences sharing no number are refused. Others pair by position.
+
     ``realtime`` plays the files as a camera would deliver them (``realtime.Player``, a
     thread; with ``prefetch`` 0 it decodes both sides itself): a pair is due at the file's
     fps on ``time.monotonic()``; ``read`` returns the newest pair due and decoded. A pair
@@ -418,6 +509,11 @@ class FileStereoSource(StereoSource):
         self._readers = readers
         lr, rr = readers
         try:
+            pairing = (_pair_by_number(lr, rr, lr.fps, allow_length_mismatch)
+                       if kind == "images" else None)
+            if pairing is not None:
+                for r, keep in zip(readers, pairing.keep, strict=True):
+                    r.select(keep, pairing.times)
             self._check_pair(lr, rr, size, allow_length_mismatch)
         except BaseException:
             lr.close()
@@ -428,6 +524,11 @@ class FileStereoSource(StereoSource):
                          realtime=realtime)
         self._clip_noted: set[str] = set()
         self._note_depth()
+        self._pairing = pairing
+        # image sequences: the number in the names of pair k's images (None: by position)
+        self.frame_numbers = None if pairing is None else pairing.numbers
+        if pairing is not None and pairing.trimmed:
+            self.events.add("length", None, 0, pairing.trimmed)
         if lr.count != rr.count:
             self.events.add("length", None, 0,
                             f"the left {lr.noun} has {lr.count} frames and the right one "
@@ -562,8 +663,27 @@ class FileStereoSource(StereoSource):
         self._stream_pos = il + 1
         self._note_clipping(il)
         pair = FramePair(il, fl, fr, tl, tr)
-        self._monitor.observe(pair)
+        if self._pairing is None:
+            self._monitor.observe(pair)
+        else:  # paired by number: the gaps are known from the names
+            self._note_gaps(il)
         return pair
+
+    def _note_gaps(self, index: int) -> None:
+        """"dropped" events for the numbers missing before pair ``index``, once, when
+        that pair is first read."""
+        gaps = self._pairing.gaps.pop(index, ())
+        for side, n, first, theirs, dt in gaps:
+            other = SIDES[1 - SIDES.index(side)]
+            m = len(theirs)
+            why = (f"; the {other} sequence's image{'s' * (m != 1)} {_numbers_text(theirs, m)} "
+                   f"{'is' if m == 1 else 'are'} left out, with no {side} partner" if theirs
+                   else "; the files themselves have a gap (a recording that lost frames)")
+            self.events.add(
+                "dropped", side, index,
+                f"{side} image sequence: {n} frame{'s' * (n != 1)} missing before pair "
+                f"{index} (number{'s' * (n != 1)} {_numbers_text(first, n)}){why}.",
+                count=n, value=dt)
 
     def _note_short_end(self) -> None:
         n = self._stream_pos
@@ -699,8 +819,11 @@ class FileStereoSource(StereoSource):
         how = (f"decoding in parallel, prefetch {self.prefetch}" if self.prefetch
                else "decoding sequentially")
         rt = "; real-time pacing" if self.realtime else ""
+        nums = self.frame_numbers
+        paired = (f", paired by the numbers in their names ({nums[0]} to {nums[-1]})"
+                  if nums else "")
         return (f"{what} {lr.name} and {rr.name}: {w}x{h}, {fps}, {self.frame_count} frames "
-                f"({lr.codec}); {how}{rt}")
+                f"({lr.codec}){paired}; {how}{rt}")
 
     def close(self) -> None:
         if self._closed:
