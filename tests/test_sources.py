@@ -520,7 +520,7 @@ def test_image_sequences_three_pattern_forms(tmp_path):
 
 def test_image_sequence_errors_and_gaps(tmp_path):
     write_images(tmp_path, "left")
-    write_images(tmp_path, "right", skip=(10, 11))  # two frames lost
+    write_images(tmp_path, "right", n=N - 2)  # the right one stops two frames early
     with pytest.raises(SourceError) as e:
         open_stereo(tmp_path / "nothing_%04d.png", tmp_path / "right_%04d.png")
     assert e.value.side == "left" and "no file matches" in str(e.value)
@@ -531,18 +531,26 @@ def test_image_sequence_errors_and_gaps(tmp_path):
         expand_image_pattern(tmp_path / "empty_dir_that_does_not_exist")
     with pytest.raises(SourceError) as e:
         open_stereo(tmp_path / "left_%04d.png", tmp_path / "right_%04d.png")
-    assert f"{N} frames" in str(e.value) and f"{N - 2}" in str(e.value)
-    # Same length, one gap in the right numbering: a dropped-frame event, not an error.
-    write_images(tmp_path / "g", "left", n=N - 2)
+    assert f"numbered 0 to {N - 1} and the right one 0 to {N - 3}" in str(e.value)
+    assert "--allow-length-mismatch" in e.value.fix and f"0 to {N - 3}" in e.value.fix
+    # A gap in the right numbering (the right camera lost two frames): the pairs go by the
+    # numbers, the left images 10 and 11 are left out, and the gap is a dropped-frame
+    # event, not an error nor a skew.
+    write_images(tmp_path / "g", "left")
     write_images(tmp_path / "g", "right", skip=(10, 11))
     with open_stereo(tmp_path / "g" / "left_%04d.png", tmp_path / "g" / "right_%04d.png") as s:
-        n = sum(1 for _ in s)
-    assert n == N - 2
+        pairs = list(s)
+    assert [p.index for p in pairs] == list(range(N - 2)) and s.frame_count == N - 2
+    assert s.frame_numbers == [i for i in range(N) if i not in (10, 11)]
+    for p in pairs:
+        assert decode_index(p.left) == decode_index(p.right) == s.frame_numbers[p.index]
+        assert p.t_left == p.t_right == pytest.approx(s.frame_numbers[p.index] / 30)
     (ev,) = s.events.of("dropped")
     assert ev.side == "right" and ev.count == 2 and ev.index == 10 and "2 frames" in ev.message
+    assert "numbers 10, 11" in ev.message and "left sequence's images 10, 11" in ev.message
+    assert ev.value == pytest.approx(3 / 30)
     assert s.events.total("dropped", "right") == 2 and "right: 2 dropped" in s.events.summary()
-    # after the gap the right side runs two frames ahead of the left: a skew, reported
-    assert s.events.of("skew") and s.events.max_skew_drift == pytest.approx(2 / 30, rel=0.01)
+    assert not s.events.of("skew") and s.events.max_skew_drift == 0
     # A damaged image mid-sequence is reported with its side and file, during reading.
     bad = tmp_path / "g" / "left_0005.png"
     bad.write_bytes(b"\x89PNG garbage")
@@ -550,6 +558,69 @@ def test_image_sequence_errors_and_gaps(tmp_path):
                      prefetch=2) as s, pytest.raises(SourceError) as e:
         list(s)
     assert e.value.side == "left" and "left_0005.png" in str(e.value)
+
+
+@pytest.mark.parametrize("prefetch", [0, 2])
+def test_image_sequences_pair_images_by_their_frame_number(tmp_path, prefetch):
+    """Two sequences that each lost frames elsewhere: each pair holds the two images of
+    one number (by position, every pair after a lost frame paired different moments);
+    pair k is the k-th number both have, and ``frame_numbers`` names it."""
+    write_images(tmp_path, "left", n=8, skip=(3,))
+    write_images(tmp_path, "right", n=8)
+    left, right = tmp_path / "left_%04d.png", tmp_path / "right_%04d.png"
+    for allow in (True, False):  # a lost frame is not a length mismatch
+        with open_stereo(left, right, prefetch=prefetch, allow_length_mismatch=allow) as s:
+            got = [(decode_index(p.left), decode_index(p.right)) for p in s]
+        assert got == [(n, n) for n in (0, 1, 2, 4, 5, 6, 7)] and s.frame_count == 7
+        (ev,) = s.events.of("dropped")
+        assert (ev.side, ev.index, ev.count) == ("left", 3, 1) and "number 3" in ev.message
+        assert "right sequence's image 3 is left out" in ev.message
+        assert not s.events.of("length")
+    (tmp_path / "right_0006.png").unlink()  # same length now, gaps in other places
+    (tmp_path / "left_0005.png").unlink()
+    (tmp_path / "right_0005.png").unlink()  # lost on both sides
+    with open_stereo(left, right, prefetch=prefetch) as s:
+        pairs = list(s)
+        assert [(decode_index(p.left), decode_index(p.right)) for p in pairs] == [
+            (0, 0), (1, 1), (2, 2), (4, 4), (7, 7)]
+        assert "paired by the numbers in their names (0 to 7)" in s.describe()
+        assert [p.t_left for p in pairs] == pytest.approx([n / 30 for n in (0, 1, 2, 4, 7)])
+        events = [(e.side, e.index, e.count) for e in s.events.of("dropped")]
+        assert events == [("left", 3, 1), ("left", 4, 1), ("right", 4, 2)]
+        _, lost, right_gap = s.events.of("dropped")
+        assert "(number 5); the files themselves have a gap" in lost.message
+        assert "numbers 5, 6" in right_gap.message
+        assert "left sequence's image 6 is left out" in right_gap.message
+        s.seek(3)
+        assert decode_index(s.read().left) == 4
+        assert [decode_index(p.right) for p in s.frames(3, 5)] == [4, 7]
+        assert len(s.events.of("dropped")) == 3  # read again after a seek: said once
+
+
+def test_image_sequences_numbered_differently(tmp_path):
+    """Sequences covering different numbers are refused naming both spans, or with the
+    mismatch allowed use the numbers both have; sequences with no number in common are
+    refused: pairing them by position would be a guess."""
+    write_images(tmp_path, "left", n=10)
+    for i in range(2, 12):
+        cv2.imwrite(str(tmp_path / f"right_{i:04d}.png"), pattern_frame(i, "right"))
+    left, right = tmp_path / "left_%04d.png", tmp_path / "right_%04d.png"
+    with pytest.raises(SourceError) as e:
+        open_stereo(left, right)
+    assert "numbered 0 to 9 and the right one 2 to 11" in str(e.value)
+    assert "numbers 2 to 9" in e.value.fix
+    with open_stereo(left, right, allow_length_mismatch=True) as s:
+        got = [(decode_index(p.left), decode_index(p.right)) for p in s]
+    assert got == [(n, n) for n in range(2, 10)] and s.frame_numbers == list(range(2, 10))
+    (ev,) = s.events.of("length")
+    assert "numbers 2 to 9" in ev.message and not s.events.of("dropped")
+    far = tmp_path / "far"
+    far.mkdir()
+    for i in range(100, 105):
+        cv2.imwrite(str(far / f"r_{i:04d}.png"), pattern_frame(i, "right"))
+    with pytest.raises(SourceError) as e:
+        open_stereo(left, far / "r_%04d.png")
+    assert "no frame number is on both sides" in str(e.value) and "number both" in e.value.fix
 
 
 def test_kinds_must_match(videos, tmp_path):
@@ -796,3 +867,141 @@ def test_a_camera_that_hangs_while_opening_is_named_with_its_own_fix(videos, mon
                 t.join(timeout=5.0)
     assert e.value.side == "right" and "camera index 5 did not finish" in str(e.value)
     assert e.value.fix == "fix for index 5"
+
+
+class _RacyLateCount:
+    """The camera worker as the reader sees it while the capture thread keeps overwriting
+    pairs: every look at ``late`` finds one more pair overwritten than the look before
+    (the capture thread increments it between any two reads)."""
+
+    def __init__(self, worker):
+        self._worker, self._late = worker, 0
+
+    @property
+    def late(self):
+        self._late += 1
+        return self._late
+
+    def __getattr__(self, name):
+        return getattr(self._worker, name)
+
+
+def test_late_pairs_counted_while_the_capture_thread_overwrites_are_all_reported():
+    """The late count is read once per read: an increment landing between two reads of
+    it was marked as seen but never reported (the race of ``w.late - seen, w.late``)."""
+    cams, factory = fake_pair()
+    with open_stereo(0, 1, capture_factory=factory, queue_size=KEEP_ALL) as src:
+        src._worker = _RacyLateCount(src._worker)
+        for _ in range(5):
+            src.read()
+        seen = src._late_seen
+    assert seen >= 5 and src.events.total("late") == seen
+
+
+def test_a_printf_width_is_a_minimum_like_printf(tmp_path):
+    """``%04d`` writes 9999, then 10000: frames past 9999 belong to the sequence, in
+    numeric order; a longer name with a leading zero is not what %04d writes."""
+    img = pattern_frame(0, "left")
+    for n in (9998, 9999, 10000, 10001):
+        cv2.imwrite(str(tmp_path / f"l_{n:04d}.png"), img)
+    cv2.imwrite(str(tmp_path / "l_09997.png"), img)  # %05d's, not %04d's
+    names = [Path(f).name for f in expand_image_pattern(tmp_path / "l_%04d.png")]
+    assert names == ["l_9998.png", "l_9999.png", "l_10000.png", "l_10001.png"]
+    assert [Path(f).name for f in expand_image_pattern(tmp_path / "l_%05d.png")] == [
+        "l_09997.png", "l_10000.png", "l_10001.png"]
+
+
+class FormatCamera(FakeCamera):
+    """A fake camera delivering its frames in another pixel format (``convert(bgr8)``)."""
+
+    def __init__(self, side: str, convert, **kwargs):
+        super().__init__(side, **kwargs)
+        self.convert = convert
+
+    def retrieve(self):
+        ok, frame = super().retrieve()
+        return ok, self.convert(frame)
+
+
+def test_camera_frames_become_8_bit_bgr():
+    """BGRA and 16-bit frames (a camera or backend that does not convert) reach the
+    tracker as the 8-bit BGR it works on, the 16-bit ones with a settings event; a pixel
+    format that cannot be converted is refused at once, naming it."""
+    formats = {
+        "BGRA": (lambda f: cv2.cvtColor(f, cv2.COLOR_BGR2BGRA), False),
+        "16-bit BGR": (lambda f: f.astype(np.uint16) * 257, True),
+        "16-bit gray": (lambda f: cv2.cvtColor(f, cv2.COLOR_BGR2GRAY).astype(np.uint16) * 257,
+                        True),
+    }
+    for name, (convert, sixteen) in formats.items():
+        cams = {0: FakeCamera("left"), 1: FormatCamera("right", convert)}
+        with open_stereo(0, 1, capture_factory=cams.__getitem__, queue_size=KEEP_ALL) as src:
+            pairs = [src.read() for _ in range(3)]
+        for p in pairs:
+            assert p.right.shape == (H, W, 3) and p.right.dtype == np.uint8, name
+            expected = convert(pattern_frame(decode_index(p.left), "right"))
+            if expected.dtype == np.uint16:
+                expected = (expected // 257).astype(np.uint8)
+            if expected.ndim == 2:
+                expected = cv2.cvtColor(expected, cv2.COLOR_GRAY2BGR)
+            assert np.array_equal(p.right, expected[:, :, :3]), name
+            assert decode_index(p.right) == decode_index(p.left), name
+        notes = [e for e in src.events.of("settings", "right") if "16-bit" in e.message]
+        assert len(notes) == int(sixteen), name
+    cams = {0: FakeCamera("left"),
+            1: FormatCamera("right", lambda f: f.astype(np.float32) / 255)}
+    with pytest.raises(SourceError) as e:
+        open_stereo(0, 1, capture_factory=cams.__getitem__)
+    assert e.value.side == "right" and "32-bit floating-point, 3 channels" in str(e.value)
+    assert "MJPG" in e.value.fix
+
+
+def test_16_bit_image_sequences_are_read_at_their_data_bit_depth(tmp_path):
+    """12-bit data in 16-bit PNG and TIFF files (a machine-vision camera's export) reads
+    as the 8-bit images it shows, not divided by 256 into near black; full 16-bit images
+    read as they are; an image brighter than the first ones is clipped with a warning, and
+    floating-point images are refused naming the file and the fix."""
+    def to12(img):
+        return np.round(img * (4095 / 255)).astype(np.uint16)
+
+    for ext in ("png", "tif"):
+        d = tmp_path / ext
+        d.mkdir()
+        for i in range(4):
+            cv2.imwrite(str(d / f"l_{i:04d}.{ext}"), to12(pattern_frame(i, "left")))
+            cv2.imwrite(str(d / f"r_{i:04d}.{ext}"), to12(pattern_frame(i, "right")))
+        with open_stereo(d / f"l_%04d.{ext}", d / f"r_%04d.{ext}") as src:
+            pairs = list(src)
+        assert len(pairs) == 4
+        for i, p in enumerate(pairs):
+            assert p.left.dtype == np.uint8 and np.array_equal(p.left, pattern_frame(i, "left"))
+            assert np.array_equal(p.right, pattern_frame(i, "right"))
+        (ev,) = src.events.of("settings")
+        assert ev.side is None and "12-bit" in ev.message and "4095" in ev.message
+    d = tmp_path / "full"
+    d.mkdir()
+    for i in range(3):
+        for side in ("left", "right"):
+            cv2.imwrite(str(d / f"{side}_{i:04d}.png"), pattern_frame(i, side).astype(np.uint16)
+                        * 257)
+    # a later image brighter than 12 bits, in a sequence whose first images are 12-bit
+    cv2.imwrite(str(tmp_path / "png" / "r_0004.png"), pattern_frame(4, "right").astype(
+        np.uint16) * 257)
+    cv2.imwrite(str(tmp_path / "png" / "l_0004.png"), to12(pattern_frame(4, "left")))
+    with open_stereo(d / "left_%04d.png", d / "right_%04d.png") as src:
+        pairs = list(src)
+    assert all(np.array_equal(p.left, pattern_frame(p.index, "left")) for p in pairs)
+    assert not src.events.of("settings")
+    with open_stereo(tmp_path / "png" / "l_%04d.png", tmp_path / "png" / "r_%04d.png") as src:
+        pairs = list(src)
+    (clip,) = [e for e in src.events.of("settings") if "clipped" in e.message]
+    assert clip.side == "right" and clip.index == 4 and "r_0004.png" in clip.message
+    assert "8-bit" in clip.message
+    f = tmp_path / "float"
+    f.mkdir()
+    for side in ("left", "right"):
+        cv2.imwrite(str(f / f"{side}_0000.tif"), pattern_frame(0, side).astype(np.float32))
+    with pytest.raises(SourceError) as e:
+        open_stereo(f / "left_%04d.tif", f / "right_%04d.tif")
+    assert e.value.side == "left" and "left_0000.tif" in str(e.value)
+    assert "32-bit floating-point" in str(e.value) and "8- or 16-bit" in e.value.fix
