@@ -313,3 +313,27 @@ def test_track_writes_the_hands_and_solves_the_poses_as_hindsight_gives_them(
     # the performer faces -Y: the left wrist is at +X of the right one, here the other way
     assert np.median(truth_j[:, lw, 0] - truth_j[:, rw, 0]) > 0.5
     assert np.median(joints[:, lw, 0] - joints[:, rw, 0]) < -0.3
+
+
+def test_track_warns_when_the_light_changes(take, calib_file, tmp_path, capsys):
+    """The lights turn up by 30 % from frame 60 (of 80 written): golem track still writes
+    its files and exits 0, but warns, per camera, from which frame the scene no longer
+    matched the learned background, with the fix."""
+    import cv2
+
+    tk, _, _ = take
+    for side in ("left", "right"):
+        (tmp_path / side).mkdir()
+        for i, img in enumerate(getattr(tk, side)[:80]):
+            if i >= 60:
+                img = np.clip(img.astype(np.float32) * 1.3, 0, 255).astype(np.uint8)
+            cv2.imwrite(str(tmp_path / side / f"{i:04d}.png"), img)
+    out = tmp_path / "out"
+    assert main(["track", str(tmp_path / "left"), str(tmp_path / "right"), "--calib",
+                 str(calib_file), "-o", str(out), "--background", "0:20", "--reference",
+                 "20:50"]) == 0
+    err = capsys.readouterr().err
+    for side in ("left", "right"):
+        assert (f"golem track: warning: {side} camera: frames 60 to the end: the scene did "
+                "not match the learned background") in err
+    assert "Fix: learn the background again" in err and (out / "positions.csv").exists()

@@ -125,6 +125,24 @@ def test_worker_records_every_frame_while_main_thread_sees_the_newest(videos, ta
     assert 5 < worker.fps < 40
 
 
+def test_worker_shows_a_background_that_no_longer_matches(videos, take):
+    """The processing says from frame 10 that a view's background no longer matches its
+    scene (``FrameProcessor.scene_problem``): the worker's last event, which the panel
+    shows, says so, once."""
+    class Watched:
+        scene_problem = ""
+
+        def __call__(self, pair, want_overlay):
+            if pair.index == 10:
+                self.scene_problem = "left camera: the scene no longer matches ..."
+            return mean_brightness(pair, want_overlay)
+
+    worker = LiveWorker(lambda: open_stereo(*videos), Watched())
+    worker.start()
+    assert worker.join(30) and worker.error is None
+    assert worker.last_event == "left camera: the scene no longer matches ..."
+
+
 def test_worker_stops_promptly_on_stop(videos):
     worker = LiveWorker(lambda: open_stereo(*videos, realtime=True), mean_brightness).start()
     time.sleep(0.3)

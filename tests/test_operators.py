@@ -936,6 +936,30 @@ def test_process_videos_gives_the_hands_hindsight(ready, s, take, videos, monkey
         s.recording_status
 
 
+def test_process_videos_says_when_the_light_changed(ready, s, take, tmp_path):
+    """The take's lights turn up by 30 % five frames after the reference pose: the take is
+    baked, and the status line names each camera's frames that no longer matched the
+    background, with the fix."""
+    import dataclasses
+
+    from golem_addon.studio.take import write_take
+
+    first = take.ranges["reference"][1] + 5
+    gain = np.where(np.arange(take.n_frames) >= first, 1.3, 1.0)[:, None, None, None]
+    lit = {side: np.clip(getattr(take, side) * gain, 0, 255).astype(np.uint8)
+           for side in ("left", "right")}
+    paths = write_take(dataclasses.replace(take, **lit), tmp_path)
+    s.offline_left, s.offline_right = str(paths["left"]), str(paths["right"])
+    s.offline_background = "{}:{}".format(*take.ranges["background"])
+    s.offline_reference = "{}:{}".format(*take.ranges["reference"])
+    s.take_name = "Offline, light"
+    assert bpy.ops.golem.process_videos() == {"FINISHED"}
+    for side in ("left", "right"):
+        assert (f"{side} camera: frames {first} to the end: the scene did not match the "
+                "learned background") in s.recording_status
+    assert "learn the background again" in s.recording_status
+
+
 # --- rig, recover, export ------------------------------------------------------------------------
 def journal_of_truth(take, folder: Path, name="Truth take", torn=False) -> Path:
     """A journal holding the take's true part positions (an interrupted recording)."""

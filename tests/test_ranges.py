@@ -132,3 +132,62 @@ def test_a_long_learning_range_keeps_a_bounded_spread_of_frames(take):
     kept = [int(f[0, 0, 0]) for f in left]
     assert kept[0] == 0 and kept[-1] == 199 and np.all(np.diff(kept) >= 3)
     assert len(_read_range(src, (10, 40), "background")[0]) == 30  # short: all of them
+
+
+# --- the background still matching the scene ----------------------------------------------
+def test_background_watch_opens_and_closes_an_episode_per_view():
+    """Coverage above the limit for ``frames`` frames in a row is a problem, named by side
+    and first frame, until the view falls back; a shorter burst (a performer close to a
+    camera for a moment) is not."""
+    from types import SimpleNamespace as V
+
+    from golem_addon.tracking.pipeline import BackgroundWatch
+
+    w = BackgroundWatch(max_coverage=0.5, frames=3)
+    cov = {0: [0.1, 0.9, 0.9, 0.1, 0.9, 0.9, 0.9, 0.9, 0.1], 1: [0.1] * 6 + [0.95] * 3}
+    seen = []
+    for i in range(9):
+        w.update((V(coverage=cov[0][i]), V(coverage=cov[1][i])), 100 + i)
+        seen.append(w.problem)
+    assert seen[:6] == [""] * 6  # (the left burst at 101-102 is too short)
+    assert seen[6].startswith("left camera: the scene no longer matches the learned "
+                              "background (90% of the image differs since frame 104)")
+    assert "Fix:" in seen[6] and "learn the background again" in seen[6]
+    assert seen[8].startswith("right camera: ")  # the left fell back at 108
+    assert [e[:3] for e in w.episodes] == [["left", 104, 107], ["right", 106, None]]
+    lines = w.summary()
+    assert lines[0].startswith("left camera: frames 104 to 107: the scene did not match")
+    assert lines[1].startswith("right camera: frames 106 to the end:")
+    w.reset()
+    assert w.problem == "" and w.episodes == []
+
+
+def test_a_light_change_mid_take_is_reported_by_the_pipeline(take):
+    """The studio's lights turn up by 30 % at frame 45 of a take: the silhouette then
+    covers most of both images, and after 15 frames the pipeline names both cameras with
+    the fix; before it, with the learned light, nothing is reported."""
+    from golem_addon.studio.calib import calibration_points
+    from golem_addon.tracking.calibration import calibrate_points
+    from golem_addon.tracking.pipeline import Pipeline, make_trackers
+
+    cams, X = take.cameras, calibration_points()
+    calib = calibrate_points(X, cams[0].project(X), cams[1].project(X),
+                             (CONFIG.size, CONFIG.size))
+    first, ref = CONFIG.background_frames, CONFIG.reference_frames
+    models = learn_models(_Frames(list(take.left), list(take.right)), (0, first),
+                          (first, first + ref))
+    pipe = Pipeline(calib, make_trackers(models))
+    bright = [(np.clip(f.astype(np.float32) * 1.3, 0, 255)).astype(np.uint8) for f in take.left]
+    bright_r = [(np.clip(f.astype(np.float32) * 1.3, 0, 255)).astype(np.uint8) for f in take.right]
+    problems = []
+    for i in range(first, len(take.left)):
+        lit = i >= 45
+        pair = FramePair(i, bright[i] if lit else take.left[i],
+                         bright_r[i] if lit else take.right[i], i / 30, i / 30)
+        r = pipe.process(pair)
+        problems.append((i, pipe.watch.problem, r.views[0].coverage))
+    before = [c for i, p, c in problems if i < 45]
+    assert all(p == "" for i, p, _ in problems if i < 59) and max(before) < 0.2
+    assert problems[-1][1].startswith("left and right cameras: the scene no longer matches "
+                                      "the learned background")
+    assert [e[:3] for e in pipe.watch.episodes] == [["left", 45, None], ["right", 45, None]]

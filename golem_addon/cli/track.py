@@ -63,6 +63,7 @@ class TrackRun:
     live: list | None = None  # the bodies as output live, before hindsight (if kept)
     events: str = ""  # the source's summary of dropped frames, skew, ...
     height_problem: str = ""  # why the height could not be measured (then body.height)
+    scene: list = field(default_factory=list)  # backgrounds that no longer matched the scene
 
     @property
     def fps(self) -> float:
@@ -121,6 +122,7 @@ def track_source(source, calibration, background: tuple[int, int] | None = None,
                     times=dict(pipe.times), wall=t2 - t1, learn=t1 - t0,
                     events=source.events.summary() if len(source.events) else "",
                     height_problem=str(pipe.height_problem or ""), hindsight=corrected,
+                    scene=pipe.watch.summary(),
                     live=live)
 
 
@@ -253,6 +255,8 @@ def _run(args) -> int:
     print(msg + summary(tr.hindsight))
     if tr.events:
         print(f"golem track: warning: {tr.events}", file=sys.stderr)
+    for line in tr.scene:
+        print(f"golem track: warning: {line}", file=sys.stderr)
     if tr.height_problem and tr.body is not None:
         print(f"golem track: warning: {tr.height_problem} The poses use a "
               f"{tr.body.height:.2f} m performer.", file=sys.stderr)

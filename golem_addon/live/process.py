@@ -96,6 +96,11 @@ class FrameProcessor:
     def trackers(self):
         return [s.tracker for s in self._switches]
 
+    @property
+    def scene_problem(self) -> str:
+        """A view whose background no longer matches its scene (``BackgroundWatch``), or ""."""
+        return self.pipeline.watch.problem
+
     def reset(self) -> None:
         self.pipeline.reset()
         self.body.reset()

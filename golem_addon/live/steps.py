@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 
@@ -302,6 +302,7 @@ class OfflineResult:
     first: int  # first input frame processed
     height: float
     hindsight: int = 0  # frames whose left/right labels hindsight corrected
+    scene: list = field(default_factory=list)  # BackgroundWatch.summary(): stale backgrounds
 
 
 def offline_job(left: str, right: str, calibration_path: str, *, background: str = "",
@@ -383,5 +384,6 @@ def offline_job(left: str, right: str, calibration_path: str, *, background: str
             fixed = finish_take(results, proc.body)
             return OfflineResult(poses=[r.pose for r in results],
                                  points=[r.body for r in results], fps=float(src.fps),
-                                 first=first, height=h, hindsight=fixed)
+                                 first=first, height=h, hindsight=fixed,
+                                 scene=proc.pipeline.watch.summary())
     return run

@@ -269,6 +269,7 @@ class LiveWorker:
         last_preview = -1e9
         last_done = None
         last_seq = -1
+        last_problem = ""
         # Live cameras and real-time files stamp pairs on time.monotonic() at capture: the
         # latency then counts from the real capture. Other sources: from when read returned.
         stamped = bool(getattr(source, "live", False) or getattr(source, "realtime", False))
@@ -296,6 +297,10 @@ class LiveWorker:
             want_overlay = (self.preview_interval is not None
                             and t_read - last_preview >= self.preview_interval)
             result = self.process(pair, want_overlay)
+            problem = getattr(self.process, "scene_problem", "")
+            if problem and problem != last_problem:  # (a stale background: the panel says so)
+                self.last_event = problem
+            last_problem = problem
             t_ready = self.clock()
             frame = LiveFrame(index=pair.index, timestamp=pair.timestamp,
                               t_captured=t_captured, t_ready=t_ready,

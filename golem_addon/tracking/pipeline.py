@@ -69,8 +69,66 @@ class Models:
     ranges: dict[str, tuple[int, int]] = field(default_factory=dict)
 
 
+class BackgroundWatch:
+    """Whether each view's learned background still matches its scene: a background the
+    light or the camera has moved away from makes nearly the whole image foreground (the
+    silhouette's ``coverage``), and the tracker's parts are then noise. A view whose
+    coverage stays above ``max_coverage`` for ``frames`` frames in a row is a problem
+    (``problem``, one line with its fix) until it falls back; ``episodes`` lists each one
+    as (side, first frame, last frame or None while it lasts, the largest coverage)."""
+
+    def __init__(self, max_coverage: float = 0.5, frames: int = 15):
+        self.max_coverage, self.frames = float(max_coverage), int(frames)
+        self.episodes: list[list] = []
+        self._run = [0, 0]
+        self._open: list[list | None] = [None, None]
+
+    def reset(self) -> None:
+        self.__init__(self.max_coverage, self.frames)
+
+    @property
+    def problem(self) -> str:
+        """The current problem, or ""."""
+        now = [e for e in self._open if e is not None and e[0] is not None]
+        if not now:
+            return ""
+        sides = " and ".join(SIDES[k] for k, e in enumerate(self._open) if e is not None)
+        worst = max(e[3] for e in now)
+        cams = "camera" if " and " not in sides else "cameras"
+        return (f"{sides} {cams}: the scene no longer matches the learned background "
+                f"({100 * worst:.0f}% of the image differs since frame {min(e[1] for e in now)}"
+                "): the light changed or the camera moved. Fix: fix the camera firmly, turn "
+                "off auto exposure and white balance, and learn the background again.")
+
+    def update(self, views, index: int) -> None:
+        for k, v in enumerate(views):
+            cov = float(getattr(v, "coverage", 0.0))
+            if cov > self.max_coverage:
+                self._run[k] += 1
+                e = self._open[k]
+                if e is None and self._run[k] >= self.frames:
+                    e = self._open[k] = [SIDES[k], index - self._run[k] + 1, None, cov]
+                    self.episodes.append(e)
+                if e is not None:
+                    e[3] = max(e[3], cov)
+            else:
+                self._run[k] = 0
+                if self._open[k] is not None:
+                    self._open[k][2] = index - 1
+                    self._open[k] = None
+
+    def summary(self) -> list[str]:
+        """One line per episode (for a take's report)."""
+        return [f"{side} camera: frames {a} to {'the end' if b is None else b}: the scene did "
+                f"not match the learned background ({100 * cov:.0f}% of the image differed): "
+                "the light changed or the camera moved; those frames' parts are not to be "
+                "trusted. Fix: learn the background again with the light and camera as they "
+                "were then." for side, a, b, cov in self.episodes]
+
+
 class Pipeline:
-    """pair -> two ViewObservations -> BodyPoints (-> Pose). ``times`` holds seconds/stage."""
+    """pair -> two ViewObservations -> BodyPoints (-> Pose). ``times`` holds seconds/stage;
+    ``watch`` says whether the backgrounds still match the scene (``BackgroundWatch``)."""
 
     def __init__(self, calibration: Calibration, trackers, *, height: float = 1.75,
                  stereo_config: StereoConfig | None = None,
@@ -87,12 +145,14 @@ class Pipeline:
         self.ranges: dict[str, tuple[int, int]] = {}
         self.height: float | None = None  # measured from the reference pose, if known
         self.height_problem: LearningError | None = None  # why it could not be measured
+        self.watch = BackgroundWatch()
 
     def reset(self) -> None:
         for t in self.trackers:
             if callable(getattr(t, "reset", None)):
                 t.reset()
         self.solver.reset()
+        self.watch.reset()
 
     def set_height(self, height: float) -> None:
         self.solver.set_height(height)
@@ -103,6 +163,7 @@ class Pipeline:
         t1 = perf_counter()
         right = self.trackers[1].track(pair.right, pair.index, pair.t_right)
         t2 = perf_counter()
+        self.watch.update((left, right), pair.index)
         stereo = self.solver.solve(left, right)
         if self.feedback:
             for side, a, b in stereo.swaps:

@@ -26,7 +26,9 @@ What the observation's per-part values mean:
 * LOST: NaN centroid and box, area, velocity and confidence 0.
 
 ``velocities`` are the filter's px/frame; ``hot_spots`` the contour's tips (px);
-``fraction_analysed`` the fraction of the image's pixels read this frame.
+``fraction_analysed`` the fraction of the image's pixels read this frame; ``coverage`` the
+share of the image the coarse silhouette covers (a performer at 4 m: about a tenth; a
+background that no longer matches the scene: nearly all).
 ``Tracker2D.times``, when set to a dict, accumulates seconds per stage (the benchmark's
 breakdown). One tracker per camera; ``reset()`` forgets the tracks (a new take).
 """
@@ -70,6 +72,13 @@ class DebugLayers:
     class_codes: np.ndarray  # (n,) their class codes (colour.CLASS_CODE)
     regions: dict  # class code -> segment.ClassRegions
     bbox: np.ndarray  # silhouette x0, y0, x1, y1
+
+
+def _coverage(seg, w: int, h: int) -> float:
+    """The share of the image (w x h px) the coarse silhouette's cells cover."""
+    if seg.silhouette is None or not seg.found:
+        return 0.0
+    return min(1.0, float(np.count_nonzero(seg.silhouette)) * seg.step * seg.step / (w * h))
 
 
 class Tracker2D:
@@ -128,7 +137,8 @@ class Tracker2D:
             index=index, timestamp=timestamp, size=(w, h), centroids=parts.centroids,
             areas=parts.areas, bboxes=parts.bboxes, velocities=parts.velocities,
             states=parts.states, confidence=parts.confidence, merged=parts.merged,
-            found=seg.found, fraction_analysed=seg.fraction_analysed, hot_spots=spots)
+            found=seg.found, fraction_analysed=seg.fraction_analysed, hot_spots=spots,
+            coverage=_coverage(seg, w, h))
         if debug:
             obs.debug = DebugLayers(
                 seg.step, seg.roi, seg.silhouette, contours_px,

@@ -98,6 +98,8 @@ class ViewObservation:
     merged: np.ndarray = field(default_factory=lambda: np.full(N_PARTS, -1, dtype=np.int8))
     found: bool = False  # the performer's silhouette was found
     fraction_analysed: float = 0.0  # raw pixels read / pixels in the image
+    coverage: float = 0.0  # share of the image the coarse silhouette covers (a stale
+    # background makes it the whole image: ``pipeline.BackgroundWatch``)
     hot_spots: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # px
     debug: object | None = None  # intermediate layers for the overlay, only when asked for
 
