@@ -297,6 +297,52 @@ def test_a_standing_lean_bends_the_spine_over_feet_that_stay():
     assert np.linalg.norm(sol.joints[:, arms] - joints[:, arms], axis=-1).max() < 0.015
 
 
+def _hip_hinge(skel, degrees):
+    """A straight-legged forward bend (touching the toes) by forward kinematics: the pelvis
+    pitches forward about the hips, the legs stay vertical, the feet planted."""
+    n = len(degrees)
+    q = kin.from_axis_angle([1.0, 0.0, 0.0], np.radians(degrees))
+    rot = kin.identity(n, N_JOINTS)
+    rot[:, 0] = q
+    for h in ("l_hip", "r_hip"):
+        rot[:, J[h]] = kin.conjugate(q)
+    joints = kin.forward_kinematics(skel, np.broadcast_to(skel.rest[0], (n, 3)), rot)
+    hips = 0.5 * (joints[:, J["l_hip"]] + joints[:, J["r_hip"]])
+    return joints + (0.5 * (skel.rest[J["l_hip"]] + skel.rest[J["r_hip"]]) - hips)[:, None]
+
+
+def test_a_straight_legged_bend_keeps_the_legs_and_a_squat_the_trunk():
+    """A head far forward, or below the hips, is a bend at the hips: the legs stay at rest
+    and the root may be above the head (it used to go below it, the knees bending up to
+    155 degrees and the pelvis under the floor at 150 degrees); a head that drops straight
+    down is a squat: the root drops with it and the spine stays straight (it used to take
+    half the drop, bending 62 degrees)."""
+    skel = skeleton_for_height(1.75)
+    degrees = np.arange(0.0, 151.0, 2.0)
+    joints = _hip_hinge(skel, degrees)
+    parts = part_centres(joints, skel.height)
+    sol = BodySolver(skel).solve_take(positions=parts)
+    hips = [J["l_hip"], J["r_hip"]]
+    assert np.abs(sol.joints[:, hips, 2] - joints[:, hips, 2]).max() < 0.1
+    # (the root is placed for a level pelvis: the hips' 9 cm above it, turned by the bend,
+    # put the true root up to 16 cm higher at 150 degrees)
+    assert np.abs(sol.joints[:, 0, 2] - joints[:, 0, 2]).max() < 0.17
+    assert sol.joints[..., 2].min() > -0.005  # nothing under the floor
+    knee = [_flexion(j, "l_hip", "l_knee", "l_talocrural") for j in (sol.joints, joints)]
+    assert np.degrees(np.abs(knee[0] - knee[1])).max() < 35.0
+    solver = BodySolver(skel)  # the live path agrees
+    live = np.array([solver.solve(p).joints for p in _points(parts, 30.0)])
+    np.testing.assert_allclose(live, sol.joints, atol=1e-9)
+    rest = part_centres(skel.rest, skel.height)
+    for drop in (0.1, 0.2, 0.4):
+        parts = np.repeat(rest[None], 5, axis=0)
+        parts[:, :3, 2] -= drop  # head and hands straight down, feet planted
+        sol = BodySolver(skel).solve_take(positions=parts)
+        assert skel.rest[0, 2] - sol.joints[-1, 0, 2] == pytest.approx(drop, abs=0.005)
+        spine = 2.0 * np.degrees(np.arccos(min(abs(sol.rotations[-1, J["vl5"], 0]), 1.0)))
+        assert spine < 2.0
+
+
 def test_the_root_height_heuristics_on_real_motion():
     """Crouching to pick a box up (115_06) and standing (143_33): the root height from the
     legs and the head together keeps the crouch and the standing knees; from the head alone

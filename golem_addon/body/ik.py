@@ -39,12 +39,22 @@ the H-Anim LOA1 skeleton (``skeleton.py``), following the ``Pose`` convention in
    level pelvis, and the head's, the trunk at its rest length below the head; so a head
    that drops is explained half by the knees (crouching lowers the root) and half by the
    spine (bending keeps it up), and a standing performer's knees keep their rest bend.
+   But the spine's part is at most ``lean_drop`` times the head's forward offset from its
+   rest place over the feet (plus ``trunk_drop``): bending the spine moves the head
+   forward, so a head that drops straight down is a squat (the root drops with it, the
+   spine stays straight). And a head far forward (``bend_lean``) or below the hips
+   (``bend_below_hips``) is a bend at the hips: the legs' estimate takes over (the legs
+   stay at rest; the root may then be above the head, as when touching the toes). The
+   height is then kept within the spine's reach of the head (above or below it) and the
+   hips never below the higher ankle.
    The trunk is then two bones, root -> vl5 -> head centre (the head rigid on the chest,
    ``skeleton.part_centres``), solved with the same analytic two-bone method as the limbs:
    the spine bends at vl5 in the plane of a backward pole (vl5 lies behind the root-head
-   line), within its reach (straight .. ``spine_flexion_limit``), so the head is reached
-   exactly and the lean is split between the pelvis (humanoid_root) and the chest (vl5),
-   as the heading turns both. Hips follow the pelvis; skullbase and shoulders the chest.
+   line: the pole is that line crossed with the heading's left, so the back stays on top
+   of a trunk folded past the horizontal), within its reach (straight ..
+   ``spine_flexion_limit``), so the head is reached exactly and the lean is split between
+   the pelvis (humanoid_root) and the chest (vl5), as the heading turns both. Hips follow
+   the pelvis; skullbase and shoulders the chest.
 4. **Limbs**: each arm and leg with the analytic two-bone method (``two_bone``): law of
    cosines, the target clamped into reach (the residual is reported), the bend plane from a
    pole: knees forward along the heading, elbows back, down and outward, in the chest's
@@ -119,6 +129,17 @@ class SolverConfig:
     # The root's height: this share from the legs at their rest bend, the rest from the head
     # at the trunk's rest length (crouching and bending share the head's drop).
     legs_share: float = 0.5
+    # ... but the trunk takes at most this much of the drop (x H) with the head not forward of
+    # its rest place over the feet, plus lean_drop x the head's forward offset from there: a
+    # head that drops straight down is a squat (bending the spine moves the head forward).
+    trunk_drop: float = 0.0
+    lean_drop: float = 1.5
+    # The head this far forward of its rest place over the feet (x H), or this far below the
+    # hips at the legs' height (x H), from the first number on and fully from the second, is
+    # a bend at the hips: the legs' share rises to 1 (the legs stay at rest, the root may then
+    # be above the head).
+    bend_lean: tuple[float, float] = (0.2, 0.3)
+    bend_below_hips: tuple[float, float] = (0.05, 0.15)
     spine_flexion_limit: float = math.radians(80.0)  # vl5 bends forward at most this much
     # A foot raised above the other pivots on its ball when behind the body (toe-off), on
     # its heel when in front (heel strike): distances from the shoe's centre, x foot length.
@@ -425,7 +446,7 @@ class BodySolver:
             return tuple(tuple(float(x) for x in m.ravel()) for m in np.asarray(a))
 
         self._frame_constants = FrameConstants(
-            config=c, trunk_length=self.trunk_length, pelvis_length=self.pelvis_length,
+            config=c, height=H, trunk_length=self.trunk_length, pelvis_length=self.pelvis_length,
             chest_length=self.chest_length, trunk_reach=self.trunk_reach,
             trunk_fold=self.trunk_fold, spine_axis=tuple(map(float, self.spine_axis)),
             spine_flex0=self.spine_flex0, pelvis_rest_t=mats([self.pelvis_rest_t])[0],
@@ -813,8 +834,11 @@ class BodySolver:
         ankles = p[:, 3:5] + to_ankle
         # 3. The root's height: a share from the legs (the lower of the heights at which each
         #    leg, at its rest bend or else straight, reaches its ankle from a level pelvis),
-        #    the rest from the head with the trunk at its rest length; then within the
-        #    spine's reach (straight .. bent to its limit).
+        #    the rest from the head with the trunk at its rest length, the spine's part at
+        #    most lean_drop x the head's forward offset (a squat's drop is the knees'); all
+        #    from the legs for a bend (head far forward or below the hips); then within the
+        #    spine's reach of the head (straight .. bent to its limit, above or below it),
+        #    the hips not below the higher ankle.
         z_head = head[:, 2] - np.sqrt(self.trunk_length ** 2 - rho2)
         hips = root[:, None, :2] + yv[:, V_HIP:V_HIP + 2, :2]
         d2 = np.sum((hips - ankles[..., :2]) ** 2, axis=-1)
@@ -823,16 +847,33 @@ class BodySolver:
         z_leg = np.where(d2 < self.leg_max ** 2,
                          ankles[..., 2] + up - yv[:, V_HIP:V_HIP + 2, 2], np.inf).min(axis=1)
         z_leg = np.where(np.isfinite(z_leg), z_leg, z_head)
-        z = z_head + c.legs_share * (z_leg - z_head)
-        z = np.maximum(z, head[:, 2] - np.sqrt(self.trunk_reach ** 2 - rho2))
-        fold2 = self.trunk_fold ** 2
-        z = np.where(rho2 < fold2, np.minimum(z, head[:, 2] - np.sqrt(
-            np.maximum(fold2 - rho2, 0.0))), z)
+        H = self.skeleton.height
+        lean = np.sqrt(sway[:, 0] ** 2 + sway[:, 1] ** 2)
+        lo, hi = c.bend_lean
+        bend = (lean / H - lo) / (hi - lo)
+        lo, hi = c.bend_below_hips
+        below = (z_leg + yv[:, V_HIP, 2] - head[:, 2]) / H
+        bend = np.clip(np.maximum(bend, (below - lo) / (hi - lo)), 0.0, 1.0)
+        gap = z_leg - z_head
+        take = c.legs_share * gap
+        take = np.where(gap > 0.0, np.minimum(take, c.trunk_drop * H + c.lean_drop * lean), take)
+        z = z_head + take + bend * (gap - take)
+        # Within the spine's reach of the head, below it or (folded, the head below the
+        # hips) above it; the hips never below the higher ankle.
+        reach = np.sqrt(self.trunk_reach ** 2 - rho2)
+        z = np.clip(z, head[:, 2] - reach, head[:, 2] + reach)
+        fold = np.sqrt(np.maximum(self.trunk_fold ** 2 - rho2, 0.0))
+        z = np.where(z > head[:, 2], np.maximum(z, head[:, 2] + fold),
+                     np.minimum(z, head[:, 2] - fold))
+        z = np.maximum(z, ankles[..., 2].max(axis=1) - yv[:, V_HIP, 2])
         root[:, 2] = z
         # 4. The trunk: two bones root -> vl5 -> head centre, the spine bending backwards
-        #    (vl5 behind the root-head line, as at rest); pelvis and chest follow.
+        #    (vl5 behind the root-head line, as at rest: the pole is that line x the left,
+        #    the back on top when folded past the horizontal); pelvis and chest follow.
+        left = np.stack([np.cos(theta), np.sin(theta), np.zeros(n)], axis=-1)
+        back = _unit(_cross(_unit(head - root), left))
         tt = _two_bone(root, head, np.full(n, self.pelvis_length), np.full(n, self.chest_length),
-                       yv[:, V_BACK], np.broadcast_to(UP, (n, 3)), c.pole_fallback_below, 1e-6)
+                       back, np.broadcast_to(UP, (n, 3)), c.pole_fallback_below, 1e-6)
         vl5 = tt.middle
         w_pelvis = _frames((vl5 - root) / self.pelvis_length, tt.axis) @ self.pelvis_rest_t
         w_chest = _frames((tt.end - vl5) / self.chest_length, tt.axis) @ self.chest_rest_t

@@ -149,6 +149,7 @@ class FrameConstants:
     """The solver's rest-pose constants as tuples (built by ``BodySolver``)."""
 
     config: object  # SolverConfig
+    height: float
     trunk_length: float
     pelvis_length: float
     chest_length: float
@@ -230,14 +231,30 @@ def solve_frame(k: FrameConstants, p: list, theta: float, sway: tuple[float, flo
             z_leg = min(z_leg, a[2] + up - hv[2])
     if z_leg == math.inf:
         z_leg = z_head
-    z = z_head + cfg.legs_share * (z_leg - z_head)
-    z = max(z, head[2] - math.sqrt(k.trunk_reach ** 2 - rho2))
-    fold2 = k.trunk_fold ** 2
-    if rho2 < fold2:
-        z = min(z, head[2] - math.sqrt(fold2 - rho2))
+    lean = math.sqrt(sway[0] * sway[0] + sway[1] * sway[1])
+    lo, hi = cfg.bend_lean
+    bend = (lean / k.height - lo) / (hi - lo)
+    lo, hi = cfg.bend_below_hips
+    bend = min(max(bend, ((z_leg + yv[8][2] - head[2]) / k.height - lo) / (hi - lo), 0.0), 1.0)
+    gap = z_leg - z_head
+    take = cfg.legs_share * gap
+    if gap > 0.0:
+        take = min(take, cfg.trunk_drop * k.height + cfg.lean_drop * lean)
+    z = z_head + take + bend * (gap - take)
+    reach = math.sqrt(k.trunk_reach ** 2 - rho2)
+    z = min(max(z, head[2] - reach), head[2] + reach)
+    fold = math.sqrt(max(k.trunk_fold ** 2 - rho2, 0.0))
+    z = max(z, head[2] + fold) if z > head[2] else min(z, head[2] - fold)
+    z = max(z, max(ankles[0][2], ankles[1][2]) - yv[8][2])
     root = (rx, ry, z)
     # 4. trunk
-    vl5, hend, _, tax, tflex = two_bone(root, head, k.pelvis_length, k.chest_length, yv[12],
+    # the spine's pole: backwards of the root -> head line, in the plane of the heading
+    ex, ey, ez = head[0] - rx, head[1] - ry, head[2] - z
+    bx, by, bz = -ez * s, ez * c, ex * s - ey * c  # (e x left), left = (c, s, 0)
+    nb = math.sqrt(bx * bx + by * by + bz * bz)
+    nb = 1.0 / nb if nb > 1e-12 else 0.0
+    vl5, hend, _, tax, tflex = two_bone(root, head, k.pelvis_length, k.chest_length,
+                                        (bx * nb, by * nb, bz * nb),
                                         (0.0, 0.0, 1.0), cfg.pole_fallback_below)
     wp = _mm(_frame(_scale(_sub(vl5, root), 1.0 / k.pelvis_length), tax), k.pelvis_rest_t)
     wc = _mm(_frame(_scale(_sub(hend, vl5), 1.0 / k.chest_length), tax), k.chest_rest_t)
