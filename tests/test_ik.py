@@ -12,6 +12,7 @@ from golem_addon.body.ik import (
     BodySolver,
     SolverConfig,
     heading_of_joints,
+    pose_heading,
     two_bone,
 )
 from golem_addon.body.skeleton import JOINT_INDEX, N_JOINTS, part_centres, skeleton_for_height
@@ -205,10 +206,11 @@ def test_a_solver_started_mid_walk_never_locks_onto_a_backwards_heading(motion):
 
 
 def test_a_heading_seeded_backwards_turns_round():
-    """Continuing from a pose that faces the wrong way (``previous``): the feet's and hands'
-    layouts point left, so the heading is turned round within a few frames, standing or
-    walking."""
-    for motion in ("mocap_143_33", "mocap_07_01", "walk_depth"):
+    """Continuing from a pose that faces the wrong way (``previous``): the feet's and the
+    hands' layouts (hanging low, swinging) point left, so the heading is turned round
+    within a few frames, walking. (On mocap_143_33 the hands are at the face: without
+    their evidence the heading is not turned, as the next test needs.)"""
+    for motion in ("mocap_07_01", "walk_depth"):
         joints, H, fps = _studio_truth(motion)
         truth = heading_of_joints(joints)
         parts = part_centres(joints, H) + rng.normal(0, 0.01, (len(joints), 5, 3))
@@ -229,6 +231,35 @@ def test_a_heading_seeded_backwards_turns_round():
                                     previous=backwards if k == start else None)
                 errs.append(_angle_diff(heading_of_joints(pose.joints), truth[k]))
             assert np.degrees(max(errs[15:])) < 30.0, (motion, start)
+
+
+@pytest.mark.parametrize("case", ["feet exchanged", "feet crossed"])
+def test_the_feet_alone_never_turn_the_body_round(case):
+    """Standing facing the cameras with the hands giving no cue (held together in front, or
+    raised above the head), the feet's layout points right for a second or more: the 2D
+    tracker exchanged the feet, or the legs are crossed. The heading stays (it turned 180
+    degrees within 12 frames when the feet's layout alone could turn it)."""
+    skel = skeleton_for_height(1.75)
+    rest = part_centres(skel.rest, 1.75)
+    left = rest[3] - rest[4]
+    left[2] = 0.0
+    left /= np.linalg.norm(left)
+    solver = BodySolver(skel)
+    noise = np.random.default_rng(0)
+    worst = 0.0
+    for i in range(120):
+        p = rest.copy()
+        if case == "feet exchanged":
+            p[1], p[2] = rest[0] + [0.05, 0.0, -0.35], rest[0] + [-0.05, 0.0, -0.35]
+            if 30 <= i < 60:
+                p[[3, 4]] = p[[4, 3]]
+        elif i >= 30:
+            p[1], p[2] = rest[0] + [0, 0, 0.25] + 0.15 * left, rest[0] + [0, 0, 0.25] - 0.15 * left
+            p[3], p[4] = rest[3] - 0.8 * left, rest[4] + 0.8 * left
+        p = p + noise.normal(0, 0.005, p.shape)
+        pose = solver.solve(BodyPoints(i, i / 30, p))
+        worst = max(worst, abs(_angle_diff(pose_heading(pose), 0.0)))
+    assert np.degrees(worst) < 20.0
 
 
 def _median_flexion_error(solved, truth, limbs):

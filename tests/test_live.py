@@ -128,19 +128,32 @@ def test_worker_records_every_frame_while_main_thread_sees_the_newest(videos, ta
 def test_worker_shows_a_background_that_no_longer_matches(videos, take):
     """The processing says from frame 10 that a view's background no longer matches its
     scene (``FrameProcessor.scene_problem``): the worker's last event, which the panel
-    shows, says so, once."""
+    shows, says so; when it matches again (frame 20), the event says that."""
+    from golem_addon.live.worker import BACKGROUND_MATCHES
+
     class Watched:
         scene_problem = ""
+        seen: list = []
 
         def __call__(self, pair, want_overlay):
-            if pair.index == 10:
-                self.scene_problem = "left camera: the scene no longer matches ..."
+            if pair.index in (10, self.until):
+                self.scene_problem = "" if pair.index == self.until else "left camera: ..."
+            if pair.index > 0:  # (what the worker shows after the frame before)
+                self.seen.append(worker.last_event)
             return mean_brightness(pair, want_overlay)
 
-    worker = LiveWorker(lambda: open_stereo(*videos), Watched())
-    worker.start()
-    assert worker.join(30) and worker.error is None
-    assert worker.last_event == "left camera: the scene no longer matches ..."
+    for until in (None, 20):
+        Watched.until, Watched.seen = until, []
+        worker = LiveWorker(lambda: open_stereo(*videos), Watched())
+        worker.start()
+        assert worker.join(30) and worker.error is None
+        shown = Watched.seen
+        assert set(shown[:10]) == {""} and shown[10] == "left camera: ..."
+        if until is None:
+            assert worker.last_event == "left camera: ..."
+        else:  # the light came back: the panel says so
+            assert shown[19] == "left camera: ..." and shown[20] == BACKGROUND_MATCHES
+            assert worker.last_event == BACKGROUND_MATCHES
 
 
 def test_worker_stops_promptly_on_stop(videos):
@@ -296,12 +309,15 @@ def test_job_progress_result_cancel_and_errors():
 def test_recording_hindsight_solves_only_the_corrected_stretches_again(monkeypatch):
     """The poses solved again after hindsight: each corrected stretch (two less than 15
     frames apart are one) from 10 frames before it to 15 after, by a fresh body stage
-    continued from the pose shown just before; the other frames keep the poses shown
+    continued from the pose shown just before, if a part was seen there (nothing was on
+    frames 60-69: the stretch from 70 starts afresh); the other frames keep the poses shown
     live."""
     from golem_addon.live import worker as wk
 
     n = 100
-    bodies = [BodyPoints(index=i, timestamp=i / 30) for i in range(n)]
+    seen, unseen = np.zeros((N_PARTS, 3)), np.full((N_PARTS, 3), np.nan)
+    bodies = [BodyPoints(index=i, timestamp=i / 30, positions=unseen if 60 <= i < 70 else seen)
+              for i in range(n)]
     stereo = [types.SimpleNamespace(body=b) for b in bodies]
     fixed = {*range(20, 25), 30, 31, 80}
     monkeypatch.setattr(wk, "correct_labels", lambda res: (
@@ -323,7 +339,7 @@ def test_recording_hindsight_solves_only_the_corrected_stretches_again(monkeypat
                        stereo=stereo)
     assert rec.hindsight(new_stage) == len(fixed)
     assert calls == list(range(10, 47)) + list(range(70, 96)) and len(stages) == 2
-    assert seeds == [(10, ("live", 9)), (70, ("live", 69))]
+    assert seeds == [(10, ("live", 9))]
     again = {*range(20, 47), *range(80, 96)}
     assert rec.poses == [("again", i) if i in again else ("live", i) for i in range(n)]
     assert [i for i, p in enumerate(rec.points) if p is not bodies[i]] == sorted(fixed)

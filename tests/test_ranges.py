@@ -191,3 +191,65 @@ def test_a_light_change_mid_take_is_reported_by_the_pipeline(take):
     assert problems[-1][1].startswith("left and right cameras: the scene no longer matches "
                                       "the learned background")
     assert [e[:3] for e in pipe.watch.episodes] == [["left", 45, None], ["right", 45, None]]
+
+
+def _room(n: int = 120, enter: int = 60, flash: int | None = None, drift: float = 0.0,
+          seed: int = 0):
+    """A 320x240 room (a textured wall, sensor noise 2 grey levels) that a dark figure
+    walks into from the right at frame ``enter`` and stands still in from about frame
+    ``enter`` + 23; ``flash``: one frame with a 30 px square 40 levels brighter (a
+    reflection, a blinking LED); ``drift``: the light rising by that many levels a frame
+    (an exposure settling)."""
+    rng = np.random.default_rng(seed)
+    h, w = 240, 320
+    wall = rng.integers(60, 200, (h // 8, w // 8, 3)).repeat(8, 0).repeat(8, 1).astype(float)
+    frames = []
+    for i in range(n):
+        f = wall + drift * i
+        if i == flash:
+            f[0:30, 0:30] += 40
+        if i >= enter:
+            x = max(w - 8 * (i - enter), 140)
+            f[60:220, x:x + 40] = 30
+        frames.append(np.clip(f + rng.normal(0, 2.0, f.shape), 0, 255).astype(np.uint8))
+    return frames
+
+
+@pytest.mark.parametrize("trouble", [{}, {"flash": 20}, {"drift": 0.05}])
+def test_a_flash_or_a_drifting_light_is_not_a_performer(trouble):
+    """The empty room lasts until frame 60 whatever a one-frame flash at frame 20 or a light
+    drifting up 0.05 levels a frame does (the flash was taken as the entrance and the empty
+    room after it as the reference pose; the drift too), and the reference range lies
+    where the figure stands."""
+    frames = _room(**trouble)
+    bg, ref = detect_ranges(_Frames(frames, [f.copy() for f in frames]))
+    assert bg == (0, 59)  # (the figure's first column shows at frame 61)
+    assert ref[0] >= 83 and ref[1] - ref[0] >= 10
+
+
+def test_a_learning_failure_on_ranges_found_names_them_and_the_flags(take, monkeypatch):
+    """When learning fails on the ranges golem track found by itself, its message says
+    which ranges it found and which flags set them (here the performer model refuses
+    them)."""
+    import golem_addon.tracking.pipeline as pl
+    from golem_addon.cli.track import track_source
+    from golem_addon.studio.calib import calibration_points
+    from golem_addon.tracking.calibration import calibrate_points
+
+    cams, X = take.cameras, calibration_points()
+    calib = calibrate_points(X, cams[0].project(X), cams[1].project(X),
+                             (CONFIG.size, CONFIG.size))
+    frames = _Frames(list(take.left), list(take.right))
+    bg, ref = detect_ranges(frames)
+
+    def refuse(*args, **kwargs):
+        raise LearningError("the image-right hand is not clear of the body.", "stand upright")
+
+    monkeypatch.setattr(pl, "learn_models", refuse)
+    with pytest.raises(LearningError) as info:
+        track_source(frames, calib)
+    assert str(info.value) == (
+        "the image-right hand is not clear of the body. Fix: stand upright. The background "
+        f"{bg[0]}:{bg[1]} and reference {ref[0]}:{ref[1]} frames were found in the take by "
+        "themselves: if they are not the empty room and the reference pose, give "
+        "--background A:B and --reference C:D.")

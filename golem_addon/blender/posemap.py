@@ -196,6 +196,10 @@ class PoseMapper:
         ``root_scale`` of their joints) or the two arrays (scaled by ``root_scale``). With
         ``continuous`` each bone's quaternions stay on one hemisphere across frames."""
         if poses is not None:
+            if root_scale != 1.0:
+                raise TakeError("basis_arrays got poses and a root_scale: the poses' joints "
+                                "give the scale.", "pass either poses, or the arrays and "
+                                "root_scale.")
             root_translation, rotations = stack_poses(poses)
             root_scale = self.root_scale(np.array([p.joints for p in poses]))
         root, rot = _checked(root_translation, rotations)

@@ -25,7 +25,8 @@ the H-Anim LOA1 skeleton (``skeleton.py``), following the ``Pose`` convention in
    them by less than 90 degrees, to either side in turn), not by the heading, which a
    solver started mid-stride may have more than 90 degrees off (travel would then push it
    to 180 and the feet, counted by their agreement, never pull it back); a heading that
-   layout and its low-pass both point more than ``flip_angle`` from is turned round.
+   layout, its low-pass and the hands' layout all point more than ``flip_angle`` from
+   is turned round (never on the feet's evidence alone).
    It is then smoothed One-Euro style: steady when standing, quick when turning.
 3. **External DOFs** (whole-body translation and rotation, paper fig. 7), and the trunk.
    The humanoid root is placed horizontally over the feet (the paper's rule: the body's
@@ -39,10 +40,11 @@ the H-Anim LOA1 skeleton (``skeleton.py``), following the ``Pose`` convention in
    level pelvis, and the head's, the trunk at its rest length below the head; so a head
    that drops is explained half by the knees (crouching lowers the root) and half by the
    spine (bending keeps it up), and a standing performer's knees keep their rest bend.
-   But the spine's part is at most ``lean_drop`` times the head's forward offset from its
-   rest place over the feet (plus ``trunk_drop``): bending the spine moves the head
-   forward, so a head that drops straight down is a squat (the root drops with it, the
-   spine stays straight). And a head far forward (``bend_lean``) or below the hips
+   But the spine's part is at most ``lean_drop`` times the head's horizontal offset from
+   its rest place over the feet (plus ``trunk_drop``): bending the spine moves the head
+   away, so a head that drops straight down is a squat (the root drops with it, the
+   spine stays straight). And a head far off (``bend_lean``, in any direction: a
+   sideways lean gives about the same root either way) or below the hips
    (``bend_below_hips``) is a bend at the hips: the legs' estimate takes over (the legs
    stay at rest; the root may then be above the head, as when touching the toes). The
    height is then kept within the spine's reach of the head (above or below it) and the
@@ -129,12 +131,12 @@ class SolverConfig:
     # The root's height: this share from the legs at their rest bend, the rest from the head
     # at the trunk's rest length (crouching and bending share the head's drop).
     legs_share: float = 0.5
-    # ... but the trunk takes at most this much of the drop (x H) with the head not forward of
-    # its rest place over the feet, plus lean_drop x the head's forward offset from there: a
-    # head that drops straight down is a squat (bending the spine moves the head forward).
+    # ... but the trunk takes at most this much of the drop (x H) with the head over its rest
+    # place over the feet, plus lean_drop x the head's horizontal offset from there: a head
+    # that drops straight down is a squat (bending the spine moves the head away).
     trunk_drop: float = 0.0
     lean_drop: float = 1.5
-    # The head this far forward of its rest place over the feet (x H), or this far below the
+    # The head this far off its rest place over the feet (x H, any direction), or this far below the
     # hips at the legs' height (x H), from the first number on and fully from the second, is
     # a bend at the hips: the legs' share rises to 1 (the legs stay at rest, the root may then
     # be above the head).
@@ -165,8 +167,8 @@ class SolverConfig:
     # The feet's and hands' layouts (weighted as cues, but not by their agreement with the
     # heading) low-passed: the body's left, sign-definite (a stride or an arm swing turns
     # them by less than 90 degrees, to either side in turn). Travel is forwards along it; a
-    # heading whose left it and this frame's layouts both point more than flip_angle from
-    # is turned round (a heading locked 180 degrees wrong).
+    # heading whose left it, this frame's layouts and the hands' layout all point more than
+    # flip_angle from is turned round (a heading locked 180 degrees wrong).
     left_time_constant: float = 0.5  # s
     flip_angle: float = math.radians(120.0)
     heading_prior_weight: float = 0.5  # weight of the previous heading among the cues
@@ -645,7 +647,8 @@ class BodySolver:
           backwards; travel across the heading, a side step, is ignored), forwards along
           the low-passed layouts of feet and hands (``left``, sign-definite);
         * the previous heading itself (temporal continuity), turned round first when
-          ``left`` and this frame's layouts both point more than ``flip_angle`` from it.
+          ``left``, this frame's layouts and the hands' layout all point more than
+          ``flip_angle`` from it.
 
         The measurement is their robust circular mean (Cauchy weights, scale
         ``heading_cue_scale``), started from the candidate of least robust cost so that
@@ -689,12 +692,14 @@ class BodySolver:
             ly += a_l * (iy - ly)
             prev_theta, prev_meas = state.theta, state.meas
             px, py = math.cos(prev_theta), math.sin(prev_theta)
-            # A heading whose left both the layouts and their low-pass point away from (by
-            # more than flip_angle) is backwards: turned round.
+            # A heading whose left the layouts, their low-pass and the hands' own layout
+            # all point away from (by more than flip_angle) is backwards: turned round.
+            # (The hands are needed: the feet alone, exchanged by a 2D tracker or crossed
+            # in a step, would spin the body round.)
             cf = math.cos(c.flip_angle)
             nl, ni = math.hypot(lx, ly), math.hypot(ix, iy)
-            if (nl > 1e-9 and ni > 1e-9 and lx * px + ly * py < cf * nl
-                    and ix * px + iy * py < cf * ni):
+            if (hands and nl > 1e-9 and ni > 1e-9 and lx * px + ly * py < cf * nl
+                    and ix * px + iy * py < cf * ni and gx * px + gy * py < cf * ng):
                 prev_theta = float(_wrap(prev_theta + math.pi))
                 prev_meas = float(_wrap(prev_meas + math.pi))
                 px, py = -px, -py

@@ -74,7 +74,7 @@ class BodyStage:
         self._seed = None
 
     def __call__(self, points: BodyPoints, previous: Pose | None = None) -> Pose:
-        if previous is None and self._seed is not None and _seen(points):
+        if previous is None and self._seed is not None and any_seen(points):
             previous, self._seed = self._seed, None
         return self.solver.solve(self.smoother(points), previous)
 
@@ -83,7 +83,7 @@ class BodyStage:
         run backwards in time over the first ``frames`` (the heading settles there, with
         the take itself to go on), instead of from nothing: a take that starts mid-walk.
         (Frames before the first part is seen keep the rest pose, as from nothing.)"""
-        first = next((k for k, p in enumerate(points) if _seen(p)), len(points))
+        first = next((k for k, p in enumerate(points) if any_seen(p)), len(points))
         head = list(points[first:first + max(1, int(frames))])
         if len(head) < 2:
             return
@@ -100,7 +100,9 @@ class BodyStage:
                           joints=pose.joints)
 
 
-def _seen(points: BodyPoints) -> bool:
+def any_seen(points: BodyPoints) -> bool:
+    """Whether any part of ``points`` has a position (before that, a solver gives the rest
+    pose: nothing to start from)."""
     return bool(np.isfinite(np.asarray(points.positions, dtype=np.float64)).all(axis=-1).any())
 
 

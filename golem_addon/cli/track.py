@@ -89,9 +89,12 @@ def track_source(source, calibration, background: tuple[int, int] | None = None,
     from ..tracking.pipeline import build_pipeline, detect_ranges, finish_take, run
 
     t0 = perf_counter()
+    detected = []  # the ranges found in the take, for a learning error's message
     if background is None or reference is None:
         found = reference is None
         bg, ref = detect_ranges(source)
+        detected = [(w, r) for w, r, given in (("background", bg, background),
+                                               ("reference", ref, reference)) if given is None]
         background, reference = background or bg, reference or ref
         n = source.frame_count
         if found and stop is not None and stop <= reference[1] and (n is None or stop < n):
@@ -102,8 +105,19 @@ def track_source(source, calibration, background: tuple[int, int] | None = None,
                               "would be tracked.",
                               f"give --stop above {reference[1]}, or omit it to track to the "
                               "end")
-    pipe = build_pipeline(source, calibration, background, reference,
-                          tracker_config=tracker_config, stereo_config=stereo_config)
+    try:
+        pipe = build_pipeline(source, calibration, background, reference,
+                              tracker_config=tracker_config, stereo_config=stereo_config)
+    except LearningError as err:
+        if not detected:
+            raise
+        found = " and ".join(f"{w} {r[0]}:{r[1]}" for w, r in detected)
+        flags = " and ".join({"background": "--background A:B",
+                              "reference": "--reference C:D"}[w] for w, _ in detected)
+        raise LearningError(err.problem, _and_then(
+            err.fix, f"The {found} frames were found in the take by themselves: if they are "
+            f"not the empty room and the reference pose, give {flags}."),
+            side=err.side) from None
     pipe.pose_solver = None  # the poses wait for hindsight
     start = pipe.ranges["reference"][1]
     pipe.times = dict.fromkeys(pipe.times, 0.0)
@@ -124,6 +138,12 @@ def track_source(source, calibration, background: tuple[int, int] | None = None,
                     height_problem=str(pipe.height_problem or ""), hindsight=corrected,
                     scene=pipe.watch.summary(),
                     live=live)
+
+
+def _and_then(fix: str | None, more: str) -> str:
+    """An error's fix followed by another sentence."""
+    fix = (fix or "").rstrip()
+    return f"{fix}{'' if not fix or fix.endswith('.') else '.'} {more}".lstrip()
 
 
 class _LazyProgress:
@@ -231,10 +251,10 @@ def _run(args) -> int:
             # learning failed on ranges the user chose: they are the first suspects
             given = " and ".join(f"--{w} {r[0]}:{r[1]}" for w, r in
                                  (("background", bg), ("reference", ref)) if r is not None)
-            raise LearningError(err.problem, f"{err.fix} Also check {given}: the background "
-                                "range must show only the empty scene, the reference range "
-                                "the performer standing in the reference pose.",
-                                side=err.side) from None
+            raise LearningError(err.problem, _and_then(
+                err.fix, f"Also check {given}: the background range must show only the empty "
+                "scene, the reference range the performer standing in the reference pose."),
+                side=err.side) from None
         finally:
             bar.finish()
     if not tr.results:
@@ -271,11 +291,14 @@ def _export(tr: TrackRun, fps: float, **paths) -> list[Path]:
         return []
     from ..blender.export import export_take
     from ..body.skeleton import skeleton_for_height
+    from ..live.timeline import take_frames
 
-    print(f"baking {len(tr.results)} poses onto the H-Anim rig "
+    # one pose per regular frame of the take's time (a dropped frame or a gap in an image
+    # sequence keeps its place, as in the add-on's bakes)
+    poses = take_frames([r.pose for r in tr.results], [r.timestamp for r in tr.results], fps)
+    print(f"baking {len(poses)} poses onto the H-Anim rig "
           f"(height {tr.body.height:.2f} m) and exporting", file=sys.stderr)
-    written = export_take([r.pose for r in tr.results], skeleton_for_height(tr.body.height),
-                          fps, **paths)
+    written = export_take(poses, skeleton_for_height(tr.body.height), fps, **paths)
     return list(written.values())
 
 

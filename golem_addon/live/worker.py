@@ -33,12 +33,16 @@ from enum import StrEnum
 
 import numpy as np
 
+from ..body.stage import any_seen
 from ..errors import GolemError, SourceError
 from ..tracking.hindsight import correct_labels
 from ..tracking.types import N_PARTS, BodyPoints, FramePair, PartState, Pose
 from .handover import Newest
 from .journal import JournalWriter
 from .preview import Preview, compose_preview
+
+# the live panel's event once a stale background matches the scene again
+BACKGROUND_MATCHES = "the scene matches the learned background again"
 
 
 class WorkerState(StrEnum):
@@ -125,7 +129,9 @@ class Recording:
             stage = new_stage()
             start = max(0, i - warm)
             for k in range(start, stop):
-                seed = poses[k - 1] if k == start and k > 0 else None
+                # (the pose shown live just before, if a part was seen there: before
+                # anything is seen the solver gives the rest pose, no heading to go on)
+                seed = poses[k - 1] if k == start and k > 0 and any_seen(bodies[k - 1]) else None
                 pose = stage(bodies[k], previous=seed) if seed is not None else stage(bodies[k])
                 if k >= i:
                     poses[k] = pose
@@ -300,6 +306,8 @@ class LiveWorker:
             problem = getattr(self.process, "scene_problem", "")
             if problem and problem != last_problem:  # (a stale background: the panel says so)
                 self.last_event = problem
+            elif last_problem and not problem and self.last_event == last_problem:
+                self.last_event = BACKGROUND_MATCHES
             last_problem = problem
             t_ready = self.clock()
             frame = LiveFrame(index=pair.index, timestamp=pair.timestamp,

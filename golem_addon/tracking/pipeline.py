@@ -97,8 +97,9 @@ class BackgroundWatch:
         cams = "camera" if " and " not in sides else "cameras"
         return (f"{sides} {cams}: the scene no longer matches the learned background "
                 f"({100 * worst:.0f}% of the image differs since frame {min(e[1] for e in now)}"
-                "): the light changed or the camera moved. Fix: fix the camera firmly, turn "
-                "off auto exposure and white balance, and learn the background again.")
+                "): the light changed or the camera moved (or someone stands right in front "
+                "of it). Fix: fix the camera firmly, turn off auto exposure and white "
+                "balance, and learn the background again.")
 
     def update(self, views, index: int) -> None:
         for k, v in enumerate(views):
@@ -121,9 +122,10 @@ class BackgroundWatch:
         """One line per episode (for a take's report)."""
         return [f"{side} camera: frames {a} to {'the end' if b is None else b}: the scene did "
                 f"not match the learned background ({100 * cov:.0f}% of the image differed): "
-                "the light changed or the camera moved; those frames' parts are not to be "
-                "trusted. Fix: learn the background again with the light and camera as they "
-                "were then." for side, a, b, cov in self.episodes]
+                "the light changed or the camera moved (or someone stood right in front of "
+                "it); those frames' parts are not to be trusted. Fix: learn the background "
+                "again with the light and camera as they were then." for side, a, b, cov
+                in self.episodes]
 
 
 class Pipeline:
@@ -295,42 +297,46 @@ def build_pipeline(source, calibration: Calibration, background: tuple[int, int]
 
 # --- automatic ranges -------------------------------------------------------------------
 def _tile_changes(small: list, tile: int) -> tuple[np.ndarray, np.ndarray]:
-    """Per frame of one view's small grey copies (T, h, w): the largest tile's mean absolute
-    change from the first frame, and from the previous frame (0 for the first). A tile is
-    ``tile`` x ``tile`` small pixels: a performer walking in at the image's edge or an arm
-    waving changes a tile far more than it changes the whole image's mean."""
+    """Per frame of one view's small grey copies (T, h, w), over tiles of ``tile`` x
+    ``tile`` small pixels: the change from the first frame (each tile's mean difference,
+    less the median tile's: a light or an exposure that drifts moves them all alike; the
+    largest left, in grey levels), and the change from the previous frame (the largest
+    tile's mean absolute difference; 0 for the first). A performer walking in at the
+    image's edge or an arm waving changes a tile far more than the whole image's mean."""
     g = np.stack(small)
     t, h, w = g.shape
     ty, tx = max(h // tile, 1), max(w // tile, 1)
     hh, ww = ty * (h // ty), tx * (w // tx)
 
-    def tile_max(d: np.ndarray) -> np.ndarray:
-        d = d[:, :hh, :ww].reshape(len(d), ty, hh // ty, tx, ww // tx)
-        return d.mean(axis=(2, 4)).max(axis=(1, 2))
+    def tiles(d: np.ndarray) -> np.ndarray:
+        return d[:, :hh, :ww].reshape(len(d), ty, hh // ty, tx, ww // tx).mean(axis=(2, 4))
 
-    d0 = tile_max(np.abs(g - g[0]))
-    dd = np.r_[0.0, tile_max(np.abs(np.diff(g, axis=0)))] if t > 1 else np.zeros(1)
+    m = tiles(g - g[0]).reshape(t, -1)
+    d0 = np.abs(m - np.median(m, axis=1, keepdims=True)).max(axis=1)
+    dd = np.r_[0.0, tiles(np.abs(np.diff(g, axis=0))).max(axis=(1, 2))] if t > 1 \
+        else np.zeros(1)
     return d0, dd
 
 
 def detect_ranges(source, max_frames: int = 900, min_background: int = 5,
                   min_reference: int = 10, max_reference: int = 30, scale: int | None = None,
                   check=None, tile: int = 10, guard: int = 2, settle: int = 2,
-                  still_level: float = 1.0) -> tuple[tuple[int, int], tuple[int, int]]:
+                  still_level: float = 1.0, persist: int = 3
+                  ) -> tuple[tuple[int, int], tuple[int, int]]:
     """Find the empty-scene and reference-pose ranges at the start of a take.
 
     On small grey copies (1/``scale``; by default about 80 pixels wide) of both views, cut
-    into tiles of ``tile`` small
-    pixels, the change of the most changed tile: the background is the frames before
-    either view's change from its first frame exceeds the sensor noise, less ``guard``
-    frames (a performer's first sliver of an arm is too small to be seen); the reference
-    range is the first run of at least ``min_reference`` still frames in both views after
-    the performer appears (no tile's frame-to-frame change above 1.5 times the noise's
-    plus ``still_level`` grey levels: a walk-in may take its time, a wave is not still; a
-    performer's sway moves well under a pixel a frame), from
-    ``settle`` frames into the run, ``max_reference`` frames at most, ending as soon as a
-    tile moves. ``check()``, when given, is called for each frame read (a job's cancel: it
-    raises).
+    into tiles of ``tile`` small pixels (``_tile_changes``): the background is the frames
+    before either view changes from its first frame beyond the sensor noise for
+    ``persist`` frames in a row (a flash or a reflection passes), less ``guard`` frames (a
+    performer's first sliver of an arm is too small to be seen); the reference range is
+    the first run of at least ``min_reference`` frames after that that are still in both
+    views (no tile's frame-to-frame change above 1.5 times the noise's plus
+    ``still_level`` grey levels: a walk-in may take its time, a wave is not still; a
+    performer's sway moves well under a pixel a frame) and show something in both (changed
+    from the first frame: not an empty room), from ``settle`` frames into the run,
+    ``max_reference`` frames at most, ending as soon as a tile moves. ``check()``, when
+    given, is called for each frame read (a job's cancel: it raises).
     """
     small: tuple[list, list] = ([], [])
     stop = source.frame_count if source.frame_count is not None else max_frames
@@ -347,13 +353,18 @@ def detect_ranges(source, max_frames: int = 900, min_background: int = 5,
         raise LearningError(
             f"the take has only {n} frames: too short to find the empty-scene and "
             "reference ranges.", "give --background A:B and --reference C:D")
-    enters, still = [], np.ones(n, dtype=bool)
+    enters, still, present = [], np.ones(n, dtype=bool), np.ones(n, dtype=bool)
     for view in small:
         d0, dd = _tile_changes(view, tile)
-        base = np.median(dd[1:min_background + 1]) if min_background > 0 else 0.0
-        noise = max(float(base), 0.05)
-        changed = np.flatnonzero(d0 > 4 * noise + 0.5)
-        enters.append(int(changed[0]) if len(changed) else None)
+        quiet = slice(1, min_background + 1)
+        noise = max(float(np.median(dd[quiet])) if min_background > 0 else 0.0, 0.05)
+        changed = d0 > 4 * max(float(np.median(d0[quiet])) if min_background > 0 else 0.0,
+                               0.05) + 0.5
+        present &= changed
+        # the first frame of a change that lasts ``persist`` frames
+        run = np.convolve(changed, np.ones(persist), "valid") >= persist
+        first = np.flatnonzero(run)
+        enters.append(int(first[0]) if len(first) else None)
         still &= dd < 1.5 * noise + still_level
     seen = [e for e in enters if e is not None]
     if not seen or min(seen) - guard < min_background:
@@ -364,14 +375,15 @@ def detect_ranges(source, max_frames: int = 900, min_background: int = 5,
             "start the recording before the performer enters, or give --background A:B "
             "and --reference C:D")
     enter = min(seen)
-    # the first run of min_reference + settle still frames after the performer appears
+    # the first run of min_reference + settle still frames with the performer in view
+    ok = still & present
     run_start, k = None, enter + 1
     while k < n:
-        if not still[k]:
+        if not ok[k]:
             k += 1
             continue
         j = k
-        while j < n and still[j]:
+        while j < n and ok[j]:
             j += 1
         if j - k >= min_reference + settle:
             run_start = k
@@ -385,6 +397,6 @@ def detect_ranges(source, max_frames: int = 900, min_background: int = 5,
             "--reference C:D")
     start = run_start + settle
     end = start
-    while end < n and still[end] and end - start < max_reference:
+    while end < n and ok[end] and end - start < max_reference:
         end += 1
     return (0, enter - guard), (start, end)
