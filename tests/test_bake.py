@@ -123,8 +123,12 @@ def test_a_rig_of_another_height_keeps_its_feet_on_the_floor(rig, performer):
 
 
 def test_a_rig_of_the_performers_height_is_not_scaled(rig):
+    from golem_addon.blender.posemap import PoseMapper
+
     action = bake_poses(rig, motion(5), "Same", fps=30)
     assert action["golem_root_scale"] == 1.0
+    with pytest.raises(TakeError, match="poses and a root_scale"):  # (the joints give it)
+        PoseMapper(rig).basis_arrays(motion(2), root_scale=2.0)
 
 
 def test_quaternion_keys_stay_on_one_hemisphere(rig):
