@@ -236,6 +236,27 @@ def test_track_pairs_image_sequences_by_frame_number(take, calib_file, tmp_path,
     assert frames.tolist() == list(range(50, 59))
 
 
+def test_track_pairs_image_sequences_by_position_when_asked(take, calib_file, tmp_path,
+                                                            capsys):
+    """Sequences numbered by each camera's own counter (right 0000-0059, left 0100-0159)
+    are refused, saying the numbers look shifted and naming --pair-by-position; with it,
+    they are tracked pairing the k-th images."""
+    tk, _, _ = take
+    left, right = _sequences(tk, tmp_path, 60, 60)
+    for i in reversed(range(60)):
+        (tmp_path / "left" / f"{i:04d}.png").rename(tmp_path / "left" / f"{i + 100:04d}.png")
+    args = ["track", left, right, "--calib", str(calib_file), "--background", "0:20",
+            "--reference", "20:50", "-o"]
+    assert main([*args, str(tmp_path / "a")]) == 2
+    err = capsys.readouterr().err
+    assert "no frame number is on both sides" in err and "shifted by -100" in err
+    assert "or pair the images in order with --pair-by-position" in err
+    assert main([*args, str(tmp_path / "b"), "--pair-by-position"]) == 0
+    assert "warning" not in capsys.readouterr().err
+    frames, _, _ = read_positions(tmp_path / "b" / "positions.csv")
+    assert frames.tolist() == list(range(50, 60))
+
+
 def test_calibrate_says_when_it_cannot_write_and_checks_max_views(take, tmp_path, capsys):
     _, paths, _ = take
     assert main(["calibrate", "points", str(paths["calib_points"]), "-o", str(tmp_path)]) != 0
@@ -277,6 +298,23 @@ def test_calibrate_board_from_studio_videos(tmp_path, capsys):
         c = -np.asarray(cams[side]["R"]).T @ np.asarray(cams[side]["t"])
         assert np.linalg.norm(cam.centre - c) < 0.1
     assert calib.method["floor_frame"] == 0 and calib.method["source"] == "board"
+    # the same views as image sequences, each numbered by its camera's counter
+    import cv2
+
+    for side, first in (("left", 0), ("right", 500)):
+        cap = cv2.VideoCapture(str(tmp_path / f"{side}.avi"))
+        (tmp_path / side).mkdir()
+        for i in range(10):
+            ok, img = cap.read()
+            assert ok
+            cv2.imwrite(str(tmp_path / side / f"{first + i:04d}.png"), img)
+        cap.release()
+    seq = [str(tmp_path / "left"), str(tmp_path / "right"), "--square", "0.12", "-o",
+           str(tmp_path / "seq.json")]
+    assert main(["calibrate", "board", *seq]) != 0
+    assert "--pair-by-position" in capsys.readouterr().err
+    assert main(["calibrate", "board", *seq, "--pair-by-position"]) == 0
+    assert "board found in 10 left and 10 right views" in capsys.readouterr().out
     assert main(["calibrate", "board", str(tmp_path / "left.avi"), str(tmp_path / "right.avi"),
                  "--square", "0.12", "--floor-frame", "99", "-o", str(out)]) != 0
     assert "--floor-frame 99 is beyond the 10 frames" in capsys.readouterr().err

@@ -623,6 +623,60 @@ def test_image_sequences_numbered_differently(tmp_path):
     assert "no frame number is on both sides" in str(e.value) and "number both" in e.value.fix
 
 
+def write_numbered(folder: Path, left: list[int], right: list[int]):
+    """Image k of each side (``pattern_frame(k)``) named by ``left[k]``/``right[k]``: the
+    sequences' printf patterns."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for side, numbers in (("left", left), ("right", right)):
+        for k, n in enumerate(numbers):
+            cv2.imwrite(str(folder / f"{side}_{n:04d}.png"), pattern_frame(k, side))
+    return folder / "left_%04d.png", folder / "right_%04d.png"
+
+
+def test_image_sequences_paired_by_position_when_asked(tmp_path):
+    """Sequences numbered by each camera's own counter (left 100-109, right 0-9) or synced
+    by deleting frames (left 0-94, right 5-99) are refused by number, saying the numbers
+    look shifted and naming --pair-by-position; with ``pair_by="position"`` they pair in
+    order, image k with image k, as before number pairing."""
+    left, right = write_numbered(tmp_path, list(range(100, 110)), list(range(10)))
+    with pytest.raises(SourceError) as e:
+        open_stereo(left, right)
+    assert "no frame number is on both sides" in str(e.value)
+    assert "the right sequence's numbers look shifted by -100 from the left's" in str(e.value)
+    assert "or pair the images in order with --pair-by-position" in e.value.fix
+    for prefetch in (0, 2):
+        with open_stereo(left, right, pair_by="position", prefetch=prefetch) as s:
+            pairs = list(s)
+        assert [(decode_index(p.left), decode_index(p.right)) for p in pairs] == [
+            (i, i) for i in range(10)]
+        assert [p.t_left for p in pairs] == pytest.approx([i / 30 for i in range(10)])
+        assert all(p.skew == 0 for p in pairs) and s.frame_numbers is None
+        assert not s.events.of("dropped") and not s.events.of("length")
+        assert "paired in order" in s.describe()
+    # synced by deleting frames: left 0-94, right 5-99 (moment k is left k, right k + 5)
+    left, right = write_numbered(tmp_path / "synced", list(range(95)), list(range(5, 100)))
+    with pytest.raises(SourceError) as e:
+        open_stereo(left, right)
+    assert "numbered 0 to 94 and the right one 5 to 99" in str(e.value)
+    assert "the right sequence's numbers look shifted by 5 from the left's" in str(e.value)
+    assert "--allow-length-mismatch" in e.value.fix
+    assert "or pair the images in order with --pair-by-position" in e.value.fix
+    with open_stereo(left, right, allow_length_mismatch=True) as s:  # by number, but said
+        (ev,) = s.events.of("length")
+    assert "numbers 5 to 94" in ev.message and "shifted by 5" in ev.message
+    assert "--pair-by-position" in ev.message
+    with open_stereo(left, right, pair_by="position") as s:
+        got = [(decode_index(p.left), decode_index(p.right)) for p in s]
+    assert got == [(i, i) for i in range(95)]
+    # not a constant shift (another step): no shift is claimed
+    left, right = write_numbered(tmp_path / "far", list(range(5)), list(range(100, 110, 2)))
+    with pytest.raises(SourceError) as e:
+        open_stereo(left, right)
+    assert "shifted" not in str(e.value) and "--pair-by-position" in e.value.fix
+    with pytest.raises(ValueError, match="pair_by"):
+        open_stereo(left, right, pair_by="name")
+
+
 def test_kinds_must_match(videos, tmp_path):
     write_images(tmp_path, "right")
     with pytest.raises(SourceError, match="video file but the right one is an image"):

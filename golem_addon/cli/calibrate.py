@@ -2,7 +2,7 @@
 
     golem calibrate points POINTS.json -o CALIB.json [--model affine|projective] [--size WxH]
     golem calibrate board LEFT RIGHT --board 9x6 --square 0.06 -o CALIB.json
-                          [--floor-frame N] [--max-views N]
+                          [--floor-frame N] [--max-views N] [--pair-by-position]
 
 ``points``: known 3D points with their pixel positions in both images (the format of
 ``calib_points.json``: ``{"units": "m", "points": [{"xyz": [x, y, z], "left": [u, v],
@@ -12,8 +12,9 @@ The projective model needs at least 6 non-coplanar points; the paper's affine mo
 
 ``board``: two synchronised videos, image sequences or camera indices of a chessboard
 (``--board`` counts its inner corners, ``--square`` is a square's side in metres) moved
-through the capture volume. One frame, ``--floor-frame`` (default 0, the first), shows
-the board lying flat on the floor: it defines the world frame (origin at the board's
+through the capture volume (two image sequences pair by the numbers in their names, or in
+order with ``--pair-by-position``). One frame, ``--floor-frame`` (default 0, the first),
+shows the board lying flat on the floor: it defines the world frame (origin at the board's
 front-left inner corner as seen from the cameras, +X along the board's first dimension to
 the right, +Z up, +Y away from the cameras). Intrinsics with distortion per camera
 (OpenCV ``calibrateCamera``), then the right camera's pose (``stereoCalibrate``).
@@ -100,7 +101,8 @@ def _board(args) -> int:
         raise CalibrationError(f"--floor-frame {args.floor_frame} is negative.",
                                "give the 0-based index of the frame with the board on the floor")
     left, right = [], []
-    with open_stereo(args.left, args.right) as src:
+    with open_stereo(args.left, args.right,
+                     pair_by="position" if args.pair_by_position else "number") as src:
         n = src.frame_count
         if n is not None and args.floor_frame >= n:
             raise CalibrationError(
@@ -159,4 +161,7 @@ def register(subparsers) -> None:
                     help="0-based frame showing the board flat on the floor (default 0)")
     pb.add_argument("--max-views", type=int, default=40, metavar="N",
                     help="frames searched for the board, spread over the video (default 40)")
+    pb.add_argument("--pair-by-position", action="store_true",
+                    help="pair two image sequences in order (the k-th image of each), not by "
+                         "the numbers in their names")
     pb.set_defaults(func=_board)

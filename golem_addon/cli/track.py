@@ -2,12 +2,14 @@
 
     golem track LEFT RIGHT --calib CALIB.json [--background A:B] [--reference C:D] -o OUTDIR
                 [--blend FILE] [--fbx FILE] [--bvh FILE] [--fps F] [--stop N]
-                [--allow-length-mismatch] [--min-cutoff HZ] [--beta S_PER_M]
+                [--allow-length-mismatch] [--pair-by-position] [--min-cutoff HZ]
+                [--beta S_PER_M]
 
 LEFT and RIGHT are video files, image-sequence patterns (``left/%06d.png``, a glob or a
-folder) or camera indices. ``--background A:B`` is the frame range of the empty scene and
-``--reference C:D`` that of the performer standing in the reference pose (0-based, end
-exclusive); when absent, both are found automatically at the start of the take. The
+folder; two sequences pair by the numbers in their names, or in order with
+``--pair-by-position``) or camera indices. ``--background A:B`` is the frame range of the
+empty scene and ``--reference C:D`` that of the performer standing in the reference pose
+(0-based, end exclusive); when absent, both are found automatically at the start of the take. The
 calibration must have been made at the videos' resolution.
 
 Always writes, for every frame after the reference range (formats in
@@ -15,7 +17,8 @@ Always writes, for every frame after the reference range (formats in
 
 * ``OUTDIR/positions.csv``, ``frame,part,x,y,z,state``: ``frame`` is the 0-based input
   frame index (for two image sequences, paired by the numbers in their names: the index of
-  the pair, counting the numbers both sides have), ``part`` one of head, l_hand, r_hand,
+  the pair, counting the numbers both sides have; with ``--pair-by-position``, the
+  position of the images in each sorted sequence), ``part`` one of head, l_hand, r_hand,
   l_foot, r_foot, ``state`` tracked, predicted or lost, x, y, z metres in the
   calibration's world frame (empty when lost);
 * ``OUTDIR/joints.csv``, ``frame,joint,x,y,z``: the 18 H-Anim 2.0 joint centres of the
@@ -202,7 +205,8 @@ def _run(args) -> int:
     calib = load_calibration(args.calib)
     out = Path(args.output)
     with open_stereo(args.left, args.right, fps=args.fps,
-                     allow_length_mismatch=args.allow_length_mismatch) as src:
+                     allow_length_mismatch=args.allow_length_mismatch,
+                     pair_by="position" if args.pair_by_position else "number") as src:
         calib.check_sizes(src.size, src.size)
         bg = _range(args.background, src, "background")
         ref = _range(args.reference, src, "reference")
@@ -299,6 +303,10 @@ def register(subparsers) -> None:
                    help="track videos of different lengths over the first frames of each "
                         "(both must start on the same moment), image sequences numbered "
                         "differently over the numbers both have")
+    p.add_argument("--pair-by-position", action="store_true",
+                   help="pair two image sequences in order (the k-th image of each), not by "
+                        "the numbers in their names: for sequences numbered by each camera's "
+                        "own counter, or synced by deleting frames at one end")
     p.add_argument("--stop", type=int, default=None, metavar="N",
                    help="stop before frame N (default: the end of the take)")
     p.add_argument("--blend", metavar="FILE", help="also write a .blend with the baked take")

@@ -10,7 +10,8 @@ Pure (numpy and OpenCV, never bpy). One interface, ``StereoSource``, three kinds
   prefetch a few frames ahead (OpenCV releases the GIL while decoding).
 * ``"images"``: two image sequences given as a printf pattern (``left_%04d.png``, the
   width a minimum as in printf), a glob (``left/*.png``) or a directory, sorted naturally
-  and paired by the number in the names (a number one side lacks is a dropped frame);
+  and paired by the number in the names (a number one side lacks is a dropped frame;
+  ``pair_by="position"`` pairs them in order);
   16-bit images are read at their data's bit depth (10, 12, 14 or 16 bits).
 
 ``open_stereo(left, right, ...)`` picks the kind from its arguments. Problems a user can
@@ -118,7 +119,7 @@ def open_stereo(left, right, *, size: tuple[int, int] | None = None, fps: float 
                 prefetch: int = DEFAULT_PREFETCH, fourcc: str | None = "MJPG",
                 capture_factory: CaptureFactory | None = None, backend: int = cv2.CAP_ANY,
                 open_timeout: float = 10.0, queue_size: int = 2,
-                allow_length_mismatch: bool = False) -> StereoSource:
+                allow_length_mismatch: bool = False, pair_by: str = "number") -> StereoSource:
     """Open a stereo source, choosing its kind from the arguments.
 
     Integers, digit strings and ``/dev/videoN`` are camera indices; existing files are
@@ -127,6 +128,8 @@ def open_stereo(left, right, *, size: tuple[int, int] | None = None, fps: float 
     for cameras; for
     files ``size`` is a check and ``fps`` overrides the rate (image sequences default to
     30 fps). ``realtime`` paces files like a camera (cameras are always live).
+    ``pair_by`` is how two image sequences pair: "number" (the numbers in their names) or
+    "position" (image k with image k, in order); other kinds pair in order.
     """
     kinds = [source_kind(a, s) for a, s in zip((left, right), SIDES, strict=True)]
     if kinds[0] != kinds[1]:
@@ -143,7 +146,7 @@ def open_stereo(left, right, *, size: tuple[int, int] | None = None, fps: float 
                                   backend=backend, queue_size=queue_size)
     return FileStereoSource(left, right, kind=kind, fps=fps, size=size, realtime=realtime,
                             timeout=timeout, prefetch=prefetch,
-                            allow_length_mismatch=allow_length_mismatch)
+                            allow_length_mismatch=allow_length_mismatch, pair_by=pair_by)
 
 
 __all__ = [

@@ -337,6 +337,22 @@ class _Pairing:
     trimmed: str | None  # what a side has before or after the common numbers
 
 
+_BY_POSITION = "or pair the images in order with --pair-by-position (open_stereo(..., " \
+    "pair_by=\"position\"))"
+
+
+def _shift_text(ln: list[int], rn: list[int]) -> str:
+    """What two sequences numbered alike but for a constant shift look like (each
+    camera's own counter, or frames deleted to sync them), or ""."""
+    if len(ln) != len(rn):
+        return ""
+    shifts = {b - a for a, b in zip(ln, rn, strict=True)}
+    if len(shifts) != 1 or 0 in shifts:
+        return ""
+    return (f"the right sequence's numbers look shifted by {shifts.pop()} from the left's: "
+            "if the cameras' counters differ, use --pair-by-position")
+
+
 def _pair_by_number(lr: _SideReader, rr: _SideReader, fps: float,
                     allow_length_mismatch: bool) -> _Pairing | None:
     """The pairs of two numbered image sequences (None when a side has fewer than two
@@ -349,21 +365,24 @@ def _pair_by_number(lr: _SideReader, rr: _SideReader, fps: float,
     common = sorted(sets[0] & sets[1])
     spans = (f"the left image sequence is numbered {ln[0]} to {ln[-1]} and the right one "
              f"{rn[0]} to {rn[-1]}")
+    shift = _shift_text(ln, rn)
+    shifted = f" ({shift})" if shift else ""
     if not common:
         raise SourceError(
             f"{spans}: no frame number is on both sides (the images of two sequences are "
-            "paired by the number in their names).",
+            f"paired by the number in their names){shifted}.",
             "number both sequences alike, the same number for the same moment (rename or "
-            "export one side again).")
+            f"export one side again), {_BY_POSITION}.")
     lo, hi = common[0], common[-1]
     if (ln[0], ln[-1]) != (rn[0], rn[-1]):
         if not allow_length_mismatch:
             raise SourceError(
-                f"{spans}.",
-                "trim both to the same frames, or allow the mismatch (golem track "
+                f"{spans}{shifted}.",
+                "trim both to the same frames, allow the mismatch (golem track "
                 "--allow-length-mismatch, open_stereo(..., allow_length_mismatch=True)) to "
-                f"use the frames both have, numbers {lo} to {hi}.")
-        trimmed = f"{spans}: using the frames both have, numbers {lo} to {hi}."
+                f"use the frames both have, numbers {lo} to {hi}, {_BY_POSITION}.")
+        trimmed = (f"{spans}: using the frames both have, numbers {lo} to {hi}"
+                   + (f". But {shift}." if shift else "."))
     else:
         trimmed = None
     union = sorted(sets[0] | sets[1])
@@ -475,7 +494,9 @@ class FileStereoSource(StereoSource):
     number only one side has (or neither, inside the span) is a "dropped" event for the
     side lacking it, and both sides are stamped by the number. Sequences that start or end
     on different numbers are a length mismatch (``allow_length_mismatch``: the numbers both
-    have); sequences sharing no number are refused. Others pair by position.
+    have); sequences sharing no number are refused. Others pair by position, and so do
+    all with ``pair_by="position"`` (image k of each side, in order: for sequences each
+    numbered by its own camera's counter, or synced by deleting frames at one end).
 
     ``realtime`` plays the files as a camera would deliver them (``realtime.Player``, a
     thread; with ``prefetch`` 0 it decodes both sides itself): a pair is due at the file's
@@ -492,10 +513,12 @@ class FileStereoSource(StereoSource):
     def __init__(self, left, right, *, kind: str, fps: float | None = None,
                  size: tuple[int, int] | None = None, realtime: bool = False,
                  timeout: float = 2.0, prefetch: int = DEFAULT_PREFETCH,
-                 allow_length_mismatch: bool = False,
+                 allow_length_mismatch: bool = False, pair_by: str = "number",
                  reader_factory: ReaderFactory | None = None):
         if kind not in ("video", "images"):
             raise ValueError(f"kind must be 'video' or 'images', not {kind!r}")
+        if pair_by not in ("number", "position"):
+            raise ValueError(f"pair_by must be 'number' or 'position', not {pair_by!r}")
         self.kind = kind
         make = reader_factory or open_side_reader
         readers: list[_SideReader] = []
@@ -510,7 +533,7 @@ class FileStereoSource(StereoSource):
         lr, rr = readers
         try:
             pairing = (_pair_by_number(lr, rr, lr.fps, allow_length_mismatch)
-                       if kind == "images" else None)
+                       if kind == "images" and pair_by == "number" else None)
             if pairing is not None:
                 for r, keep in zip(readers, pairing.keep, strict=True):
                     r.select(keep, pairing.times)
@@ -821,7 +844,7 @@ class FileStereoSource(StereoSource):
         rt = "; real-time pacing" if self.realtime else ""
         nums = self.frame_numbers
         paired = (f", paired by the numbers in their names ({nums[0]} to {nums[-1]})"
-                  if nums else "")
+                  if nums else ", paired in order" if self.kind == "images" else "")
         return (f"{what} {lr.name} and {rr.name}: {w}x{h}, {fps}, {self.frame_count} frames "
                 f"({lr.codec}){paired}; {how}{rt}")
 
