@@ -217,6 +217,9 @@ def test_track_allows_a_length_mismatch_when_asked(take, calib_file, tmp_path, c
     assert "numbered 0 to 59 and the right one 0 to 57" in err
     assert "golem track --allow-length-mismatch" in err
     assert main([*args, str(tmp_path / "b"), "--allow-length-mismatch"]) == 0
+    assert ("golem track: warning: the left image sequence is numbered 0 to 59 and the right "
+            "one 0 to 57: using the frames both have, numbers 0 to 57.\n"
+            in capsys.readouterr().err)
     frames, _, _ = read_positions(tmp_path / "b" / "positions.csv")
     assert frames.tolist() == list(range(50, 58))
 
@@ -224,16 +227,30 @@ def test_track_allows_a_length_mismatch_when_asked(take, calib_file, tmp_path, c
 def test_track_pairs_image_sequences_by_frame_number(take, calib_file, tmp_path, capsys):
     """A right sequence that lost image 0055 is tracked, not refused as a length mismatch:
     the pairs go by the numbers in the names, ``frame`` counts those pairs (0-based, so
-    frame 55 holds the images numbered 0056), and the lost image is a warning."""
+    frame 55 holds the images numbered 0056), and the lost image is a warning saying which
+    number is missing and which image was left out; past three such warnings, the rest
+    are counted."""
     tk, _, _ = take
     left, right = _sequences(tk, tmp_path, 60, 60)
     (tmp_path / "right" / "0055.png").unlink()
-    assert main(["track", left, right, "--calib", str(calib_file), "--background", "0:20",
-                 "--reference", "20:50", "-o", str(tmp_path / "o")]) == 0
+    args = ["track", left, right, "--calib", str(calib_file), "--background", "0:20",
+            "--reference", "20:50", "-o"]
+    assert main([*args, str(tmp_path / "o")]) == 0
     err = capsys.readouterr().err
-    assert "warning: right: 1 dropped frame" in err
+    assert "warning: right: 1 dropped frame\n" in err
+    assert ("golem track: warning: right image sequence: 1 frame missing before pair 55 "
+            "(number 55); the left sequence's image 55 is left out, with no right partner.\n"
+            in err)
     frames, _, _ = read_positions(tmp_path / "o" / "positions.csv")
     assert frames.tolist() == list(range(50, 59))
+    for i in (51, 53, 57):
+        (tmp_path / "right" / f"{i:04d}.png").unlink()
+    assert main([*args, str(tmp_path / "p")]) == 0
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if "warning" in ln]
+    assert lines[0] == "golem track: warning: right: 4 dropped frames"
+    assert [ln.split("(")[1][:9] for ln in lines[1:4]] == ["number 51", "number 53",
+                                                           "number 55"]
+    assert lines[4:] == ["golem track: warning: 1 more dropped-frame warning not shown."]
 
 
 def test_track_pairs_image_sequences_by_position_when_asked(take, calib_file, tmp_path,

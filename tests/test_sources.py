@@ -24,6 +24,7 @@ from golem_addon.studio.take import write_video as studio_write_video
 from golem_addon.tracking.sources import (
     CameraStereoSource,
     FileStereoSource,
+    SourceEvents,
     expand_image_pattern,
     open_stereo,
     parse_frame_range,
@@ -675,6 +676,25 @@ def test_image_sequences_paired_by_position_when_asked(tmp_path):
     assert "shifted" not in str(e.value) and "--pair-by-position" in e.value.fix
     with pytest.raises(ValueError, match="pair_by"):
         open_stereo(left, right, pair_by="name")
+
+
+def test_event_details_name_each_setting_and_length_and_the_first_drops():
+    """``details()``: every settings and length message, the first three dropped-frame
+    messages and a count of the rest, in the order they came, even after the recent
+    events' window has moved on; nothing for a clean source."""
+    ev = SourceEvents(maxlen=4)
+    assert ev.details() == []
+    ev.add("settings", None, 0, "read as 12-bit data")
+    ev.add("length", None, 0, "using the frames both have")
+    for i in range(1, 6):
+        ev.add("dropped", "right", 10 * i, f"drop {i}", count=2)
+    ev.add("settings", "right", 40, "clipped to white")
+    for i in range(10):
+        ev.add("late", None, 50 + i, "late")
+    assert ev.details() == ["read as 12-bit data", "using the frames both have", "drop 1",
+                            "drop 2", "drop 3", "clipped to white",
+                            "2 more dropped-frame warnings not shown."]
+    assert ev.details(dropped=5)[2:7] == [f"drop {i}" for i in range(1, 6)]
 
 
 def test_kinds_must_match(videos, tmp_path):

@@ -28,7 +28,10 @@ Always writes, for every frame after the reference range (formats in
 performer's height and write the Blender file and Blender's own FBX and BVH exports
 (keyframe 1 is the first tracked frame). A progress bar with the frame rate is shown on a
 terminal; bad input (ranges, calibration size mismatch, unreadable videos, ...) exits
-non-zero with a one-line reason.
+non-zero with a one-line reason. Warnings go to stderr: the input's totals (dropped frames,
+skew), then in full how the input was read (16-bit depth, clipping, the frames used when
+the sides differ in length) and the first three dropped frames (which number is missing,
+which image was left out), the rest counted.
 
 For other tools: ``track_source(source, calibration, background, reference)`` runs the
 pipeline and returns a ``TrackRun`` (per-frame results with their poses, ranges, timings).
@@ -65,6 +68,7 @@ class TrackRun:
     hindsight: int = 0  # frames whose left/right labels hindsight corrected
     live: list | None = None  # the bodies as output live, before hindsight (if kept)
     events: str = ""  # the source's summary of dropped frames, skew, ...
+    event_details: list[str] = field(default_factory=list)  # SourceEvents.details()
     height_problem: str = ""  # why the height could not be measured (then body.height)
     scene: list = field(default_factory=list)  # backgrounds that no longer matched the scene
 
@@ -124,6 +128,7 @@ def track_source(source, calibration, background: tuple[int, int] | None = None,
     return TrackRun(results=results, ranges=dict(pipe.ranges), height=pipe.height, body=body,
                     times=dict(pipe.times), wall=t2 - t1, learn=t1 - t0,
                     events=source.events.summary() if len(source.events) else "",
+                    event_details=source.events.details(),
                     height_problem=str(pipe.height_problem or ""), hindsight=corrected,
                     scene=pipe.watch.summary(),
                     live=live)
@@ -259,6 +264,8 @@ def _run(args) -> int:
     print(msg + summary(tr.hindsight))
     if tr.events:
         print(f"golem track: warning: {tr.events}", file=sys.stderr)
+    for line in tr.event_details:
+        print(f"golem track: warning: {line}", file=sys.stderr)
     for line in tr.scene:
         print(f"golem track: warning: {line}", file=sys.stderr)
     if tr.height_problem and tr.body is not None:

@@ -48,16 +48,19 @@ class SourceEvent:
 class SourceEvents:
     """Thread-safe record of a source's events: recent ones kept, totals kept for all.
 
-    Poll new ones with ``since(seq)``; ``summary()`` is one human sentence for the UI/CLI.
+    Poll new ones with ``since(seq)``; ``summary()`` is one human sentence for the UI/CLI,
+    ``details()`` the messages worth reading in full.
     """
 
     KINDS = ("dropped", "late", "skew", "rate", "length", "settings")
+    FIRST_KEPT = 16  # the first events of each kind, kept however many follow
 
     def __init__(self, maxlen: int = 256):
         self._lock = threading.Lock()
         self._recent: deque[SourceEvent] = deque(maxlen=maxlen)
         self._totals: Counter[tuple[str, str | None]] = Counter()
         self._occurrences: Counter[tuple[str, str | None]] = Counter()
+        self._first: dict[str, list[SourceEvent]] = {k: [] for k in self.KINDS}
         self._seq = 0
         self.max_skew_drift = 0.0  # seconds, largest |skew - initial skew| seen
 
@@ -72,6 +75,8 @@ class SourceEvents:
             self._recent.append(ev)
             self._totals[(kind, side)] += int(count)
             self._occurrences[(kind, side)] += 1
+            if len(self._first[kind]) < self.FIRST_KEPT:
+                self._first[kind].append(ev)
         log.info("%s", message)
         return ev
 
@@ -107,6 +112,24 @@ class SourceEvents:
     def note_skew_drift(self, drift: float) -> None:
         with self._lock:
             self.max_skew_drift = max(self.max_skew_drift, abs(float(drift)))
+
+    def details(self, dropped: int = 3) -> list[str]:
+        """The messages to read in full, in the order they came: every "settings" and
+        "length" event (what was read how, which frames are used) and the first
+        ``dropped`` "dropped" ones (which frame is missing, which image was left out),
+        then a line counting the events of those kinds not shown."""
+        limits = {"settings": self.FIRST_KEPT, "length": self.FIRST_KEPT, "dropped": dropped}
+        with self._lock:
+            shown = sorted((e for kind, n in limits.items() for e in self._first[kind][:n]),
+                           key=lambda e: e.seq)
+            more = {kind: sum(c for (k, _s), c in self._occurrences.items() if k == kind) - n
+                    for kind, n in limits.items()}
+        lines = [e.message for e in shown]
+        names = {"settings": "settings", "length": "length", "dropped": "dropped-frame"}
+        for kind, n in more.items():
+            if n > 0:
+                lines.append(f"{n} more {names[kind]} warning{'s' * (n != 1)} not shown.")
+        return lines
 
     def summary(self) -> str:
         with self._lock:
