@@ -1058,10 +1058,14 @@ def test_16_bit_image_sequences_are_read_at_their_data_bit_depth(tmp_path):
         for side in ("left", "right"):
             cv2.imwrite(str(d / f"{side}_{i:04d}.png"), pattern_frame(i, side).astype(np.uint16)
                         * 257)
-    # a later image brighter than 12 bits, in a sequence whose first images are 12-bit
-    cv2.imwrite(str(tmp_path / "png" / "r_0004.png"), pattern_frame(4, "right").astype(
+    # an image brighter than 12 bits between the sampled ones (0, 2, 4, 6, 8 of 9), in a
+    # sequence of 12-bit images
+    for i in range(4, 9):
+        for side, name in (("left", "l"), ("right", "r")):
+            cv2.imwrite(str(tmp_path / "png" / f"{name}_{i:04d}.png"),
+                        to12(pattern_frame(i, side)))
+    cv2.imwrite(str(tmp_path / "png" / "r_0003.png"), pattern_frame(3, "right").astype(
         np.uint16) * 257)
-    cv2.imwrite(str(tmp_path / "png" / "l_0004.png"), to12(pattern_frame(4, "left")))
     with open_stereo(d / "left_%04d.png", d / "right_%04d.png") as src:
         pairs = list(src)
     assert all(np.array_equal(p.left, pattern_frame(p.index, "left")) for p in pairs)
@@ -1069,7 +1073,7 @@ def test_16_bit_image_sequences_are_read_at_their_data_bit_depth(tmp_path):
     with open_stereo(tmp_path / "png" / "l_%04d.png", tmp_path / "png" / "r_%04d.png") as src:
         pairs = list(src)
     (clip,) = [e for e in src.events.of("settings") if "clipped" in e.message]
-    assert clip.side == "right" and clip.index == 4 and "r_0004.png" in clip.message
+    assert clip.side == "right" and clip.index == 3 and "r_0003.png" in clip.message
     assert "8-bit" in clip.message
     f = tmp_path / "float"
     f.mkdir()
@@ -1079,3 +1083,32 @@ def test_16_bit_image_sequences_are_read_at_their_data_bit_depth(tmp_path):
         open_stereo(f / "left_%04d.tif", f / "right_%04d.tif")
     assert e.value.side == "left" and "left_0000.tif" in str(e.value)
     assert "32-bit floating-point" in str(e.value) and "8- or 16-bit" in e.value.fix
+
+
+def test_16_bit_depth_is_read_from_images_spread_over_the_sequences(tmp_path):
+    """A dark first image (a black start-up frame, a dim room) does not set the depth:
+    full-range 16-bit images after a black one read as they are, not as 10-bit data with
+    every later image clipped to white; 12-bit data after a black frame reads as 12-bit."""
+    def to12(img):
+        return np.round(img * (4095 / 255)).astype(np.uint16)
+
+    for name, scale, bits in (("full", lambda f: f.astype(np.uint16) * 257, None),
+                              ("twelve", to12, 12)):
+        d = tmp_path / name
+        d.mkdir()
+        for side in ("left", "right"):
+            cv2.imwrite(str(d / f"{side}_0000.png"), np.zeros((H, W, 3), np.uint16))
+            for i in range(1, 7):
+                cv2.imwrite(str(d / f"{side}_{i:04d}.png"), scale(pattern_frame(i, side)))
+        with open_stereo(d / "left_%04d.png", d / "right_%04d.png") as src:
+            pairs = list(src)
+        for p in pairs[1:]:
+            assert np.array_equal(p.left, pattern_frame(p.index, "left")), name
+            assert np.array_equal(p.right, pattern_frame(p.index, "right")), name
+        assert not [e for e in src.events.of("settings") if "clipped" in e.message], name
+        depth = [e for e in src.events.of("settings") if "-bit data" in e.message]
+        if bits is None:
+            assert not depth
+        else:
+            (ev,) = depth
+            assert "read as 12-bit" in ev.message and "10 images sampled" in ev.message

@@ -43,6 +43,7 @@ IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", "
 _GLOB_CHARS = re.compile(r"[*?\[]")
 _PRINTF = re.compile(r"%(0?\d*)d")
 _END = object()  # a side's stream ended cleanly
+DEPTH_SAMPLES = (0.0, 0.25, 0.5, 0.75, 1.0)  # where 16-bit images are sampled for their depth
 
 
 # ---------------------------------------------------------------------------------------
@@ -60,7 +61,8 @@ class _SideReader:
         self.fps = DEFAULT_FPS
         self.count = 0
         self.name = ""
-        self.first_max: int | None = None  # 16-bit images: the first one's largest value
+        self.sample_max: int | None = None  # 16-bit images: the sampled ones' largest value
+        self.sampled = 0  # how many images ``sample_max`` looked at
         self.clipped: tuple[int, str, int] | None = None  # the first image above ``bits``
 
     def read(self):  # pragma: no cover - interface
@@ -257,9 +259,13 @@ class _ImageReader(_SideReader):
         self.times = [n / self.fps for n in numbers]
         first = self._load(0)
         self.size = (first.shape[1], first.shape[0])
-        if first.dtype == np.uint16:
-            self.first_max = int(first.max())
-        self.bits = 16 if self.first_max is None else data_bits(self.first_max)  # 16-bit
+        if first.dtype == np.uint16:  # (a dark first image, a black start-up frame, is
+            # not the data's depth: look at images spread over the sequence)
+            spread = sorted({round((len(self.paths) - 1) * q) for q in DEPTH_SAMPLES} - {0})
+            imgs = [first, *(self._load(i) for i in spread)]
+            self.sample_max = max(int(im.max()) for im in imgs if im.dtype == np.uint16)
+            self.sampled = len(imgs)
+        self.bits = 16 if self.sample_max is None else data_bits(self.sample_max)  # 16-bit
         self._cache = (0, first)
 
     def use_bits(self, bits: int) -> None:
@@ -595,12 +601,13 @@ class FileStereoSource(StereoSource):
 
     def _note_depth(self) -> None:
         """Both sides' 16-bit images read at one bit depth: the smallest of 10, 12, 14
-        and 16 bits holding the largest value of their first images (a settings event
-        when below 16)."""
-        highs = [r for r in self._readers if r.first_max is not None]
+        and 16 bits holding the largest value of the images sampled over each sequence
+        (the first, the last and three between; a settings event when below 16)."""
+        highs = [r for r in self._readers if r.sample_max is not None]
         if not highs:
             return
-        top = max(r.first_max for r in highs)
+        top = max(r.sample_max for r in highs)
+        n = sum(r.sampled for r in highs)
         bits = data_bits(top)
         for r in highs:
             r.use_bits(bits)
@@ -609,9 +616,9 @@ class FileStereoSource(StereoSource):
                      f"the {highs[0].side} image sequence holds")
             self.events.add(
                 "settings", None if len(highs) == 2 else highs[0].side, 0,
-                f"{which} 16-bit images whose first values reach {top}: read as {bits}-bit "
-                f"data (0-{(1 << bits) - 1} scaled to 0-255). If they look too dark or too "
-                "bright, export them as 8-bit images.")
+                f"{which} 16-bit images whose values reach {top} (in {n} images sampled from "
+                f"first to last): read as {bits}-bit data (0-{(1 << bits) - 1} scaled to "
+                "0-255). If they look too dark or too bright, export them as 8-bit images.")
 
     def _note_clipping(self, index: int) -> None:
         """A settings event for the first image brighter than its side's bit depth, with
@@ -624,8 +631,8 @@ class FileStereoSource(StereoSource):
                 self.events.add(
                     "settings", r.side, i,
                     f"{r.side} image sequence: {path} has values up to {top}, above the "
-                    f"{r.bits}-bit range of the first images: its brighter pixels are "
-                    "clipped to white. Fix: export the sequences as 8-bit images.")
+                    f"{r.bits}-bit range of the images sampled at opening: its brighter "
+                    "pixels are clipped to white. Fix: export the sequences as 8-bit images.")
 
     # --- reading ----------------------------------------------------------------------
     @property
