@@ -24,6 +24,7 @@ from golem_addon.studio.take import write_video as studio_write_video
 from golem_addon.tracking.sources import (
     CameraStereoSource,
     FileStereoSource,
+    SourceEvents,
     expand_image_pattern,
     open_stereo,
     parse_frame_range,
@@ -623,6 +624,79 @@ def test_image_sequences_numbered_differently(tmp_path):
     assert "no frame number is on both sides" in str(e.value) and "number both" in e.value.fix
 
 
+def write_numbered(folder: Path, left: list[int], right: list[int]):
+    """Image k of each side (``pattern_frame(k)``) named by ``left[k]``/``right[k]``: the
+    sequences' printf patterns."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for side, numbers in (("left", left), ("right", right)):
+        for k, n in enumerate(numbers):
+            cv2.imwrite(str(folder / f"{side}_{n:04d}.png"), pattern_frame(k, side))
+    return folder / "left_%04d.png", folder / "right_%04d.png"
+
+
+def test_image_sequences_paired_by_position_when_asked(tmp_path):
+    """Sequences numbered by each camera's own counter (left 100-109, right 0-9) or synced
+    by deleting frames (left 0-94, right 5-99) are refused by number, saying the numbers
+    look shifted and naming --pair-by-position; with ``pair_by="position"`` they pair in
+    order, image k with image k, as before number pairing."""
+    left, right = write_numbered(tmp_path, list(range(100, 110)), list(range(10)))
+    with pytest.raises(SourceError) as e:
+        open_stereo(left, right)
+    assert "no frame number is on both sides" in str(e.value)
+    assert "the right sequence's numbers look shifted by -100 from the left's" in str(e.value)
+    assert "or pair the images in order with --pair-by-position" in e.value.fix
+    for prefetch in (0, 2):
+        with open_stereo(left, right, pair_by="position", prefetch=prefetch) as s:
+            pairs = list(s)
+        assert [(decode_index(p.left), decode_index(p.right)) for p in pairs] == [
+            (i, i) for i in range(10)]
+        assert [p.t_left for p in pairs] == pytest.approx([i / 30 for i in range(10)])
+        assert all(p.skew == 0 for p in pairs) and s.frame_numbers is None
+        assert not s.events.of("dropped") and not s.events.of("length")
+        assert "paired in order" in s.describe()
+    # synced by deleting frames: left 0-94, right 5-99 (moment k is left k, right k + 5)
+    left, right = write_numbered(tmp_path / "synced", list(range(95)), list(range(5, 100)))
+    with pytest.raises(SourceError) as e:
+        open_stereo(left, right)
+    assert "numbered 0 to 94 and the right one 5 to 99" in str(e.value)
+    assert "the right sequence's numbers look shifted by 5 from the left's" in str(e.value)
+    assert "--allow-length-mismatch" in e.value.fix
+    assert "or pair the images in order with --pair-by-position" in e.value.fix
+    with open_stereo(left, right, allow_length_mismatch=True) as s:  # by number, but said
+        (ev,) = s.events.of("length")
+    assert "numbers 5 to 94" in ev.message and "shifted by 5" in ev.message
+    assert "--pair-by-position" in ev.message
+    with open_stereo(left, right, pair_by="position") as s:
+        got = [(decode_index(p.left), decode_index(p.right)) for p in s]
+    assert got == [(i, i) for i in range(95)]
+    # not a constant shift (another step): no shift is claimed
+    left, right = write_numbered(tmp_path / "far", list(range(5)), list(range(100, 110, 2)))
+    with pytest.raises(SourceError) as e:
+        open_stereo(left, right)
+    assert "shifted" not in str(e.value) and "--pair-by-position" in e.value.fix
+    with pytest.raises(ValueError, match="pair_by"):
+        open_stereo(left, right, pair_by="name")
+
+
+def test_event_details_name_each_setting_and_length_and_the_first_drops():
+    """``details()``: every settings and length message, the first three dropped-frame
+    messages and a count of the rest, in the order they came, even after the recent
+    events' window has moved on; nothing for a clean source."""
+    ev = SourceEvents(maxlen=4)
+    assert ev.details() == []
+    ev.add("settings", None, 0, "read as 12-bit data")
+    ev.add("length", None, 0, "using the frames both have")
+    for i in range(1, 6):
+        ev.add("dropped", "right", 10 * i, f"drop {i}", count=2)
+    ev.add("settings", "right", 40, "clipped to white")
+    for i in range(10):
+        ev.add("late", None, 50 + i, "late")
+    assert ev.details() == ["read as 12-bit data", "using the frames both have", "drop 1",
+                            "drop 2", "drop 3", "clipped to white",
+                            "2 more dropped-frame warnings not shown."]
+    assert ev.details(dropped=5)[2:7] == [f"drop {i}" for i in range(1, 6)]
+
+
 def test_kinds_must_match(videos, tmp_path):
     write_images(tmp_path, "right")
     with pytest.raises(SourceError, match="video file but the right one is an image"):
@@ -984,10 +1058,14 @@ def test_16_bit_image_sequences_are_read_at_their_data_bit_depth(tmp_path):
         for side in ("left", "right"):
             cv2.imwrite(str(d / f"{side}_{i:04d}.png"), pattern_frame(i, side).astype(np.uint16)
                         * 257)
-    # a later image brighter than 12 bits, in a sequence whose first images are 12-bit
-    cv2.imwrite(str(tmp_path / "png" / "r_0004.png"), pattern_frame(4, "right").astype(
+    # an image brighter than 12 bits between the sampled ones (0, 2, 4, 6, 8 of 9), in a
+    # sequence of 12-bit images
+    for i in range(4, 9):
+        for side, name in (("left", "l"), ("right", "r")):
+            cv2.imwrite(str(tmp_path / "png" / f"{name}_{i:04d}.png"),
+                        to12(pattern_frame(i, side)))
+    cv2.imwrite(str(tmp_path / "png" / "r_0003.png"), pattern_frame(3, "right").astype(
         np.uint16) * 257)
-    cv2.imwrite(str(tmp_path / "png" / "l_0004.png"), to12(pattern_frame(4, "left")))
     with open_stereo(d / "left_%04d.png", d / "right_%04d.png") as src:
         pairs = list(src)
     assert all(np.array_equal(p.left, pattern_frame(p.index, "left")) for p in pairs)
@@ -995,7 +1073,7 @@ def test_16_bit_image_sequences_are_read_at_their_data_bit_depth(tmp_path):
     with open_stereo(tmp_path / "png" / "l_%04d.png", tmp_path / "png" / "r_%04d.png") as src:
         pairs = list(src)
     (clip,) = [e for e in src.events.of("settings") if "clipped" in e.message]
-    assert clip.side == "right" and clip.index == 4 and "r_0004.png" in clip.message
+    assert clip.side == "right" and clip.index == 3 and "r_0003.png" in clip.message
     assert "8-bit" in clip.message
     f = tmp_path / "float"
     f.mkdir()
@@ -1005,3 +1083,32 @@ def test_16_bit_image_sequences_are_read_at_their_data_bit_depth(tmp_path):
         open_stereo(f / "left_%04d.tif", f / "right_%04d.tif")
     assert e.value.side == "left" and "left_0000.tif" in str(e.value)
     assert "32-bit floating-point" in str(e.value) and "8- or 16-bit" in e.value.fix
+
+
+def test_16_bit_depth_is_read_from_images_spread_over_the_sequences(tmp_path):
+    """A dark first image (a black start-up frame, a dim room) does not set the depth:
+    full-range 16-bit images after a black one read as they are, not as 10-bit data with
+    every later image clipped to white; 12-bit data after a black frame reads as 12-bit."""
+    def to12(img):
+        return np.round(img * (4095 / 255)).astype(np.uint16)
+
+    for name, scale, bits in (("full", lambda f: f.astype(np.uint16) * 257, None),
+                              ("twelve", to12, 12)):
+        d = tmp_path / name
+        d.mkdir()
+        for side in ("left", "right"):
+            cv2.imwrite(str(d / f"{side}_0000.png"), np.zeros((H, W, 3), np.uint16))
+            for i in range(1, 7):
+                cv2.imwrite(str(d / f"{side}_{i:04d}.png"), scale(pattern_frame(i, side)))
+        with open_stereo(d / "left_%04d.png", d / "right_%04d.png") as src:
+            pairs = list(src)
+        for p in pairs[1:]:
+            assert np.array_equal(p.left, pattern_frame(p.index, "left")), name
+            assert np.array_equal(p.right, pattern_frame(p.index, "right")), name
+        assert not [e for e in src.events.of("settings") if "clipped" in e.message], name
+        depth = [e for e in src.events.of("settings") if "-bit data" in e.message]
+        if bits is None:
+            assert not depth
+        else:
+            (ev,) = depth
+            assert "read as 12-bit" in ev.message and "10 images sampled" in ev.message

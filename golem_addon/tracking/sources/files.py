@@ -43,6 +43,7 @@ IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", "
 _GLOB_CHARS = re.compile(r"[*?\[]")
 _PRINTF = re.compile(r"%(0?\d*)d")
 _END = object()  # a side's stream ended cleanly
+DEPTH_SAMPLES = (0.0, 0.25, 0.5, 0.75, 1.0)  # where 16-bit images are sampled for their depth
 
 
 # ---------------------------------------------------------------------------------------
@@ -60,7 +61,8 @@ class _SideReader:
         self.fps = DEFAULT_FPS
         self.count = 0
         self.name = ""
-        self.first_max: int | None = None  # 16-bit images: the first one's largest value
+        self.sample_max: int | None = None  # 16-bit images: the sampled ones' largest value
+        self.sampled = 0  # how many images ``sample_max`` looked at
         self.clipped: tuple[int, str, int] | None = None  # the first image above ``bits``
 
     def read(self):  # pragma: no cover - interface
@@ -257,9 +259,13 @@ class _ImageReader(_SideReader):
         self.times = [n / self.fps for n in numbers]
         first = self._load(0)
         self.size = (first.shape[1], first.shape[0])
-        if first.dtype == np.uint16:
-            self.first_max = int(first.max())
-        self.bits = 16 if self.first_max is None else data_bits(self.first_max)  # 16-bit
+        if first.dtype == np.uint16:  # (a dark first image, a black start-up frame, is
+            # not the data's depth: look at images spread over the sequence)
+            spread = sorted({round((len(self.paths) - 1) * q) for q in DEPTH_SAMPLES} - {0})
+            imgs = [first, *(self._load(i) for i in spread)]
+            self.sample_max = max(int(im.max()) for im in imgs if im.dtype == np.uint16)
+            self.sampled = len(imgs)
+        self.bits = 16 if self.sample_max is None else data_bits(self.sample_max)  # 16-bit
         self._cache = (0, first)
 
     def use_bits(self, bits: int) -> None:
@@ -337,6 +343,22 @@ class _Pairing:
     trimmed: str | None  # what a side has before or after the common numbers
 
 
+_BY_POSITION = "or pair the images in order with --pair-by-position (open_stereo(..., " \
+    "pair_by=\"position\"))"
+
+
+def _shift_text(ln: list[int], rn: list[int]) -> str:
+    """What two sequences numbered alike but for a constant shift look like (each
+    camera's own counter, or frames deleted to sync them), or ""."""
+    if len(ln) != len(rn):
+        return ""
+    shifts = {b - a for a, b in zip(ln, rn, strict=True)}
+    if len(shifts) != 1 or 0 in shifts:
+        return ""
+    return (f"the right sequence's numbers look shifted by {shifts.pop()} from the left's: "
+            "if the cameras' counters differ, use --pair-by-position")
+
+
 def _pair_by_number(lr: _SideReader, rr: _SideReader, fps: float,
                     allow_length_mismatch: bool) -> _Pairing | None:
     """The pairs of two numbered image sequences (None when a side has fewer than two
@@ -349,21 +371,24 @@ def _pair_by_number(lr: _SideReader, rr: _SideReader, fps: float,
     common = sorted(sets[0] & sets[1])
     spans = (f"the left image sequence is numbered {ln[0]} to {ln[-1]} and the right one "
              f"{rn[0]} to {rn[-1]}")
+    shift = _shift_text(ln, rn)
+    shifted = f" ({shift})" if shift else ""
     if not common:
         raise SourceError(
             f"{spans}: no frame number is on both sides (the images of two sequences are "
-            "paired by the number in their names).",
+            f"paired by the number in their names){shifted}.",
             "number both sequences alike, the same number for the same moment (rename or "
-            "export one side again).")
+            f"export one side again), {_BY_POSITION}.")
     lo, hi = common[0], common[-1]
     if (ln[0], ln[-1]) != (rn[0], rn[-1]):
         if not allow_length_mismatch:
             raise SourceError(
-                f"{spans}.",
-                "trim both to the same frames, or allow the mismatch (golem track "
+                f"{spans}{shifted}.",
+                "trim both to the same frames, allow the mismatch (golem track "
                 "--allow-length-mismatch, open_stereo(..., allow_length_mismatch=True)) to "
-                f"use the frames both have, numbers {lo} to {hi}.")
-        trimmed = f"{spans}: using the frames both have, numbers {lo} to {hi}."
+                f"use the frames both have, numbers {lo} to {hi}, {_BY_POSITION}.")
+        trimmed = (f"{spans}: using the frames both have, numbers {lo} to {hi}"
+                   + (f". But {shift}." if shift else "."))
     else:
         trimmed = None
     union = sorted(sets[0] | sets[1])
@@ -475,7 +500,9 @@ class FileStereoSource(StereoSource):
     number only one side has (or neither, inside the span) is a "dropped" event for the
     side lacking it, and both sides are stamped by the number. Sequences that start or end
     on different numbers are a length mismatch (``allow_length_mismatch``: the numbers both
-    have); sequences sharing no number are refused. Others pair by position.
+    have); sequences sharing no number are refused. Others pair by position, and so do
+    all with ``pair_by="position"`` (image k of each side, in order: for sequences each
+    numbered by its own camera's counter, or synced by deleting frames at one end).
 
     ``realtime`` plays the files as a camera would deliver them (``realtime.Player``, a
     thread; with ``prefetch`` 0 it decodes both sides itself): a pair is due at the file's
@@ -492,10 +519,12 @@ class FileStereoSource(StereoSource):
     def __init__(self, left, right, *, kind: str, fps: float | None = None,
                  size: tuple[int, int] | None = None, realtime: bool = False,
                  timeout: float = 2.0, prefetch: int = DEFAULT_PREFETCH,
-                 allow_length_mismatch: bool = False,
+                 allow_length_mismatch: bool = False, pair_by: str = "number",
                  reader_factory: ReaderFactory | None = None):
         if kind not in ("video", "images"):
             raise ValueError(f"kind must be 'video' or 'images', not {kind!r}")
+        if pair_by not in ("number", "position"):
+            raise ValueError(f"pair_by must be 'number' or 'position', not {pair_by!r}")
         self.kind = kind
         make = reader_factory or open_side_reader
         readers: list[_SideReader] = []
@@ -510,7 +539,7 @@ class FileStereoSource(StereoSource):
         lr, rr = readers
         try:
             pairing = (_pair_by_number(lr, rr, lr.fps, allow_length_mismatch)
-                       if kind == "images" else None)
+                       if kind == "images" and pair_by == "number" else None)
             if pairing is not None:
                 for r, keep in zip(readers, pairing.keep, strict=True):
                     r.select(keep, pairing.times)
@@ -572,12 +601,13 @@ class FileStereoSource(StereoSource):
 
     def _note_depth(self) -> None:
         """Both sides' 16-bit images read at one bit depth: the smallest of 10, 12, 14
-        and 16 bits holding the largest value of their first images (a settings event
-        when below 16)."""
-        highs = [r for r in self._readers if r.first_max is not None]
+        and 16 bits holding the largest value of the images sampled over each sequence
+        (the first, the last and three between; a settings event when below 16)."""
+        highs = [r for r in self._readers if r.sample_max is not None]
         if not highs:
             return
-        top = max(r.first_max for r in highs)
+        top = max(r.sample_max for r in highs)
+        n = sum(r.sampled for r in highs)
         bits = data_bits(top)
         for r in highs:
             r.use_bits(bits)
@@ -586,9 +616,9 @@ class FileStereoSource(StereoSource):
                      f"the {highs[0].side} image sequence holds")
             self.events.add(
                 "settings", None if len(highs) == 2 else highs[0].side, 0,
-                f"{which} 16-bit images whose first values reach {top}: read as {bits}-bit "
-                f"data (0-{(1 << bits) - 1} scaled to 0-255). If they look too dark or too "
-                "bright, export them as 8-bit images.")
+                f"{which} 16-bit images whose values reach {top} (in {n} images sampled from "
+                f"first to last): read as {bits}-bit data (0-{(1 << bits) - 1} scaled to "
+                "0-255). If they look too dark or too bright, export them as 8-bit images.")
 
     def _note_clipping(self, index: int) -> None:
         """A settings event for the first image brighter than its side's bit depth, with
@@ -601,8 +631,8 @@ class FileStereoSource(StereoSource):
                 self.events.add(
                     "settings", r.side, i,
                     f"{r.side} image sequence: {path} has values up to {top}, above the "
-                    f"{r.bits}-bit range of the first images: its brighter pixels are "
-                    "clipped to white. Fix: export the sequences as 8-bit images.")
+                    f"{r.bits}-bit range of the images sampled at opening: its brighter "
+                    "pixels are clipped to white. Fix: export the sequences as 8-bit images.")
 
     # --- reading ----------------------------------------------------------------------
     @property
@@ -821,7 +851,7 @@ class FileStereoSource(StereoSource):
         rt = "; real-time pacing" if self.realtime else ""
         nums = self.frame_numbers
         paired = (f", paired by the numbers in their names ({nums[0]} to {nums[-1]})"
-                  if nums else "")
+                  if nums else ", paired in order" if self.kind == "images" else "")
         return (f"{what} {lr.name} and {rr.name}: {w}x{h}, {fps}, {self.frame_count} frames "
                 f"({lr.codec}){paired}; {how}{rt}")
 
