@@ -243,6 +243,12 @@ def test_track_pairs_image_sequences_by_frame_number(take, calib_file, tmp_path,
             in err)
     frames, _, _ = read_positions(tmp_path / "o" / "positions.csv")
     assert frames.tolist() == list(range(50, 59))
+    # the exports follow the take's time: images 50-59 span ten frames, the lost one's
+    # place keeps the pose before it (they had nine, everything after the gap early)
+    assert main([*args, str(tmp_path / "b"), "--bvh", str(tmp_path / "b" / "t.bvh")]) == 0
+    capsys.readouterr()
+    with open(tmp_path / "b" / "t.bvh") as fh:
+        assert bvh.Bvh(fh.read()).nframes == 10
     for i in (51, 53, 57):
         (tmp_path / "right" / f"{i:04d}.png").unlink()
     assert main([*args, str(tmp_path / "p")]) == 0
