@@ -34,6 +34,7 @@ frame so that interpolated keys take the short way.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import bpy
@@ -134,6 +135,7 @@ class PoseMapper:
         self._rest_inv = np.ascontiguousarray(np.transpose(rest, (0, 2, 1)))  # R(B_j)^T
         self._rest_root = mats[ROOT, :3, 3].copy()  # h_root, armature space
         self._rest_leg = leg_length(mats[:, :3, 3])  # armature space (times the object's scale)
+        self._live_leg: float | None = None  # the performer's, from the first pose applied
         self._index_bones(ob)
         for j in JOINTS:
             ob.pose.bones[j].rotation_mode = "QUATERNION"
@@ -166,9 +168,14 @@ class PoseMapper:
         translation is scaled by, for poses whose joint centres are ``joints``
         (..., N_JOINTS, 3): 1.0 for a rig of the performer's proportions (or when the
         joints say nothing)."""
-        scale = np.array(self.object.matrix_world.to_scale(), dtype=np.float64).mean()
-        k = self._rest_leg * scale / leg_length(joints)
-        return 1.0 if not (np.isfinite(k) and k > 0) or abs(k - 1.0) < _SAME_SCALE else float(k)
+        return self._scale_for(self.object, leg_length(joints))
+
+    def _scale_for(self, ob, leg: float) -> float:
+        """``root_scale`` for a performer's leg length ``leg`` (m) and the object ``ob``."""
+        sx, sy, sz = ob.matrix_world.to_scale()
+        k = self._rest_leg * ((sx + sy + sz) / 3.0) / leg
+        return 1.0 if not (k == k and 0.0 < k < math.inf) or abs(k - 1.0) < _SAME_SCALE \
+            else float(k)
 
     def _basis(self, root: np.ndarray, rot: np.ndarray, ob, root_scale: float = 1.0
                ) -> tuple[np.ndarray, np.ndarray]:
@@ -222,7 +229,9 @@ class PoseMapper:
         pbones = ob.pose.bones
         if len(pbones) != self._n_pose_bones:
             self._index_bones(ob)
-        loc, q = self._basis(root[None], rot[None], ob, self.root_scale(pose.joints))
+        if self._live_leg is None:  # (one performer's poses: their legs' length is fixed)
+            self._live_leg = leg_length(pose.joints)
+        loc, q = self._basis(root[None], rot[None], ob, self._scale_for(ob, self._live_leg))
         if self._only_ours:
             quats = np.empty((N_JOINTS, 4), dtype=np.float32)
             locs = np.zeros((N_JOINTS, 3), dtype=np.float32)
