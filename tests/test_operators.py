@@ -960,6 +960,27 @@ def test_process_videos_says_when_the_light_changed(ready, s, take, tmp_path):
     assert "learn the background again" in s.recording_status
 
 
+def test_process_videos_says_how_the_input_was_read(ready, s, take, tmp_path):
+    """Image sequences with one image lost on the right (after the reference pose): the take
+    is baked, and the status line says which number is missing and which left image was
+    left out, in full, as golem track does."""
+    import cv2
+
+    lost = take.ranges["reference"][1] + 3
+    for side in ("left", "right"):
+        (tmp_path / side).mkdir()
+        for i, img in enumerate(getattr(take, side)):
+            if not (side == "right" and i == lost):
+                cv2.imwrite(str(tmp_path / side / f"{i:04d}.png"), img)
+    s.offline_left, s.offline_right = str(tmp_path / "left"), str(tmp_path / "right")
+    s.offline_background = "{}:{}".format(*take.ranges["background"])
+    s.offline_reference = "{}:{}".format(*take.ranges["reference"])
+    s.take_name = "Offline, lost image"
+    assert bpy.ops.golem.process_videos() == {"FINISHED"}
+    assert (f"right image sequence: 1 frame missing before pair {lost} (number {lost}); the "
+            f"left sequence's image {lost} is left out") in s.recording_status
+
+
 # --- rig, recover, export ------------------------------------------------------------------------
 def journal_of_truth(take, folder: Path, name="Truth take", torn=False) -> Path:
     """A journal holding the take's true part positions (an interrupted recording)."""

@@ -303,6 +303,7 @@ class OfflineResult:
     height: float
     hindsight: int = 0  # frames whose left/right labels hindsight corrected
     scene: list = field(default_factory=list)  # BackgroundWatch.summary(): stale backgrounds
+    source: list = field(default_factory=list)  # SourceEvents.details(): how it was read
 
 
 def offline_job(left: str, right: str, calibration_path: str, *, background: str = "",
@@ -385,5 +386,6 @@ def offline_job(left: str, right: str, calibration_path: str, *, background: str
             return OfflineResult(poses=[r.pose for r in results],
                                  points=[r.body for r in results], fps=float(src.fps),
                                  first=first, height=h, hindsight=fixed,
-                                 scene=proc.pipeline.watch.summary())
+                                 scene=proc.pipeline.watch.summary(),
+                                 source=src.events.details())
     return run

@@ -61,7 +61,9 @@ class GOLEM_OT_process_videos(JobOperator, bpy.types.Operator):
         s.recording_status = (f"processed {len(result.poses)} frames from frame "
                               f"{result.first} into {action.name!r}" + summary(result.hindsight))
         self.report({"INFO"}, f"Take {action.name!r}: {len(poses)} frames")
-        for line in result.scene:  # a background that no longer matched the scene
+        # how the videos were read (frames dropped, the sides' lengths), then a background
+        # that no longer matched the scene
+        for line in result.source + result.scene:
             s.recording_status += f"; {line}"
             self.report({"WARNING"}, line)
         return {"FINISHED"}
