@@ -128,6 +128,15 @@ def draw_panels(context) -> list:
     return log
 
 
+def wrapped_run(labels: list, text: str) -> list:
+    """The consecutive labels that spell ``text`` (a message wrapped over lines), or []."""
+    for i in range(len(labels)):
+        for j in range(i + 1, len(labels) + 1):
+            if " ".join(labels[i:j]) == text:
+                return labels[i:j]
+    return []
+
+
 def test_panels_draw_in_workflow_order_and_name_real_things(s):
     assert s.min_cutoff > 0
     log = draw_panels(bpy.context)
@@ -269,6 +278,26 @@ def test_calibrate_from_points_then_load(s, take, written, videos, tmp_path):
     assert max(s.calibration_rms) > 1.0 and "RMS" in s.calibration_status
     log = draw_panels(bpy.context)
     assert any(x[0] == "label" and x[1].startswith("Poor") for x in log)
+
+
+def test_a_long_failure_shows_its_fix_and_flags_the_step(s):
+    """A step's failure (here the Cameras step's: no camera at all) is drawn over several
+    lines, its fix included (one label cut it off in the narrow sidebar), and its panel's
+    header is flagged (only messages naming one camera were)."""
+    from golem_addon.ui.panels import GOLEM_PT_cameras
+
+    kept = s.source_status
+    s.source_status = ("neither camera can be opened: no device answers at index 0 or 1. "
+                       "Fix: plug the cameras in, close other programs using them, and press "
+                       "Test Cameras again.")
+    try:
+        labels = [t for kind, t in draw_panels(bpy.context) if kind == "label" and t]
+        ours = wrapped_run(labels, s.source_status)
+        assert ours and all(len(t) <= 46 for t in ours)
+        panel = types.SimpleNamespace()
+        assert GOLEM_PT_cameras.state(panel, bpy.context) == "warn"
+    finally:
+        s.source_status = kept
 
 
 def test_capture_chessboard_from_board_videos(s, tmp_path):
@@ -541,9 +570,9 @@ def test_a_file_load_while_recording_keeps_the_take_for_recover(ready, s, videos
         "recording: its journal keeps it, and Recover Take (Recording panel) rebuilds it" \
         in message
     # the Tracking panel shows the whole message (wrapped: the sidebar does not wrap)
-    labels = [t for kind, t in draw_panels(bpy.context) if kind == "label"]
-    lines = [t for t in labels if t and t in message]
-    assert " ".join(lines) == message and max(map(len, lines)) <= 46
+    labels = [t for kind, t in draw_panels(bpy.context) if kind == "label" and t]
+    lines = wrapped_run(labels, message)
+    assert lines and max(map(len, lines)) <= 46
     (info,) = [j for j in list_journals(common.user_dir("takes"), unfinished_only=True)
                if j.path == rec.journal.path]
     assert bpy.ops.golem.recover_take(filepath=str(info.path)) == {"FINISHED"}
@@ -576,6 +605,57 @@ def test_live_ending_while_recording_bakes_the_take(ready, s, videos):
     action = drive(session)
     assert action is not None and action.name.startswith("To the end")
     assert live().STATUS.last_take == action.name
+
+
+def test_renaming_the_armature_while_recording_still_bakes_the_take(ready, s, videos):
+    """The rig renamed mid-recording (an animator naming the character): the session goes
+    on driving it, and the take is baked onto it at the end (the session ended with "the
+    armature is gone: the take was not baked")."""
+    use_videos(s, videos, realtime=False)
+    s.take_name = "Renamed"
+    bpy.ops.golem.live_start()
+    session = live().active_session()
+    running(session)
+    bpy.ops.golem.record()
+    drive(session, until=lambda: live().STATUS.recorded >= 5)
+    old = s.armature.name
+    s.armature.name = "Hero"
+    try:
+        action = drive(session)
+        assert live().STATUS.error == "" and action is not None
+        assert action.name.startswith("Renamed") and s.armature.animation_data.action == action
+    finally:
+        s.armature.name = old
+
+
+def test_every_step_that_changes_the_scene_makes_an_undo_step(addon):
+    """Learning, calibrating, testing the cameras, live tracking (its bake at the end) and
+    the rest of the steps that change the scene's settings or data push an undo step when
+    they finish: without one, the next Ctrl+Z dropped what they did (a learned model's path,
+    a baked take) along with the step before. Only opening a folder, the preview window and
+    the exports (files) change nothing in the scene."""
+    ops = {c.bl_idname: c.bl_options for c in bpy.types.Operator.__subclasses__()
+           if getattr(c, "bl_idname", "").startswith("golem.")}
+    assert len(ops) > 15 and "golem.learn_background" in ops
+    no_undo = {k for k, v in ops.items() if "UNDO" not in v}
+    assert no_undo == {"golem.open_user_folder", "golem.show_preview", "golem.cancel_job",
+                       "golem.export_fbx", "golem.export_bvh"}, no_undo
+
+
+def test_start_live_with_a_step_missing_makes_no_rig(ready, s, videos):
+    """Start Live with no calibration loaded and no target: refused with the step to do,
+    and no rig is made (one was created, then the start failed)."""
+    use_videos(s, videos, realtime=False)
+    target, calib = s.armature, s.calibration_path
+    s.armature, s.calibration_path = None, ""
+    before = len(bpy.data.objects)
+    try:
+        with pytest.raises(RuntimeError, match="no calibration"):
+            bpy.ops.golem.live_start()
+        assert len(bpy.data.objects) == before and s.armature is None
+        assert live().active_session() is None
+    finally:
+        s.armature, s.calibration_path = target, calib
 
 
 def test_worker_stops_on_cancel(ready, s, videos):

@@ -127,6 +127,8 @@ class PoseMapper:
             raise TakeError(f"armature {ob.name!r} lacks the H-Anim bones {missing}.",
                             "use the Golem rig or rename the bones to H-Anim 2.0 names.")
         self.object_name = ob.name
+        # (the session's own id of the object: found again after a rename)
+        self._uid = getattr(ob, "session_uid", None)
         self.bone_names = JOINTS
         mats = np.array([np.array(bones[j].matrix_local, dtype=np.float64) for j in JOINTS])
         rest = mats[:, :3, :3] / np.linalg.norm(mats[:, :3, :3], axis=1, keepdims=True)
@@ -148,7 +150,15 @@ class PoseMapper:
 
     @property
     def object(self) -> bpy.types.Object:
+        """The armature, by name, or by its session id after a rename (then the name
+        follows)."""
         ob = bpy.data.objects.get(self.object_name)
+        uid = self._uid
+        if uid is not None and (ob is None or getattr(ob, "session_uid", uid) != uid):
+            ob = next((o for o in bpy.data.objects if getattr(o, "session_uid", None) == uid),
+                      None)
+            if ob is not None:
+                self.object_name = ob.name
         if ob is None or ob.type != "ARMATURE":
             raise TakeError(f"the armature {self.object_name!r} no longer exists.",
                             "pick the rig again (it was renamed, deleted or a file was loaded).")

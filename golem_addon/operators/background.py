@@ -16,7 +16,7 @@ class GOLEM_OT_learn_background(JobOperator, bpy.types.Operator):
 
     bl_idname = "golem.learn_background"
     bl_label = "Learn Background"
-    bl_options = {"REGISTER"}
+    bl_options = {"REGISTER", "UNDO"}
     status_prop = "background_status"
     step = "background"
 

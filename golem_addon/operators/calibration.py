@@ -87,7 +87,7 @@ class GOLEM_OT_capture_board(JobOperator, bpy.types.Operator):
 
     bl_idname = "golem.capture_board"
     bl_label = "Capture Chessboard"
-    bl_options = {"REGISTER"}
+    bl_options = {"REGISTER", "UNDO"}
     step = "board"
     status_prop = "calibration_status"
 

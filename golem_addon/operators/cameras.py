@@ -16,7 +16,7 @@ class GOLEM_OT_test_cameras(JobOperator, bpy.types.Operator):
 
     bl_idname = "golem.test_cameras"
     bl_label = "Test Cameras"
-    bl_options = {"REGISTER"}
+    bl_options = {"REGISTER", "UNDO"}
     status_prop = "source_status"
     step = "cameras"
 

@@ -198,6 +198,10 @@ class LiveSession:
                 # bake what was shown live, and say so
                 self.hindsight_note = f"; hindsight skipped ({type(err).__name__}: {err})"
                 print(f"Golem: {rec.take!r} baked without hindsight: {err!r}")
+        try:  # (the armature renamed since: the mapper finds it and follows its name)
+            self.armature_name = self.mapper.object.name
+        except GolemError:
+            pass  # (gone: bake_recording says so and keeps the journal)
         return bake_recording(rec, self.armature_name, self.take_fps)
 
 
@@ -452,7 +456,7 @@ class GOLEM_OT_live_start(bpy.types.Operator):
 
     bl_idname = "golem.live_start"
     bl_label = "Start Live"
-    bl_options = {"REGISTER"}
+    bl_options = {"REGISTER", "UNDO"}
 
     @classmethod
     def poll(cls, context):
@@ -464,13 +468,15 @@ class GOLEM_OT_live_start(bpy.types.Operator):
     def _start(self, context) -> LiveSession | None:
         s = settings(context)
         try:
+            # the models first: a step not done yet is said before a rig is made for nothing
+            worker = _worker_factory(context)
             if armature_of(context) is None:  # no target yet: the H-Anim rig from the asset
                 from ..blender.rig import load_rig
 
                 height = s.performer_height if s.performer_height > 0 else None
                 s.armature = load_rig(context.scene, height=height)
                 self.report({"INFO"}, f"Created the rig {s.armature.name!r} as the target")
-            return start_session(context, lambda: _worker_factory(context), fps=s.fps)
+            return start_session(context, lambda: worker, fps=s.fps)
         except GolemError as err:
             STATUS.error = str(err)
             fail(self, err)
@@ -543,7 +549,7 @@ class GOLEM_OT_live_stop(bpy.types.Operator):
 
     bl_idname = "golem.live_stop"
     bl_label = "Stop Live"
-    bl_options = {"REGISTER"}
+    bl_options = {"REGISTER", "UNDO"}
 
     @classmethod
     def poll(cls, context):

@@ -19,7 +19,7 @@ class GOLEM_OT_learn_performer(JobOperator, bpy.types.Operator):
 
     bl_idname = "golem.learn_performer"
     bl_label = "Learn Performer"
-    bl_options = {"REGISTER"}
+    bl_options = {"REGISTER", "UNDO"}
     step = "performer"
     status_prop = "performer_status"
 

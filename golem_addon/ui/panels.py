@@ -30,12 +30,19 @@ def _split(layout):
     return layout
 
 
-def _status(layout, text: str, *, warn: bool = False) -> None:
-    """A step's result line (or nothing)."""
+def _failed(text: str) -> bool:
+    """Whether a step's status is a problem: its messages name their fix."""
+    return " Fix: " in text
+
+
+def _status(layout, text: str, *, warn: bool | None = None) -> None:
+    """A step's result (or nothing), wrapped over lines so that the fix shows in the narrow
+    sidebar; ``warn`` (default: the text names a fix) draws it as a problem."""
     if text:
-        row = layout.row()
-        row.alert = warn
-        row.label(text=text, icon="ERROR" if warn else "INFO")
+        warn = _failed(text) if warn is None else warn
+        col = layout.column(align=True)
+        col.alert = warn
+        _wrapped(col, text, "ERROR" if warn else "INFO")
 
 
 def _job(layout, step: str) -> bool:
@@ -72,7 +79,8 @@ class GOLEM_PT_cameras(_GolemPanel, bpy.types.Panel):
 
     def state(self, context):
         s = _s(context)
-        if s.source_status.startswith(("left camera", "right camera", "cannot")):
+        if _failed(s.source_status) or s.source_status.startswith(
+                ("left camera", "right camera", "cannot")):
             return "warn"
         return "done" if s.got_width else ""
 
