@@ -595,14 +595,19 @@ def running(session):
     drive(session, until=lambda: session.worker.state == WorkerState.RUNNING)
 
 
-def test_live_ending_while_recording_bakes_the_take(ready, s, videos):
+def recording(s, videos, take: str):
+    """Start live tracking on the videos and record ``take`` once they deliver; the session."""
     use_videos(s, videos, realtime=False)
-    s.take_name = "To the end"
+    s.take_name = take
     bpy.ops.golem.live_start()
     session = live().active_session()
     running(session)
     bpy.ops.golem.record()
-    action = drive(session)
+    return session
+
+
+def test_live_ending_while_recording_bakes_the_take(ready, s, videos):
+    action = drive(recording(s, videos, "To the end"))
     assert action is not None and action.name.startswith("To the end")
     assert live().STATUS.last_take == action.name
 
@@ -611,12 +616,7 @@ def test_renaming_the_armature_while_recording_still_bakes_the_take(ready, s, vi
     """The rig renamed mid-recording (an animator naming the character): the session goes
     on driving it, and the take is baked onto it at the end (the session ended with "the
     armature is gone: the take was not baked")."""
-    use_videos(s, videos, realtime=False)
-    s.take_name = "Renamed"
-    bpy.ops.golem.live_start()
-    session = live().active_session()
-    running(session)
-    bpy.ops.golem.record()
+    session = recording(s, videos, "Renamed")
     drive(session, until=lambda: live().STATUS.recorded >= 5)
     old = s.armature.name
     s.armature.name = "Hero"
