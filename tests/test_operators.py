@@ -1174,10 +1174,40 @@ def modal_job_operator(cls, reports):
     op = types.SimpleNamespace(step=cls.step, status_prop=cls.status_prop,
                                bl_label=cls.bl_label, _timer=None,
                                report=lambda kind, text: reports.append((kind, text)))
-    for name in ("_make", "make_job", "finish", "_status", "_conclude", "_cleanup", "modal",
-                 "cancel"):
+    for name in ("_make", "make_job", "finish", "_status", "_conclude", "_conclude_here",
+                 "_cleanup", "modal", "cancel"):
         setattr(op, name, types.MethodType(getattr(cls, name), op))
     return op
+
+
+def test_a_job_finishing_after_a_scene_switch_lands_in_its_own_scene(ready, s, videos):
+    """Learn Background pressed in the scene, the window switched to another scene while it
+    ran: its result, status and report go to the scene it was started in (they went to
+    whichever scene was active when it finished)."""
+    from golem_addon.live.jobs import Job
+    from golem_addon.operators import jobop
+    from golem_addon.operators.background import GOLEM_OT_learn_background as cls
+
+    use_videos(s, videos, realtime=False)
+    here, other = bpy.context.scene, bpy.data.scenes.new("Another scene")
+    kept = s.background_path, s.background_frames, s.background_start
+    try:
+        s.background_path, s.background_frames, s.background_start = "", 10, 0
+        reports = []
+        op = modal_job_operator(cls, reports)
+        job = Job(op._make(bpy.context), name="golem-background").start()
+        jobop.JOBS[cls.step] = op._job = job
+        assert job.join(60)
+        with bpy.context.temp_override(scene=other):  # what the window shows now
+            result = op.modal(bpy.context, types.SimpleNamespace(type="TIMER", value="NOTHING"))
+        assert result == {"FINISHED"}, reports
+        assert here.golem.background_path and other.golem.background_path == ""
+        assert here.golem.background_status and not other.golem.background_status
+    finally:
+        bpy.data.scenes.remove(other)
+        path = s.background_path
+        s.background_path, s.background_frames, s.background_start = kept
+        s.background_path = path or kept[0]
 
 
 def test_job_operator_modal_path_in_a_thread(ready, s, videos):

@@ -89,6 +89,15 @@ class JobOperator:
             setattr(context.scene.golem, self.status_prop, text)
 
     def _conclude(self, context, job: Job) -> set[str]:
+        """The job's outcome, in the scene it was started in (the window may show another
+        one by now: its settings, bake and status are that scene's)."""
+        scene = bpy.data.scenes.get(getattr(self, "_scene_name", "") or "")
+        if scene is not None and scene != context.scene:
+            with context.temp_override(scene=scene):
+                return self._conclude_here(context, job)
+        return self._conclude_here(context, job)
+
+    def _conclude_here(self, context, job: Job) -> set[str]:
         if JOBS.get(self.step) is job:
             JOBS.pop(self.step)
         tag_redraw(context)
@@ -106,6 +115,7 @@ class JobOperator:
         return fail(self, error)
 
     def _make(self, context):
+        self._scene_name = context.scene.name  # (where the result goes: ``_conclude``)
         self._status(context, "")
         try:
             return self.make_job(context)
