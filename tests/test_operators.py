@@ -658,6 +658,23 @@ def test_start_live_with_a_step_missing_makes_no_rig(ready, s, videos):
         s.armature, s.calibration_path = target, calib
 
 
+def test_the_steps_that_need_the_cameras_wait_for_live_tracking_to_stop(ready, s, videos):
+    """While live tracking holds the cameras, the steps that open them or learn what it
+    uses, and Create Rig (the session drives its own target), cannot be pressed; after
+    Stop they can (all of them could: a camera step reopened the worker's devices)."""
+    steps = ("test_cameras", "learn_background", "learn_performer", "capture_board",
+             "create_rig")
+    use_videos(s, videos, realtime=False)
+    assert all(getattr(bpy.ops.golem, k).poll() for k in steps)
+    bpy.ops.golem.live_start()
+    try:
+        assert not any(getattr(bpy.ops.golem, k).poll() for k in steps)
+        assert bpy.ops.golem.process_videos.poll()  # (its own files: no conflict)
+    finally:
+        bpy.ops.golem.live_stop()
+    assert all(getattr(bpy.ops.golem, k).poll() for k in steps)
+
+
 def test_worker_stops_on_cancel(ready, s, videos):
     use_videos(s, videos, realtime=False)
     bpy.ops.golem.live_start()

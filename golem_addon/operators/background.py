@@ -19,6 +19,7 @@ class GOLEM_OT_learn_background(JobOperator, bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
     status_prop = "background_status"
     step = "background"
+    not_while_live = True
 
     def make_job(self, context):
         s = settings(context)

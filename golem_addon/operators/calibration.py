@@ -89,6 +89,7 @@ class GOLEM_OT_capture_board(JobOperator, bpy.types.Operator):
     bl_label = "Capture Chessboard"
     bl_options = {"REGISTER", "UNDO"}
     step = "board"
+    not_while_live = True
     status_prop = "calibration_status"
 
     def make_job(self, context):

@@ -19,6 +19,7 @@ class GOLEM_OT_test_cameras(JobOperator, bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
     status_prop = "source_status"
     step = "cameras"
+    not_while_live = True
 
     def make_job(self, context):
         settings(context).got_width = 0

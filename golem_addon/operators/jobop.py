@@ -62,11 +62,20 @@ def shutdown() -> None:
         remove_timer(wm, timer)
 
 
+def live_running() -> bool:
+    """Whether a live session runs (its worker holds the cameras; the models are in use)."""
+    from .live import active_session
+
+    return active_session() is not None
+
+
 class JobOperator:
     """Mixin for ``bpy.types.Operator`` subclasses whose work is a ``Job``."""
 
     step = "job"  # key in JOBS and the panel
     status_prop = ""  # the GolemSettings string that shows this step's last outcome
+    # the step reads the cameras (or learns what live tracking uses): not while it runs
+    not_while_live = False
     timer_interval = 0.1
 
     # --- to implement -------------------------------------------------------------------
@@ -81,6 +90,9 @@ class JobOperator:
     def poll(cls, context):
         if running(cls.step) is not None:
             cls.poll_message_set("Already running: wait for it or cancel it")
+            return False
+        if cls.not_while_live and live_running():
+            cls.poll_message_set("Live tracking holds the cameras: stop it first")
             return False
         return True
 

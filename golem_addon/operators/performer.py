@@ -21,6 +21,7 @@ class GOLEM_OT_learn_performer(JobOperator, bpy.types.Operator):
     bl_label = "Learn Performer"
     bl_options = {"REGISTER", "UNDO"}
     step = "performer"
+    not_while_live = True
     status_prop = "performer_status"
 
     def make_job(self, context):

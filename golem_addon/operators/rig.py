@@ -16,6 +16,15 @@ class GOLEM_OT_create_rig(bpy.types.Operator):
     bl_label = "Create Rig"
     bl_options = {"REGISTER", "UNDO"}
 
+    @classmethod
+    def poll(cls, context):
+        from .jobop import live_running
+
+        if live_running():  # (the session drives its own target: a new rig stays still)
+            cls.poll_message_set("Live tracking drives the target: stop it first")
+            return False
+        return True
+
     def execute(self, context):
         from ..blender.rig import load_rig
 
