@@ -840,8 +840,8 @@ class BodySolver:
         # 3. The root's height: a share from the legs (the lower of the heights at which each
         #    leg, at its rest bend or else straight, reaches its ankle from a level pelvis),
         #    the rest from the head with the trunk at its rest length, the spine's part at
-        #    most lean_drop x the head's forward offset (a squat's drop is the knees'); all
-        #    from the legs for a bend (head far forward or below the hips); then within the
+        #    most lean_drop x the head's horizontal offset (a squat's drop is the knees');
+        #    all from the legs for a bend (head far off or below the hips); then within the
         #    spine's reach of the head (straight .. bent to its limit, above or below it),
         #    the hips not below the higher ankle.
         z_head = head[:, 2] - np.sqrt(self.trunk_length ** 2 - rho2)

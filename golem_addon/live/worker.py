@@ -132,7 +132,7 @@ class Recording:
                 # (the pose shown live just before, if a part was seen there: before
                 # anything is seen the solver gives the rest pose, no heading to go on)
                 seed = poses[k - 1] if k == start and k > 0 and any_seen(bodies[k - 1]) else None
-                pose = stage(bodies[k], previous=seed) if seed is not None else stage(bodies[k])
+                pose = stage(bodies[k], previous=seed)
                 if k >= i:
                     poses[k] = pose
             i = stop

@@ -89,12 +89,12 @@ class BackgroundWatch:
     @property
     def problem(self) -> str:
         """The current problem, or ""."""
-        now = [e for e in self._open if e is not None and e[0] is not None]
+        now = [e for e in self._open if e is not None]
         if not now:
             return ""
-        sides = " and ".join(SIDES[k] for k, e in enumerate(self._open) if e is not None)
+        sides = " and ".join(e[0] for e in now)
         worst = max(e[3] for e in now)
-        cams = "camera" if " and " not in sides else "cameras"
+        cams = "camera" if len(now) == 1 else "cameras"
         return (f"{sides} {cams}: the scene no longer matches the learned background "
                 f"({100 * worst:.0f}% of the image differs since frame {min(e[1] for e in now)}"
                 "): the light changed or the camera moved (or someone stands right in front "
